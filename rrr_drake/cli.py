@@ -1,0 +1,59 @@
+"""The ``rrr-drake`` command line: one sub-command per module in ``rrr_drake.commands``.
+
+Every :class:`~rrr_drake.errors.RRRError` becomes one line on stderr and exit status 2;
+a failed check (``verify``, infeasible allocation, ...) exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from rrr_drake.errors import RRRError
+
+#: Sub-commands in help order; each module has ``HELP``, ``add_arguments(p)`` and ``run(args)``.
+COMMANDS = ("id", "sdf", "verify", "allocate", "figures", "simulate", "report", "bench")
+
+
+def _available():
+    for name in COMMANDS:
+        try:
+            yield name, importlib.import_module(f"rrr_drake.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"rrr_drake.commands.{name}":
+                raise
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="rrr-drake",
+        description="Dynamics of redundantly actuated planar n-RRR robots, verified with Drake.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, mod in _available():
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except RRRError as exc:
+        print(f"rrr-drake {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"rrr-drake {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

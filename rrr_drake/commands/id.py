@@ -1,0 +1,84 @@
+"""``rrr-drake id``: inverse dynamics and min-norm torques along a trajectory."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from rrr_drake.commands import _common
+from rrr_drake.io import atomic_write_text, csv_text, numbered
+from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
+
+HELP = "inverse dynamics (paper's screw formulation or the Drake reference), min-norm torques"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    _common.add_mechanism(p)
+    _common.add_trajectory(p)
+    p.add_argument("--out", "-o", metavar="FILE.csv", help="write one row per sample")
+    p.add_argument(
+        "--formulation",
+        choices=("screw", "drake"),
+        default="screw",
+        help="screw: Gao & Zhang's screw theory + virtual work (default); drake: the "
+        "independent MultibodyPlant reference",
+    )
+    p.add_argument(
+        "--max-cond",
+        type=float,
+        default=DEFAULT_COND_LIMIT,
+        metavar="C",
+        help=f"stop at a pose whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
+    )
+
+
+def id_columns(n: int) -> list[str]:
+    """The ``id`` CSV header (a contract)."""
+    return (
+        ["t"]
+        + numbered("theta", n)
+        + numbered("theta_dot", n)
+        + ["b_fx", "b_fy", "b_mz"]
+        + numbered("tau", n)
+        + ["cond_J"]
+    )
+
+
+def compute(mech, traj, formulation: str):
+    """(theta1, theta_dot, b, tau, cond) along ``traj`` with the chosen formulation."""
+    if formulation == "drake":
+        from rrr_drake.drake_reference import DrakeReference
+
+        ref = DrakeReference(mech).solve_trajectory(traj)
+        return ref.theta1, ref.theta_dot, ref.b, ref.tau, ref.cond
+    from rrr_drake.screw import inverse_dynamics, min_norm_torques
+
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    return dyn.poses.theta1, dyn.theta_dot, dyn.b, min_norm_torques(dyn.J, dyn.b), dyn.cond
+
+
+def run(args: argparse.Namespace) -> int:
+    mech = _common.mechanism(args)
+    traj = _common.trajectory(args)
+    theta1, theta_dot, b, tau, cond = compute(mech, traj, args.formulation)
+    check_conditioning(cond, t=traj.t, limit=args.max_cond)
+    if args.out:
+        atomic_write_text(
+            args.out, csv_text(id_columns(mech.n), [traj.t, theta1, theta_dot, b, tau, cond])
+        )
+    peak = np.abs(tau).max(axis=0)
+    print(
+        f"mechanism {mech.name} ({mech.n} chains), trajectory {traj.name} "
+        f"({traj.n_samples} samples, {traj.t[-1] - traj.t[0]:.4g} s), "
+        f"formulation {args.formulation}"
+    )
+    for i, v in enumerate(peak, start=1):
+        k = int(np.argmax(np.abs(tau[:, i - 1])))
+        print(f"  peak |tau_{i}| = {v:8.4f} N m at t = {traj.t[k]:.4g} s")
+    print(f"  peak single-motor |tau| = {peak.max():.4f} N m (motor {int(np.argmax(peak)) + 1})")
+    k = int(np.argmax(cond))
+    print(f"  worst cond(J) = {cond[k]:.4g} at t = {traj.t[k]:.4g} s")
+    if args.out:
+        print(f"  wrote {args.out} ({traj.n_samples} rows)")
+    return 0

@@ -1,0 +1,46 @@
+"""Typed exceptions of rrr_drake, all under :class:`RRRError`.
+
+Every message is one line that names what is wrong and where (file, key, chain, sample).
+"""
+
+from __future__ import annotations
+
+
+class RRRError(Exception):
+    """Base class of every error rrr_drake raises on purpose."""
+
+
+class MechanismError(RRRError):
+    """A mechanism description is malformed or physically invalid."""
+
+
+class TrajectoryError(RRRError):
+    """A trajectory (preset parameters or CSV file) is malformed."""
+
+
+class UnreachablePoseError(RRRError):
+    """A chain cannot reach the requested platform pose."""
+
+
+class SingularityError(RRRError):
+    """A pose is at or near a singularity of the Jacobian."""
+
+
+class ConvergenceError(RRRError):
+    """An iterative solve (forward kinematics) did not converge."""
+
+
+class AllocationError(RRRError):
+    """Bad allocation settings (bounds, preload, method)."""
+
+
+class DrakeModelError(RRRError):
+    """The SDF model cannot be generated or parsed, or a loop cannot be closed."""
+
+
+class SimulationError(RRRError):
+    """A simulation was stopped (singular or unreachable state)."""
+
+
+class InputError(RRRError):
+    """Bad command-line input not covered by a more specific error."""
