@@ -116,6 +116,14 @@ def platform_points(mech: Mechanism, x: np.ndarray) -> tuple[np.ndarray, np.ndar
     return x[:, None, :2] + s_W, s_W
 
 
+def reachable(mech: Mechanism, x: np.ndarray) -> np.ndarray:
+    """Mask (N,) of the poses that every chain can reach strictly inside its annulus."""
+    p_WC, _ = platform_points(mech, x)
+    d = p_WC - mech.base
+    L = np.hypot(d[..., 0], d[..., 1])
+    return np.all((L < mech.l1 + mech.l2) & (L > np.abs(mech.l1 - mech.l2)), axis=1)
+
+
 def inverse_kinematics(
     mech: Mechanism,
     x: np.ndarray,

@@ -1,0 +1,77 @@
+"""Check results shared by the verification suite, the simulation studies and the report."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """One check of one case.
+
+    Attributes:
+        case: case name (e.g. ``4rrr-paper``).
+        check: check name (e.g. ``J``, ``b``, ``tau``, ``loop``, ``energy``).
+        max_abs: largest absolute error over the samples.
+        max_rel: largest relative error (error / a stated scale), over the samples.
+        tol: the tolerance the check is held to (on ``max_rel`` unless ``note`` says otherwise).
+        passed: whether it passed.
+        note: what is compared and why the tolerance is what it is; may carry a finding
+            (for example a near-singular pose) that is reported, not hidden.
+    """
+
+    case: str
+    check: str
+    max_abs: float
+    max_rel: float
+    tol: float
+    passed: bool
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k in ("max_abs", "max_rel", "tol"):
+            d[k] = float(d[k]) if np.isfinite(d[k]) else str(d[k])
+        return d
+
+    @staticmethod
+    def from_dict(d: dict) -> CheckResult:
+        return CheckResult(
+            case=d["case"],
+            check=d["check"],
+            max_abs=float(d["max_abs"]),
+            max_rel=float(d["max_rel"]),
+            tol=float(d["tol"]),
+            passed=bool(d["passed"]),
+            note=d.get("note", ""),
+        )
+
+
+def compare(
+    case: str,
+    check: str,
+    a: np.ndarray,
+    b: np.ndarray,
+    *,
+    tol: float,
+    scale: float | None = None,
+    note: str = "",
+) -> CheckResult:
+    """Compare two arrays sample by sample (first axis = samples).
+
+    The relative error of a sample is ``|a - b|_max / scale_k`` with ``scale_k`` the largest
+    magnitude of ``b`` in that sample (floored at ``scale`` if given, so that a sample where the
+    reference is zero does not divide by zero).
+    """
+    a = np.asarray(a, dtype=float).reshape(len(a), -1)
+    b = np.asarray(b, dtype=float).reshape(len(b), -1)
+    err = np.abs(a - b).max(axis=1)
+    ref = np.abs(b).max(axis=1)
+    if scale is not None:
+        ref = np.maximum(ref, scale)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(ref > 0, err / ref, np.where(err > 0, np.inf, 0.0))
+    max_rel = float(rel.max())
+    return CheckResult(case, check, float(err.max()), max_rel, tol, bool(max_rel <= tol), note)
