@@ -25,9 +25,10 @@ from rrr_drake.mechanism import Mechanism
 #: flags a pose whose torques are amplified thousands of times, well before numerical breakdown.
 DEFAULT_COND_LIMIT = 1.0e4
 
-#: Forward-kinematics stopping rule: loop-closure residual |C_i - B_i|^2 - l_i2^2, in m^2.
-#: 1e-24 m^2 is a 1e-12 m position residual, at the floating-point floor of 0.1 m numbers.
-FK_TOLERANCE = 1.0e-24
+#: Forward-kinematics stopping rule on the loop-closure residual | |C_i - B_i| - l_i2 |, in m.
+#: Rounding puts a floor of about eps * 0.2 m ~ 4e-17 m under it; 1e-12 m is far above that floor
+#: and far below any physical tolerance.
+FK_TOLERANCE = 1.0e-12
 FK_MAX_ITERATIONS = 50
 
 
@@ -262,7 +263,7 @@ def forward_kinematics(
         p_WC, s_W = platform_points(mech, x)
         e = p_WC - p_WB
         g = np.einsum("nck,nck->nc", e, e) - l2**2
-        if np.all(np.max(np.abs(g), axis=1) <= tol):
+        if np.all(np.max(np.abs(np.sqrt(g + l2**2) - l2), axis=1) <= tol):
             break
         A = np.concatenate((2.0 * e, 2.0 * cross2(s_W, e)[..., None]), axis=-1)
         AtA = np.einsum("nci,ncj->nij", A, A)
@@ -276,13 +277,13 @@ def forward_kinematics(
         x = x - dx
     p_WC, _ = platform_points(mech, x)
     e = p_WC - p_WB
-    g = np.abs(np.einsum("nck,nck->nc", e, e) - l2**2).max(axis=1)
+    g = np.abs(np.sqrt(np.einsum("nck,nck->nc", e, e)) - l2).max(axis=1)
     bad = ~(g <= tol)
     if np.any(bad):
         k = int(np.argmax(bad))
         raise ConvergenceError(
             f"forward kinematics did not converge at sample {k} in {max_iterations} "
-            f"iterations: loop residual {g[k]:.3g} m^2 (tolerance {tol:.3g})"
+            f"iterations: loop residual {g[k]:.3g} m (tolerance {tol:.3g} m)"
         )
     side = np.sign(cross2(p_WC - mech.base, p_WB - mech.base))
     wrong = np.any(side != mech.elbow, axis=1)

@@ -1,0 +1,225 @@
+"""Benchmarks: per-sample cost of every formulation, on one machine in one run.
+
+Figures are measured, never asserted in tests. ``run_benchmarks`` returns a dict whose keys
+include the contract of issue 7 (read by other tools):
+``screw_id_samples_per_s``, ``drake_reference_us_per_sample``, ``mp_allocation_us_per_sample``,
+``closed_form_allocation_us_per_sample``, ``sim_realtime_factor_h1e-3``,
+``sim_realtime_factor_h1e-4``, ``peak_memory_mb_n1e5``, ``machine``, ``versions``.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+import tracemalloc
+from collections.abc import Callable
+
+import numpy as np
+
+from rrr_drake.mechanism import load_mechanism
+from rrr_drake.screw import inverse_dynamics
+from rrr_drake.trajectory import Trajectory
+
+#: Targets of issue 7.
+TARGETS = {
+    "screw_id_samples_per_s": (">=", 1.0e6),
+    "mp_allocation_us_per_sample": ("<=", 1000.0),
+    "drake_reference_us_per_sample": ("<=", 200.0),
+}
+
+
+def _best_time(fn: Callable[[], object], *, repeats: int = 5, min_time: float = 0.2) -> float:
+    """Best wall time of ``fn`` over ``repeats`` runs (at least ``min_time`` s in total)."""
+    best = np.inf
+    total = 0.0
+    k = 0
+    while k < repeats or total < min_time:
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        best = min(best, dt)
+        total += dt
+        k += 1
+        if k >= 50:
+            break
+    return best
+
+
+def random_samples(n: int, *, seed: int = 0) -> Trajectory:
+    """N well-inside-the-workspace samples of the 4-RRR (pose, twist, acceleration)."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, (n, 3)) * [0.04, 0.04, 0.2]
+    xi = rng.normal(size=(n, 3)) * [0.5, 0.5, 2.0]
+    xi_dot = rng.normal(size=(n, 3)) * [50.0, 50.0, 200.0]
+    return Trajectory(t=np.arange(n, dtype=float), x=x, xi=xi, xi_dot=xi_dot, name="random")
+
+
+def machine_info() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform()}
+
+
+def versions() -> dict:
+    import numpy
+    import pydrake
+    import scipy
+
+    import rrr_drake
+
+    return {
+        "rrr_drake": rrr_drake.__version__,
+        "drake": getattr(pydrake, "__version__", "?"),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def bench_screw(sizes=(1_000, 10_000, 100_000)) -> dict:
+    mech = load_mechanism("4rrr")
+    out = {}
+    for n in sizes:
+        tr = random_samples(n)
+
+        def fn(tr=tr):
+            return inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, continuous=False, with_cond=False)
+
+        dt = _best_time(fn)
+        out[n] = n / dt
+    tr = random_samples(100_000)
+    tracemalloc.start()
+    inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, continuous=False, with_cond=False)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return {"samples_per_s": out, "peak_memory_mb_n1e5": peak / 2**20}
+
+
+def bench_drake_reference(n: int = 200) -> float:
+    from rrr_drake.drake_reference import DrakeReference
+
+    mech = load_mechanism("4rrr")
+    ref = DrakeReference(mech)
+    tr = random_samples(n, seed=1)
+    dt = _best_time(lambda: ref.solve_trajectory(tr), repeats=3)
+    return 1e6 * dt / n
+
+
+def bench_allocation(n_mp: int = 100, n_cf: int = 100_000) -> dict:
+    from rrr_drake.allocation import allocate
+
+    mech = load_mechanism("4rrr")
+    res = {}
+    for key, n, backend in (("mp", n_mp, "mp"), ("closed_form", n_cf, "closed-form")):
+        tr = random_samples(n, seed=2)
+        tr = Trajectory(t=tr.t, x=tr.x, xi=tr.xi, xi_dot=0.02 * tr.xi_dot, name="random")
+        dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, continuous=False, with_cond=False)
+
+        def fn(dyn=dyn, backend=backend):
+            return allocate(
+                mech,
+                dyn.J,
+                dyn.b,
+                dyn.theta_dot,
+                method="power",
+                tau_max=np.full(mech.n, 1e3),
+                backend=backend,
+            )
+
+        res[key] = 1e6 * _best_time(fn, repeats=3 if backend == "mp" else 5) / n
+    return res
+
+
+def bench_simulation(time_step: float, duration: float) -> float:
+    from rrr_drake.simulation import realtime_factor
+
+    return realtime_factor(load_mechanism("4rrr"), time_step=time_step, duration=duration)
+
+
+def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
+    """Run every benchmark; ``quick`` shrinks sizes (for tests of the plumbing only)."""
+    from rrr_drake.progress import Progress
+
+    sizes = (1_000, 10_000) if quick else (1_000, 10_000, 100_000)
+    steps = 5
+    with Progress(steps, "bench", enabled=progress) as bar:
+        screw = bench_screw(sizes)
+        bar.update()
+        drake_us = bench_drake_reference(20 if quick else 200)
+        bar.update()
+        alloc = bench_allocation(n_mp=10 if quick else 100, n_cf=1_000 if quick else 100_000)
+        bar.update()
+        rtf3 = bench_simulation(1e-3, 0.04 if quick else 0.2)
+        bar.update()
+        rtf4 = bench_simulation(1e-4, 0.004 if quick else 0.04)
+        bar.update()
+    sps = screw["samples_per_s"]
+    top = max(sps)
+    return {
+        "screw_id_samples_per_s": sps[top],
+        "screw_id_samples_per_s_by_n": {str(k): v for k, v in sps.items()},
+        "screw_id_us_per_sample": 1e6 / sps[top],
+        "drake_reference_us_per_sample": drake_us,
+        "screw_over_drake_speedup": drake_us / (1e6 / sps[top]),
+        "mp_allocation_us_per_sample": alloc["mp"],
+        "closed_form_allocation_us_per_sample": alloc["closed_form"],
+        "closed_form_over_mp_speedup": alloc["mp"] / alloc["closed_form"],
+        "sim_realtime_factor_h1e-3": rtf3,
+        "sim_realtime_factor_h1e-4": rtf4,
+        "peak_memory_mb_n1e5": screw["peak_memory_mb_n1e5"],
+        "machine": machine_info(),
+        "versions": versions(),
+        "quick": quick,
+    }
+
+
+def format_table(res: dict) -> str:
+    """The benchmark table, with the targets beside the measured figures."""
+
+    def target(key):
+        if key not in TARGETS:
+            return ""
+        op, v = TARGETS[key]
+        ok = res[key] >= v if op == ">=" else res[key] <= v
+        return f"{op} {v:g}  {'met' if ok else 'MISSED'}"
+
+    rows = [
+        ("screw ID, 4-RRR, samples/s, N = " + k, v, "")
+        for k, v in res["screw_id_samples_per_s_by_n"].items()
+    ]
+    rows += [
+        ("screw_id_samples_per_s", res["screw_id_samples_per_s"], target("screw_id_samples_per_s")),
+        (
+            "drake_reference_us_per_sample",
+            res["drake_reference_us_per_sample"],
+            target("drake_reference_us_per_sample"),
+        ),
+        ("screw / Drake speed-up (per sample)", res["screw_over_drake_speedup"], ""),
+        (
+            "mp_allocation_us_per_sample (16 patterns)",
+            res["mp_allocation_us_per_sample"],
+            target("mp_allocation_us_per_sample"),
+        ),
+        ("closed_form_allocation_us_per_sample", res["closed_form_allocation_us_per_sample"], ""),
+        ("closed form / MP speed-up", res["closed_form_over_mp_speedup"], ""),
+        ("sim_realtime_factor_h1e-3", res["sim_realtime_factor_h1e-3"], ""),
+        ("sim_realtime_factor_h1e-4", res["sim_realtime_factor_h1e-4"], ""),
+        ("peak_memory_mb_n1e5 (screw ID)", res["peak_memory_mb_n1e5"], ""),
+    ]
+    w = max(len(r[0]) for r in rows)
+    lines = [f"{'benchmark':<{w}}  {'measured':>12}  target"]
+    lines += [f"{name:<{w}}  {val:12.4g}  {tgt}" for name, val, tgt in rows]
+    m = res["machine"]
+    lines.append(
+        f"machine: {m['cpu']}, {m['cores']} cores; drake {res['versions']['drake']}, "
+        f"numpy {res['versions']['numpy']}"
+    )
+    return "\n".join(lines)

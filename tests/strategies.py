@@ -1,0 +1,68 @@
+"""Hypothesis strategies: random valid n-RRR mechanisms and reachable, well-conditioned states."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import assume
+from hypothesis import strategies as st
+
+from rrr_drake.kinematics import condition_number, inverse_kinematics, reachable, screw_jacobian
+from rrr_drake.mechanism import Chain, Link, Mechanism, Platform
+
+#: Poses whose cond(J) exceeds this are rejected: the comparisons below are relative, and their
+#: error grows with cond(J); 1e3 keeps them meaningful while covering awkward geometry.
+WELL_CONDITIONED = 1.0e3
+
+
+@st.composite
+def links(draw) -> Link:
+    length = draw(st.floats(0.14, 0.26))
+    mass = draw(st.floats(0.05, 0.6))
+    inertia = mass * length**2 / 12 * draw(st.floats(0.5, 1.5))
+    com = length * draw(st.floats(0.0, 1.0))
+    return Link(length=length, mass=mass, inertia=inertia, com=com)
+
+
+@st.composite
+def mechanisms(draw, n_min: int = 3, n_max: int = 6) -> Mechanism:
+    n = draw(st.integers(n_min, n_max))
+    # Base angles: evenly spaced with a random jitter, so chains never coincide.
+    jitter = draw(st.lists(st.floats(-0.25, 0.25), min_size=n, max_size=n))
+    rot = draw(st.floats(0, 2 * np.pi))
+    chains = []
+    for i in range(n):
+        a = rot + 2 * np.pi * i / n + jitter[i] * 2 * np.pi / n
+        R = draw(st.floats(0.2, 0.3))
+        r = draw(st.floats(0.03, 0.07))
+        b = a + draw(st.floats(-0.3, 0.3))
+        chains.append(
+            Chain(
+                base=(R * np.cos(a), R * np.sin(a)),
+                attach=(r * np.cos(b), r * np.sin(b)),
+                elbow=draw(st.sampled_from((1, -1))),
+                link1=draw(links()),
+                link2=draw(links()),
+            )
+        )
+    platform = Platform(
+        mass=draw(st.floats(0.1, 1.0)),
+        inertia=draw(st.floats(1e-4, 2e-3)),
+        com=(draw(st.floats(-0.02, 0.02)), draw(st.floats(-0.02, 0.02))),
+    )
+    gravity = (draw(st.floats(-5, 5)), draw(st.floats(-10, 10)))
+    return Mechanism(chains=tuple(chains), platform=platform, gravity=gravity, name=f"random-{n}")
+
+
+@st.composite
+def states(draw, mech: Mechanism, n_samples: int = 4):
+    """(x, xi, xi_dot, wrench), each (n_samples, 3): reachable and well-conditioned poses."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, (n_samples, 3)) * [0.03, 0.03, 0.2]
+    assume(bool(np.all(reachable(mech, x))))
+    jac = screw_jacobian(mech, inverse_kinematics(mech, x, continuous=False))
+    assume(bool(np.all(condition_number(jac.J) < WELL_CONDITIONED)))
+    xi = rng.normal(size=(n_samples, 3)) * [0.3, 0.3, 1.0]
+    xi_dot = rng.normal(size=(n_samples, 3)) * [10.0, 10.0, 50.0]
+    wrench = rng.normal(size=(n_samples, 3)) * [2.0, 2.0, 0.1]
+    return x, xi, xi_dot, wrench

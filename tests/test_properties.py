@@ -1,0 +1,105 @@
+"""Property tests over random valid mechanisms (3 to 6 chains, both working modes, asymmetric
+bases and attachments, unequal links) and random reachable, well-conditioned states.
+
+Seeded (derandomized) and bounded so the suite stays fast. Each property compares two
+independent computations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from lagrange_reference import lagrange_b, power_balance_b_dot_xi
+from strategies import mechanisms, states
+
+from rrr_drake.kinematics import forward_kinematics, inverse_kinematics, screw_jacobian
+from rrr_drake.screw import inverse_dynamics, min_norm_torques
+
+SETTINGS = settings(
+    max_examples=15,
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
+)
+
+#: FK converges to 1e-12 m in position (FK_TOLERANCE); after Newton the pose error is that
+#: residual amplified by cond(J) < 1e3: 1e-9 covers it with margin.
+FK_TOL = 1.0e-9
+#: J against a 5-point central difference of the closed-form IK angles with step 1e-4:
+#: truncation ~ h^4 |theta^(5)| ~ 1e-14, round-off ~ eps / h ~ 1e-12 rad per unit of x.
+J_FD_STEP = 1.0e-4
+J_FD_TOL = 1.0e-8
+#: b against Lagrange's equations with finite-difference mass matrices (two nested 5-point
+#: stencils, lagrange_reference): the measured agreement is ~1e-9 relative; 1e-7 leaves margin
+#: for awkward random geometry (cond(J) up to 1e3).
+LAGRANGE_TOL = 1.0e-7
+#: Power balance with dT/dt by a 5-point stencil of step 1e-3 s: ~1e-7 relative measured.
+POWER_TOL = 1.0e-6
+#: J^T tau = b is a linear solve of a 3x3 system with cond(J)^2 <= 1e6: 1e-9 relative.
+SOLVE_TOL = 1.0e-9
+
+
+def _wrap(a):
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+@SETTINGS
+@given(data=st.data(), mech=mechanisms())
+def test_fk_inverts_ik(data, mech):
+    x, *_ = data.draw(states(mech))
+    P = inverse_kinematics(mech, x, continuous=False)
+    x_fk = forward_kinematics(mech, P.theta1, x0=x + 1e-3)
+    assert np.abs(x_fk - x).max() < FK_TOL
+
+
+@SETTINGS
+@given(data=st.data(), mech=mechanisms())
+def test_jacobian_matches_finite_differences(data, mech):
+    x, *_ = data.draw(states(mech))
+    J = screw_jacobian(mech, inverse_kinematics(mech, x, continuous=False)).J
+    th0 = inverse_kinematics(mech, x, continuous=False).theta1
+    J_fd = np.zeros_like(J)
+    h = J_FD_STEP
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h
+        th = {
+            s: th0 + _wrap(inverse_kinematics(mech, x + s * d, continuous=False).theta1 - th0)
+            for s in (-2, -1, 1, 2)
+        }
+        J_fd[:, :, k] = (th[-2] - 8 * th[-1] + 8 * th[1] - th[2]) / (12 * h)
+    scale = np.abs(J_fd).max(axis=(1, 2))
+    assert (np.abs(J - J_fd).max(axis=(1, 2)) / scale).max() < J_FD_TOL
+
+
+@SETTINGS
+@given(data=st.data(), mech=mechanisms())
+def test_b_matches_lagrange(data, mech):
+    x, xi, xi_dot, wrench = data.draw(states(mech, n_samples=2))
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)
+    ref = lagrange_b(mech, x, xi, xi_dot, wrench)
+    rel = np.abs(dyn.b - ref).max(axis=1) / np.abs(ref).max(axis=1)
+    assert rel.max() < LAGRANGE_TOL
+
+
+@SETTINGS
+@given(data=st.data(), mech=mechanisms())
+def test_energy_balance(data, mech):
+    x, xi, xi_dot, wrench = data.draw(states(mech, n_samples=2))
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)
+    tau = min_norm_torques(dyn.J, dyn.b)
+    motor_power = np.einsum("ni,ni->n", tau, dyn.theta_dot)
+    ref = power_balance_b_dot_xi(mech, x, xi, xi_dot, wrench)
+    scale = np.abs(tau).max(axis=1) * np.abs(dyn.theta_dot).max(axis=1)
+    assert (np.abs(motor_power - ref) / scale).max() < POWER_TOL
+
+
+@SETTINGS
+@given(data=st.data(), mech=mechanisms())
+def test_min_norm_solves_the_projection(data, mech):
+    x, xi, xi_dot, wrench = data.draw(states(mech))
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)
+    tau = min_norm_torques(dyn.J, dyn.b)
+    res = np.einsum("nij,ni->nj", dyn.J, tau) - dyn.b
+    assert (np.abs(res).max(axis=1) / np.abs(dyn.b).max(axis=1)).max() < SOLVE_TOL
