@@ -1,0 +1,44 @@
+"""``rrr-drake report``: the compare-formulations report (HTML page + Markdown + PNGs)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "run the suite and write the compare-formulations report (index.html, report.md, PNGs)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--from-json",
+        metavar="FILE",
+        help="read a `rrr-drake verify --json` result instead of running the verification cases",
+    )
+    p.add_argument("--quick", action="store_true", help="subsample cases and grids (faster)")
+    p.add_argument(
+        "--no-html-runs",
+        action="store_true",
+        help="do not write the Meshcat HTML animations of the simulated runs",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from rrr_drake.report import build_report
+
+    res = build_report(
+        args.out,
+        quick=args.quick,
+        verify_json=args.from_json,
+        animations=not args.no_html_runs,
+    )
+    print(
+        f"wrote {res.out_dir / 'index.html'}, {res.out_dir / 'report.md'} and "
+        f"{sum(1 for f in res.files if f.suffix == '.png')} figures"
+    )
+    if not res.passed:
+        print(f"{len(res.failures)} check(s) failed:")
+        for f in res.failures:
+            print(f"  FAIL {f}")
+        return 1
+    print("all checks passed")
+    return 0

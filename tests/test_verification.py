@@ -1,0 +1,278 @@
+"""The verification suite: every case file passes, the case format, the output contract."""
+
+from __future__ import annotations
+
+import importlib.machinery
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from rrr_drake import verification
+from rrr_drake.checks import CheckResult
+from rrr_drake.cli import main
+from rrr_drake.errors import RRRError
+from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.verification import (
+    B_TOL,
+    DEFAULT_CASES_DIR,
+    J_TOL,
+    CaseError,
+    case_files,
+    load_case,
+    run_case,
+    run_verification,
+)
+
+#: Cases longer than this run on a subsample of SUBSAMPLE samples (ends kept); the rest in full.
+LONG = 450
+SUBSAMPLE = 121
+
+CASES = case_files()
+
+REQUIRED = {
+    "4rrr-paper",
+    "3rrr-paper",
+    "4rrr-preload",
+    "4rrr-circle",
+    "4rrr-gravity",
+    "4rrr-wrench",
+    "asym4-mixed",
+    "com-offset",
+    "3rrr-near-singular",
+}
+
+
+@pytest.fixture(autouse=True)
+def no_sim_studies(monkeypatch):
+    """Keep these tests to this suite: hide rrr_drake.sim_studies unless a test installs one."""
+    monkeypatch.delitem(sys.modules, "rrr_drake.sim_studies", raising=False)
+    real = importlib.util.find_spec
+
+    def find_spec(name, *args):
+        if name == "rrr_drake.sim_studies" and name not in sys.modules:
+            return None
+        return real(name, *args)
+
+    monkeypatch.setattr(verification.importlib.util, "find_spec", find_spec)
+
+
+@pytest.fixture(scope="module")
+def references():
+    return {}
+
+
+def test_the_suite_has_the_required_cases():
+    names = {load_case(p).name for p in CASES}
+    assert REQUIRED <= names
+    mechs = {load_case(p).mechanism.name for p in CASES}
+    assert {"4rrr", "3rrr", "asym4", "com_offset4"} <= mechs
+
+
+@pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
+def test_case_passes(path, references):
+    case = load_case(path)
+    limit = SUBSAMPLE if case.trajectory.n_samples > LONG else None
+    res = run_case(case, max_samples=limit, references=references)
+    failed = [
+        f"{r.check}: {r.max_rel:.3g} > {r.tol:.3g} ({r.note})" for r in res.checks if not r.passed
+    ]
+    assert not failed
+    checks = {r.check for r in res.checks}
+    assert {
+        "J",
+        "b",
+        "tau",
+        "loop-pos",
+        "loop-vel",
+        "loop-acc",
+        "force-balance",
+        "energy",
+    } <= checks
+    for r in res.checks:
+        if r.check in ("J", "b"):
+            assert r.max_rel <= 1e-9  # the project's requirement, on every sample
+    n = case.mechanism.n
+    assert res.b_screw.shape == res.b_drake.shape == (res.n_samples, 3)
+    assert res.tau_screw.shape == res.tau_drake.shape == (res.n_samples, n)
+    assert res.t.shape == res.cond.shape == (res.n_samples,)
+
+
+def test_the_near_singular_case_is_reported():
+    case = load_case(DEFAULT_CASES_DIR / "3rrr-near-singular.toml")
+    res = run_case(case)
+    row = next(r for r in res.checks if r.check == "cond")
+    assert row.passed and row.max_abs >= case.expect_cond_min
+    assert "cond(J)" in row.note and "grow" in row.note
+    tau = next(r for r in res.checks if r.check == "tau")
+    assert tau.max_rel > 0  # a finite, reported error, not a hidden one
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_a_well_conditioned_pose_fails_expect_singular(tmp_path):
+    p = _write(
+        tmp_path,
+        "s.toml",
+        'mechanism = "3rrr"\nexpect_singular = true\n[pose]\nx = [0.0, 0.0, 0.0]\n',
+    )
+    row = next(r for r in run_case(load_case(p)).checks if r.check == "cond")
+    assert not row.passed and "BELOW" in row.note
+
+
+def test_csv_trajectory_relative_to_the_case_file(tmp_path):
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "move.csv").write_text(trajectory_to_csv(preset("circle", n_samples=21)))
+    p = _write(
+        tmp_path,
+        "c.toml",
+        'mechanism = "4rrr"\nwrench = [1.0, 0.0, 0.0]\n[trajectory]\ncsv = "data/move.csv"\n',
+    )
+    res = run_case(load_case(p))
+    assert res.n_samples == 21 and res.passed
+    assert "energy" not in {r.check for r in res.checks}  # a sampled trajectory has no .at
+
+
+def test_quick_mode_and_json_contract(tmp_path):
+    report = run_verification(CASES[:2], quick=True, progress=False)
+    assert all(c.n_samples <= verification.QUICK_MAX_SAMPLES for c in report.cases)
+    d = json.loads(report.to_json())
+    assert set(d) == {"passed", "cases", "tolerances", "environment"}
+    assert d["passed"] is True
+    assert set(d["environment"]) == {"drake", "numpy", "scipy", "python", "date"}
+    assert d["tolerances"]["J"] == J_TOL and d["tolerances"]["b"] == B_TOL
+    for c in d["cases"]:
+        assert set(c) == {"name", "mechanism", "trajectory", "n_samples", "description", "checks"}
+        for row in c["checks"]:
+            assert CheckResult.from_dict(row).case == c["name"]
+    # The in-memory report keeps the time series, the JSON does not.
+    assert report.cases[0].b_drake is not None and "b_drake" not in d["cases"][0]
+
+
+def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "v.json"
+    cases = [
+        str(DEFAULT_CASES_DIR / "3rrr-paper.toml"),
+        str(DEFAULT_CASES_DIR / "4rrr-wrench.toml"),
+    ]
+    argv = ["verify", "--quick", "--json", str(out)]
+    for c in cases:
+        argv += ["--cases", c]
+    assert main(argv) == 0
+    text = capsys.readouterr()
+    assert text.err == ""  # no progress bar off a terminal
+    lines = text.out.splitlines()
+    assert lines[0].split() == ["case", "check", "max", "abs", "max", "rel", "tol", "result"]
+    rows = [ln for ln in lines if ln.startswith(("3rrr-paper ", "4rrr-wrench "))]
+    assert len(rows) == 16 and all(ln.endswith("PASS") for ln in rows)
+    assert "about 1e-9 relative or better" in text.out
+    assert "verify: PASS" in lines[-2]
+    assert json.loads(out.read_text())["passed"] is True
+
+
+def test_cli_verify_exits_1_on_a_failed_check(tmp_path, capsys):
+    p = _write(
+        tmp_path,
+        "bad.toml",
+        'mechanism = "3rrr"\nexpect_singular = true\n[pose]\nx = [0, 0, 0.0]\n',
+    )
+    out = tmp_path / "v.json"
+    assert main(["verify", "--cases", str(p), "--json", str(out)]) == 1
+    assert "FAIL" in capsys.readouterr().out
+    assert json.loads(out.read_text())["passed"] is False
+
+
+def _fake_sim_studies(monkeypatch, fn):
+    mod = types.ModuleType("rrr_drake.sim_studies")
+    mod.__spec__ = importlib.machinery.ModuleSpec("rrr_drake.sim_studies", None)
+    mod.verification_checks = fn
+    monkeypatch.setitem(sys.modules, "rrr_drake.sim_studies", mod)
+
+
+def test_sim_studies_rows_are_grouped_by_case(monkeypatch):
+    seen = {}
+
+    def checks(quick):
+        seen["quick"] = quick
+        return [
+            CheckResult("sim-a", "tracking", 1e-4, 1e-3, 1e-2, True, "x"),
+            CheckResult("sim-b", "drift", 1e-7, 1e-7, 1e-6, True),
+            CheckResult("sim-a", "energy", 1e-4, 2e-2, 1e-2, False),
+            CheckResult(suite_name, "sim-tracking", 1e-5, 1e-5, 1e-4, True),
+        ]
+
+    suite_name = load_case(CASES[0]).name
+    _fake_sim_studies(monkeypatch, checks)
+    report = run_verification(CASES[:1], quick=True, progress=False)
+    assert seen["quick"] is True
+    sims = [c for c in report.cases if c.kind == "sim_studies"]
+    assert [c.name for c in sims] == ["sim-a", "sim-b"]
+    assert [r.check for r in sims[0].checks] == ["tracking", "energy"]
+    # A group named like a suite case joins that case's rows.
+    assert report.cases[0].name == suite_name
+    assert report.cases[0].checks[-1].check == "sim-tracking"
+    assert report.cases[0].b_drake is not None
+    assert not report.passed
+    d = report.to_dict()
+    assert [c["name"] for c in d["cases"]] == [suite_name, "sim-a", "sim-b"]
+    assert d["cases"][-1]["mechanism"] is None
+    assert "sim-a" in verification.format_table(report)
+
+
+def test_a_broken_sim_study_is_a_failed_row(monkeypatch):
+    def checks(quick):
+        raise RuntimeError("boom\nsecond line")
+
+    _fake_sim_studies(monkeypatch, checks)
+    report = run_verification(CASES[:1], quick=True, progress=False)
+    row = report.cases[-1].checks[0]
+    assert not row.passed and row.note == "RuntimeError: boom"
+    json.loads(report.to_json())  # NaN entries are still valid JSON
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('mechanism = "4rrr"\nfoo = 1\n[pose]\nx = [0, 0, 0]\n', "unknown key 'foo'"),
+        ('mechanism = "4rrr"\n', "exactly one of"),
+        ('mechanism = "4rrr"\n[pose]\nx = [0, 0]\n', "pose.x: expected an array of 3"),
+        ('mechanism = "4rrr"\n[pose]\nx = [0, 0, "a"]\n', "pose.x"),
+        ('mechanism = "nope.toml"\n[pose]\nx = [0, 0, 0]\n', "nope.toml"),
+        ('mechanism = "4rrr"\n[trajectory]\npreset = "circle"\nradius_m = 1\n', "radius_m"),
+        ('mechanism = "4rrr"\n[trajectory]\npreset = "spiral"\n', "spiral"),
+        ('mechanism = "4rrr"\n[trajectory]\ncsv = "x.csv"\nn = 3\n', "no parameters"),
+        ('mechanism = "4rrr"\ngravity = [0, "g"]\n[pose]\nx = [0, 0, 0]\n', "gravity"),
+        ('mechanism = "4rrr"\nquick_samples = 0\n[pose]\nx = [0, 0, 0]\n', "quick_samples"),
+        ("mechanism = [", "not valid TOML"),
+    ],
+)
+def test_bad_case_files(tmp_path, text, match):
+    p = _write(tmp_path, "bad.toml", text)
+    with pytest.raises(RRRError, match=match) as exc:
+        load_case(p)
+    assert "\n" not in str(exc.value)
+
+
+def test_cli_bad_case_is_one_line_and_exit_2(tmp_path, capsys):
+    p = _write(tmp_path, "bad.toml", 'mechanism = "4rrr"\n[pose]\nx = [0.5, 0, 0]\n')
+    out = tmp_path / "v.json"
+    assert main(["verify", "--cases", str(p), "--json", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "case bad" in err[0] and "chain" in err[0]
+    assert not out.exists()
+    with pytest.raises(CaseError, match="no such case"):
+        case_files([tmp_path / "missing"])
+
+
+def test_subsampling_keeps_the_ends():
+    case = load_case(DEFAULT_CASES_DIR / "4rrr-preload.toml")
+    traj = case.sampled(SUBSAMPLE)
+    assert traj.n_samples <= SUBSAMPLE + 1
+    assert traj.t[0] == case.trajectory.t[0] and traj.t[-1] == case.trajectory.t[-1]
+    np.testing.assert_array_equal(case.sampled(None).t, case.trajectory.t)
