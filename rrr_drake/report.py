@@ -137,6 +137,126 @@ def section_conventions(mechs: dict[str, Mechanism], trajs: dict[str, Trajectory
     return s
 
 
+def _load_verification(verify_json, quick: bool):
+    """A VerificationReport (fresh run) or the dict of a ``verify --json`` file."""
+    if verify_json is not None:
+        import json
+
+        from rrr_drake.errors import InputError
+
+        try:
+            data = json.loads(Path(verify_json).read_text())
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{verify_json}: cannot read a verify JSON result: {exc}") from None
+        if not isinstance(data, dict) or "cases" not in data:
+            raise InputError(f"{verify_json}: not a `rrr-drake verify --json` result (no 'cases')")
+        return data
+    from rrr_drake.verification import run_verification
+
+    return run_verification(quick=quick, progress=False)
+
+
+def section_agreement(ver) -> tuple[Section, list[str]]:
+    """Formulation agreement per case; returns the section and the failed check names."""
+    from rrr_drake.checks import CheckResult
+
+    plt = _plt()
+    s = Section("agreement", "Formulation agreement: screw theory against Drake")
+    if isinstance(ver, dict):
+        cases = [
+            (
+                c["name"],
+                c.get("description", ""),
+                c.get("n_samples"),
+                [CheckResult.from_dict(r) for r in c["checks"]],
+                None,
+            )
+            for c in ver["cases"]
+        ]
+        tolerances = ver.get("tolerances", {})
+        s.blocks.append(
+            Para(
+                "Read from a verify --json result: the tables are as recorded "
+                "there; the time-series plots need a fresh run and are omitted."
+            )
+        )
+    else:
+        cases = [(c.name, c.description, c.n_samples, list(c.checks), c) for c in ver.cases]
+        tolerances = ver.tolerances
+    failures = []
+    rows, failed_rows = [], []
+    for name, _desc, n, checks, _ in cases:
+        for r in checks:
+            if not r.passed:
+                failures.append(f"{name}/{r.check}")
+                failed_rows.append(len(rows))
+            rows.append(
+                [
+                    name,
+                    r.check,
+                    "" if n is None else str(n),
+                    _g(r.max_abs, 3),
+                    _g(r.max_rel, 3),
+                    _g(r.tol, 3),
+                    "PASS" if r.passed else "FAIL",
+                ]
+            )
+    s.blocks.append(
+        Para(
+            "For every sample of every case: J, b and the min-norm tau of the paper's screw / "
+            "virtual-work formulation against the Drake MultibodyPlant reference (loop-constraint "
+            "Jacobians, CalcInverseDynamics on the tree, projection on the platform coordinates); "
+            "loop-closure residuals; an energy balance that uses neither formulation's dynamics "
+            "(motor power against dT/dt of Drake's kinetic energy minus gravity and external "
+            "power); and the simulation studies. Relative errors are per sample."
+        )
+    )
+    s.blocks.append(
+        Table(
+            ["case", "check", "samples", "max abs", "max rel", "tol", "result"],
+            rows,
+            failed_rows=tuple(failed_rows),
+        )
+    )
+    if tolerances:
+        s.blocks.append(
+            Table(
+                ["tolerance", "value and reason"],
+                [[k, str(v)] for k, v in tolerances.items()],
+                caption="Tolerances, as the verification suite states them",
+            )
+        )
+    for name, desc, _n, _checks, res in cases:
+        if res is None or res.b_screw is None:
+            continue
+        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.3))
+        labels = ("b_fx (N)", "b_fy (N)", "b_mz (N m)")
+        for k in range(3):
+            ax1.plot(res.t, res.b_screw[:, k], label=f"{labels[k]} screw")
+            ax1.plot(res.t, res.b_drake[:, k], "--", label=f"{labels[k]} Drake")
+            diff = np.abs(res.b_screw[:, k] - res.b_drake[:, k])
+            ax2.semilogy(res.t, np.maximum(diff, 1e-18), label=labels[k])
+        ax1.set_xlabel("t (s)")
+        ax1.set_ylabel("b")
+        ax1.legend(fontsize=7, ncol=2)
+        ax1.grid(alpha=0.3)
+        ax2.set_xlabel("t (s)")
+        ax2.set_ylabel("|b_screw - b_Drake| (N, N m)")
+        ax2.set_ylim(1e-18, 1e-8)
+        ax2.legend(fontsize=7)
+        ax2.grid(alpha=0.3, which="both")
+        fig.suptitle(f"{name}: {desc}", fontsize=9)
+        s.blocks.append(
+            Figure(
+                f"b_{name}.png",
+                figure_png(fig, dpi=90),
+                f"{name}: b of both formulations (left) and their difference "
+                "(right, log scale; values below 1e-18 drawn at 1e-18).",
+            )
+        )
+    return s, failures
+
+
 def section_3v4(mechs: dict[str, Mechanism], traj: Trajectory) -> Section:
     plt = _plt()
     s = Section("rrr3-vs-rrr4", "3-RRR against 4-RRR on the paper trajectory")
@@ -274,18 +394,26 @@ def build_report(
     quick: bool = False,
     verify_json: str | Path | None = None,
     progress: bool | None = None,
+    animations: bool = True,
 ) -> ReportOutcome:
     """Run what the report needs and write ``out_dir/index.html``, ``report.md`` and PNGs."""
     out_dir = Path(out_dir)
     mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
     trajs = {k: trajectory_preset(k) for k in ("paper", "preload", "circle")}
+    sections: list[Section] = []
+    failures: list[str] = []
+
+    def agreement():
+        sec, failed = section_agreement(_load_verification(verify_json, quick))
+        failures.extend(failed)
+        return sec
+
     steps = [
         ("conventions", lambda: section_conventions(mechs, trajs)),
+        ("agreement", agreement),
         ("3-RRR vs 4-RRR", lambda: section_3v4(mechs, trajs["paper"])),
         ("conditioning", lambda: section_conditioning(mechs, resolution=61 if quick else 161)),
     ]
-    sections: list[Section] = []
-    failures: list[str] = []
     extra_env: dict[str, str] = {}
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for _, fn in steps:
