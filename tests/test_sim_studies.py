@@ -1,0 +1,134 @@
+"""The simulation studies: their verification rows, their data, and their predictions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from rrr_drake.checks import CheckResult
+from rrr_drake.mechanism import load_mechanism
+from rrr_drake.sim_studies import (
+    CONVERGENCE_STEPS,
+    DEFAULT_PULSE,
+    PREDICTED_ORDER,
+    fitted_order,
+    linear_error_response,
+    observed_orders,
+    relative_tip_acceleration,
+    study_data,
+    verification_checks,
+)
+from rrr_drake.simulation import Gains, make_plan, task_space_inertia
+from rrr_drake.trajectory import preset
+
+#: Orders of an exact power law come back to rounding.
+ORDER_ATOL = 1e-12
+#: The closed-form step response against a tight adaptive ODE solve (rtol 1e-11): equal up to
+#: the integrator's tolerance, relative to the peak.
+RESPONSE_RTOL = 1e-6
+#: Second central difference of the tip position with step eps = 1e-5 (rad-scaled): error
+#: O(eps^2 |p''''|) ~ 1e-9 relative, plus rounding 1e-16 / eps^2 ~ 1e-6 of 0.2 m numbers.
+CENTRIPETAL_RTOL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def quick_rows():
+    return verification_checks(quick=True)
+
+
+def test_quick_verification_rows_all_pass(quick_rows):
+    names = {r.check for r in quick_rows}
+    assert {
+        "sim-ff-order",
+        "sim-ff-leading-term",
+        "sim-ct-tracking",
+        "sim-ct-loop-gap",
+        "sim-preload-crosscheck",
+        "sim-energy",
+        "sim-disturbance",
+    } <= names
+    for r in quick_rows:
+        assert isinstance(r, CheckResult)
+        assert r.passed, f"{r.check}: {r.note}"
+        assert math.isfinite(r.max_abs) and r.note
+        CheckResult.from_dict(r.to_dict())  # the rows serialise
+
+
+def test_observed_order_of_an_exact_power_law():
+    h = np.array(CONVERGENCE_STEPS)
+    for p in (1.0, 2.0):
+        e = 3.0 * h**p
+        np.testing.assert_allclose(observed_orders(h, e), p, atol=ORDER_ATOL)
+        assert fitted_order(h, e) == pytest.approx(p, abs=ORDER_ATOL)
+
+
+def test_linear_error_response_matches_an_ode_solve():
+    mech = load_mechanism("4rrr")
+    gains = Gains()
+    x0, xi0, _ = preset("paper").at(np.array([DEFAULT_PULSE.start]))
+    Lam = task_space_inertia(mech, x0, xi0)[0]
+    t = np.linspace(0.0, 0.04, 81)
+    closed = linear_error_response(t, DEFAULT_PULSE, Lam, gains)
+    w, z = 2 * math.pi * gains.bandwidth_hz, gains.damping_ratio
+
+    # Integrate piecewise (before, during, after the pulse), the forcing constant on each.
+    on, off = DEFAULT_PULSE.start, DEFAULT_PULSE.start + DEFAULT_PULSE.duration
+    y = np.zeros(6)
+    out = np.zeros((len(t), 3))
+    for t0, t1, force in ((0.0, on, 0.0), (on, off, 1.0), (off, 0.04, 0.0)):
+        a = force * np.linalg.solve(Lam, np.asarray(DEFAULT_PULSE.wrench))
+
+        def rhs(tt, yy, a=a):
+            return np.r_[yy[3:], a - 2 * z * w * yy[3:] - w**2 * yy[:3]]
+
+        inside = (t >= t0) & (t <= t1)
+        sol = solve_ivp(rhs, (t0, t1), y, t_eval=t[inside], rtol=1e-11, atol=1e-16)
+        out[inside] = sol.y[:3].T
+        y = solve_ivp(rhs, (t0, t1), y, rtol=1e-11, atol=1e-16).y[:, -1]
+    peak = np.abs(closed).max()
+    np.testing.assert_allclose(out, closed, rtol=0, atol=RESPONSE_RTOL * peak)
+
+
+def test_centripetal_drift_matches_a_finite_difference():
+    """h^2 |a_rel| of the loop-gap prediction: the tip's second difference at fixed rates."""
+    mech = load_mechanism("4rrr")
+    plan = make_plan(mech, preset("circle"), time_step=1e-2, t_end=1.0)
+    a = relative_tip_acceleration(mech, plan)
+    eps = 1e-5
+
+    def gap(k, s):
+        th1 = plan.theta1[k] + s * plan.theta_dot[k]
+        th2 = plan.theta2[k] + s * plan.omega2[k]
+        tip = (
+            mech.base
+            + mech.l1[:, None] * np.stack((np.cos(th1), np.sin(th1)), -1)
+            + mech.l2[:, None] * np.stack((np.cos(th2), np.sin(th2)), -1)
+        )
+        phi = plan.x[k, 2] + s * plan.xi[k, 2]
+        c, sn = math.cos(phi), math.sin(phi)
+        C = plan.x[k, :2] + s * plan.xi[k, :2] + mech.attach @ np.array([[c, sn], [-sn, c]])
+        return tip - C
+
+    for k in range(0, plan.steps + 1, 10):
+        d2 = (gap(k, eps) - 2 * gap(k, 0.0) + gap(k, -eps)) / eps**2
+        assert np.linalg.norm(d2, axis=1).max() == pytest.approx(a[k], rel=CENTRIPETAL_RTOL)
+
+
+def test_study_data_has_the_report_series():
+    d = study_data(quick=True)
+    c = d["convergence"]
+    assert list(c["h"]) == list(CONVERGENCE_STEPS)
+    assert abs(c["order"] - PREDICTED_ORDER) < 0.15
+    assert len(c["series"]) == len(CONVERGENCE_STEPS)
+    for s in c["series"]:
+        assert s["t"].shape == s["error"].shape
+    tr = d["tracking"]
+    assert tr["t"].shape == tr["error"].shape == tr["loop_gap"].shape == tr["mu"].shape
+    assert tr["tau"].shape == (tr["t"].shape[0], 4)
+    ds = d["disturbance"]
+    assert ds["t"].shape == ds["deviation"].shape == ds["predicted"].shape
+    assert ds["peak"] > 0 and math.isfinite(ds["recovery_time"])
+    assert "preload" not in d
