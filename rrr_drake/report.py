@@ -357,6 +357,152 @@ def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Sec
     return s
 
 
+def section_simulation(out_dir: Path, *, quick: bool, animations: bool) -> Section:
+    """Simulated runs: tracking, loop gap, convergence in h, preload, animations."""
+    from rrr_drake.document import Link
+    from rrr_drake.sim_studies import study_data
+
+    plt = _plt()
+    s = Section("simulation", "Simulated runs in Drake")
+    d = study_data(quick=quick)
+    tr, cv, ds = d["tracking"], d["convergence"], d["disturbance"]
+    s.blocks.append(
+        Para(
+            "The allocated torques drive Drake's discrete (SAP) simulation of the closed-chain "
+            "mechanism (the project's SDF, one ball constraint per loop), started from a "
+            "loop-consistent state. 4-RRR preset, paper trajectory (10 g for 0.04 s)."
+        )
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.5))
+    axes[0].plot(tr["t"] * 1e3, tr["error"] * 1e3, label="computed-torque, position error")
+    axes[0].plot(
+        tr["t"] * 1e3,
+        np.full_like(tr["t"], tr["predicted_error"]) * 1e3,
+        "--",
+        label="predicted a h / w",
+    )
+    axes[0].set_xlabel("t (ms)")
+    axes[0].set_ylabel("|p - p_ref| (mm)")
+    axes[0].set_title(f"tracking at h = {tr['h']:g} s")
+    axes[0].legend(fontsize=8)
+    axes[0].grid(alpha=0.3)
+    axes[1].plot(tr["t"] * 1e3, tr["loop_gap"] * 1e6, label="largest loop gap")
+    axes[1].plot(tr["t"] * 1e3, tr["predicted_gap"] * 1e6, "--", label="predicted h^2 |a_rel|")
+    axes[1].axhline(1.0, color="red", lw=0.8, label="1 um target")
+    axes[1].set_xlabel("t (ms)")
+    axes[1].set_ylabel("gap (um)")
+    axes[1].legend(fontsize=8)
+    axes[1].grid(alpha=0.3)
+    s.blocks.append(
+        Figure(
+            "sim_tracking.png",
+            figure_png(fig),
+            "Computed-torque run: tracking error and loop-closure gap.",
+        )
+    )
+    gap = float(np.max(tr["loop_gap"]))
+    s.blocks.append(
+        Table(
+            ["measure", "value"],
+            [
+                ["max position error (mm)", _g(float(np.max(tr["error"])) * 1e3)],
+                ["max orientation error (rad)", _g(float(np.max(np.abs(tr["orientation_error"]))))],
+                ["max loop gap (um)", _g(gap * 1e6)],
+                ["real-time factor", _g(tr["realtime_factor"], 3)],
+            ],
+            caption="Computed-torque at h = 1e-4 s. The gap is SAP's constraint compliance, "
+            "h^2 times the relative tip acceleration (Drake 1.51 fixes the ball constraint's "
+            "relaxation time at one step)"
+            + ("; it exceeds the 1 um target." if gap > 1e-6 else "."),
+        )
+    )
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog(cv["h"], np.asarray(cv["max_error"]) * 1e3, "o-", label="feedforward max error")
+    ax.loglog(cv["h"], np.asarray(cv["leading_term"]) * 1e3, "--", label="a h T / 2")
+    ax.loglog(
+        cv["h"], np.asarray(cv["max_loop_gap"]) * 1e3, "s-", label="max loop gap (second order)"
+    )
+    ax.set_xlabel("h (s)")
+    ax.set_ylabel("error, gap (mm)")
+    ax.set_title(
+        f"convergence: observed order {cv['order']:.3f} (predicted {cv['predicted_order']:g})"
+    )
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    s.blocks.append(
+        Figure(
+            "sim_convergence.png",
+            figure_png(fig),
+            "Feedforward tracking error against the time step.",
+        )
+    )
+    s.blocks.append(
+        Table(
+            ["h (s)", "max error (mm)", "a h T / 2 (mm)", "max loop gap (um)"],
+            [
+                [_g(h), _g(e * 1e3), _g(lt * 1e3), _g(g * 1e6)]
+                for h, e, lt, g in zip(
+                    cv["h"], cv["max_error"], cv["leading_term"], cv["max_loop_gap"]
+                )
+            ],
+            caption="First order predicted: each torque is held over its step (zero-order hold) "
+            "and SAP's time stepping is first order.",
+        )
+    )
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(ds["t"] * 1e3, ds["deviation"] * 1e3, label="computed-torque, simulated")
+    ax.plot(ds["t"] * 1e3, ds["predicted"] * 1e3, "--", label="linear error dynamics")
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("deviation (mm)")
+    p = ds["pulse"]
+    ax.set_title(
+        f"wrench pulse {p['wrench']} for {p['duration'] * 1e3:g} ms at {p['start'] * 1e3:g} ms"
+    )
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    s.blocks.append(
+        Figure(
+            "sim_disturbance.png",
+            figure_png(fig),
+            f"Disturbance rejection: peak {ds['peak'] * 1e3:.4g} mm, back "
+            f"below 10 % of the peak {ds['recovery_time'] * 1e3:.3g} ms after "
+            "the pulse.",
+        )
+    )
+    if "preload" in d:
+        pl = d["preload"]
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(pl["t"], pl["mu_plan"], label="planned mu")
+        ax.plot(pl["t"], pl["mu"], "--", label="measured mu = B(x)^T u")
+        ax.plot(pl["t"], pl["mu_reaction"], ":", label="from Drake's reaction forces")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("mu (N m)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        s.blocks.append(
+            Figure(
+                "sim_preload.png",
+                figure_png(fig),
+                "Preload trajectory, power allocation: preload in the "
+                f"simulation against the plan; motor sign changes "
+                f"{list(pl['sign_changes'])}.",
+            )
+        )
+    if animations:
+        from rrr_drake.io import atomic_write_text
+        from rrr_drake.simulation import export_html, simulate
+
+        mech = load_mechanism("4rrr")
+        traj = trajectory_preset("paper")
+        for ctrl in ("feedforward", "computed-torque"):
+            res = simulate(mech, traj, controller=ctrl)
+            html_text, _ = export_html(mech, res)
+            name = f"run_{ctrl}.html"
+            atomic_write_text(out_dir / name, html_text)
+            s.blocks.append(Link(name, f"Meshcat animation of the {ctrl} run (plays offline)"))
+    return s
+
+
 def section_environment(extra: dict[str, str] | None = None) -> Section:
     import numpy
     import scipy
@@ -398,6 +544,7 @@ def build_report(
 ) -> ReportOutcome:
     """Run what the report needs and write ``out_dir/index.html``, ``report.md`` and PNGs."""
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
     trajs = {k: trajectory_preset(k) for k in ("paper", "preload", "circle")}
     sections: list[Section] = []
@@ -413,6 +560,7 @@ def build_report(
         ("agreement", agreement),
         ("3-RRR vs 4-RRR", lambda: section_3v4(mechs, trajs["paper"])),
         ("conditioning", lambda: section_conditioning(mechs, resolution=61 if quick else 161)),
+        ("simulation", lambda: section_simulation(out_dir, quick=quick, animations=animations)),
     ]
     extra_env: dict[str, str] = {}
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
