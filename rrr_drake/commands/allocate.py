@@ -1,0 +1,209 @@
+"""``rrr-drake allocate``: distribute the motor torques of an n-RRR along a trajectory."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from rrr_drake import allocation
+from rrr_drake.commands import _common
+from rrr_drake.errors import InputError
+from rrr_drake.io import atomic_write_text, csv_text, numbered
+from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
+
+HELP = (
+    "torque allocation: min-norm (Eq. 19), weighted, min-max, power-optimal with preload over "
+    "all sign patterns (Eq. 21-33)"
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    _common.add_mechanism(p)
+    _common.add_trajectory(p)
+    p.add_argument(
+        "--method",
+        choices=allocation.METHODS,
+        default="min-norm",
+        help="objective (default min-norm; power is the paper's Sec. 3.2 allocation)",
+    )
+    p.add_argument(
+        "--tau-min",
+        type=float,
+        default=None,
+        metavar="N_M",
+        help="dead band: every |tau_i| >= this, N m (default 0)",
+    )
+    p.add_argument(
+        "--tau-max",
+        type=float,
+        default=None,
+        metavar="N_M",
+        help="torque limit of every motor, N m (default: the mechanism's torque_limit)",
+    )
+    p.add_argument(
+        "--preload-min",
+        type=float,
+        default=None,
+        metavar="N_M",
+        help=f"preload bound mu_min, N m (default {allocation.PAPER_PRELOAD_MIN:g} for power, "
+        "none otherwise; 0 disables)",
+    )
+    p.add_argument(
+        "--preload-sign",
+        choices=allocation.PRELOAD_SIGNS,
+        default=None,
+        help="mu >= mu_min (positive, default), mu <= -mu_min (negative) or the better (either)",
+    )
+    p.add_argument(
+        "--weights",
+        default=None,
+        metavar="W1,W2,..",
+        help="diagonal weights W, one per motor (weighted, power, power-unbounded)",
+    )
+    p.add_argument(
+        "--hold-pattern",
+        action="store_true",
+        help="backlash-safe: keep one sign pattern for the whole move (fewest switches)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=allocation.BACKENDS,
+        default="mp",
+        help="mp: Drake MathematicalProgram + Clarabel (default); closed-form: exact, batched",
+    )
+    p.add_argument(
+        "--max-cond",
+        type=float,
+        default=DEFAULT_COND_LIMIT,
+        metavar="C",
+        help=f"stop at a pose whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
+    )
+    p.add_argument("--out", "-o", metavar="FILE.csv", help="write one row per sample")
+
+
+def allocate_columns(n: int) -> list[str]:
+    """The ``allocate`` CSV header (a contract): t, tau_1..tau_n, mu, pattern, cost, status."""
+    return ["t"] + numbered("tau", n) + ["mu", "pattern", "cost", "status"]
+
+
+def _weights(text: str | None, n: int):
+    if text is None:
+        return None
+    try:
+        w = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(f"--weights {text!r}: expected {n} comma-separated numbers") from None
+    if len(w) != n:
+        raise InputError(f"--weights {text!r}: expected {n} numbers (one per motor), got {len(w)}")
+    return w
+
+
+def _fmt(values, fmt="{:10.4g}") -> str:
+    return "".join(fmt.format(v) for v in values)
+
+
+def print_summary(result: allocation.AllocationResult, s: dict) -> None:
+    """The summary table of :func:`rrr_drake.allocation.summarize`."""
+    n = result.n
+    print(f"  {'motor':<22}" + "".join(f"{i:>10d}" for i in range(1, n + 1)))
+    if s["peak_abs_tau"] is None:
+        print("  no feasible sample")
+        return
+    rows = [
+        ("peak |tau| [N m]", s["peak_abs_tau"]),
+        ("  at t [s]", s["t_peak"]),
+        ("RMS tau [N m]", s["rms_tau"]),
+        ("energy [J]", s["energy_per_motor_J"]),
+        ("min |tau| [N m]", s["min_abs_tau"]),
+        ("limit margin [N m]", s["limit_margin"]),
+    ]
+    for label, v in rows:
+        print(f"  {label:<22}" + _fmt(v))
+    print(f"  {'sign changes':<22}" + "".join(f"{v:>10d}" for v in s["sign_changes"]))
+    print(
+        f"  energy {s['energy_J']:.6g} J (integral of sum_i |tau_i thetadot_i| dt, "
+        "no credit for regeneration)"
+    )
+    if n > 3:
+        print(f"  preload mu = B^T tau in [{s['mu_min']:.6g}, {s['mu_max']:.6g}] N m")
+    pats = ", ".join(f"{k} x{v}" for k, v in sorted(s["patterns"].items(), key=lambda kv: -kv[1]))
+    print(f"  sign patterns used: {pats}")
+    if result.switches:
+        first = "; ".join(f"t = {t:.6g} s {a} -> {b}" for t, a, b in result.switches[:5])
+        more = f" (+{len(result.switches) - 5} more)" if len(result.switches) > 5 else ""
+        print(f"  pattern switches: {len(result.switches)}: {first}{more}")
+    else:
+        print("  pattern switches: none")
+    binds = [b for b in result.binding[result.ok] if b]
+    if binds:
+        vals, counts = np.unique(binds, return_counts=True)
+        top = ", ".join(f"{v} x{c}" for v, c in sorted(zip(vals, counts), key=lambda x: -x[1])[:4])
+        print(f"  binding constraints: {top}")
+
+
+def run(args: argparse.Namespace) -> int:
+    mech = _common.mechanism(args)
+    traj = _common.trajectory(args)
+    if args.preload_sign is not None and not (
+        (args.preload_min is not None and args.preload_min > 0)
+        or (args.preload_min is None and args.method == "power")
+    ):
+        raise InputError("--preload-sign needs a preload (--preload-min > 0, or --method power)")
+    from rrr_drake.screw import inverse_dynamics
+
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    check_conditioning(dyn.cond, t=traj.t, limit=args.max_cond)
+    result = allocation.allocate(
+        mech,
+        dyn.J,
+        dyn.b,
+        dyn.theta_dot,
+        method=args.method,
+        tau_min=0.0 if args.tau_min is None else args.tau_min,
+        tau_max=args.tau_max,
+        preload_min=args.preload_min,
+        preload_sign=args.preload_sign or "positive",
+        weights=_weights(args.weights, mech.n),
+        hold_pattern=args.hold_pattern,
+        backend=args.backend,
+        t=traj.t,
+    )
+    if args.out:
+        cols = [result.t, result.tau, result.mu, result.pattern, result.cost, result.status]
+        atomic_write_text(args.out, csv_text(allocate_columns(mech.n), cols))
+    s = allocation.summarize(result, dyn.theta_dot, traj.t)
+    mode = "hold one pattern" if result.hold_pattern else "best pattern per sample"
+    print(
+        f"mechanism {mech.name} ({mech.n} chains), trajectory {traj.name} "
+        f"({traj.n_samples} samples, {traj.t[-1] - traj.t[0]:.4g} s), method {result.method}, "
+        f"{mode}, solver {result.solver}"
+    )
+    pre = "none"
+    if result.preload:
+        mu_min, sign = result.preload
+        pre = {"positive": "mu >= {}", "negative": "mu <= -{}", "either": "|mu| >= {}"}[sign]
+        pre = pre.format(f"{mu_min:g}") + " N m"
+    print(
+        f"  bounds: tau_min {_fmt(result.tau_min, '{:g} ').strip()} N m, "
+        f"tau_max {_fmt(result.tau_max, '{:g} ').strip()} N m; preload {pre}"
+    )
+    print_summary(result, s)
+    if result.solver_failures:
+        print(f"  solver failures (counted infeasible): {result.solver_failures}")
+    if args.out:
+        print(f"  wrote {args.out} ({traj.n_samples} rows)")
+    if result.n_infeasible:
+        runs = allocation.infeasible_ranges(result)
+        print(
+            f"  INFEASIBLE: {result.n_infeasible} of {traj.n_samples} samples, in {len(runs)} "
+            f"run(s):"
+        )
+        for t0, t1, count, why in runs[:10]:
+            span = f"t = {t0:.6g} s" if count == 1 else f"t = {t0:.6g} .. {t1:.6g} s"
+            print(f"    {span} ({count} samples): {why}")
+        if len(runs) > 10:
+            print(f"    ... {len(runs) - 10} more runs")
+        return 1
+    print(f"  all {traj.n_samples} samples feasible")
+    return 0

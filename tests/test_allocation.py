@@ -1,0 +1,515 @@
+"""Torque allocation: MathematicalProgram vs the closed form, constraints, Eq. 19, hold mode."""
+
+from __future__ import annotations
+
+import itertools
+from functools import cache
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from rrr_drake import allocation as al
+from rrr_drake.cli import main
+from rrr_drake.errors import AllocationError
+from rrr_drake.mechanism import load_mechanism
+from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.trajectory import load_trajectory
+
+#: The issue's contract: J^T tau = b and every bound hold to 1e-9 (N, N m).
+FEAS = 1e-9
+
+#: Closed form vs Eq. 19 (both exact formulas; they differ by rounding in a 4x3 solve only).
+EXACT_REL = 1e-12
+
+#: MathematicalProgram vs the closed form, per (sample, pattern), in units of the torque scale
+#: s (al.torque_scale). An interior-point solver that stops at tolerance eps (al.SOLVER_TOL) on
+#: an O(1)-scaled programme leaves an error in mu of about eps / lambda, lambda = the multiplier
+#: of the nearest bound (or 2 a sigma for an inactive bound at distance sigma, a the curvature),
+#: and never more than sqrt(eps / a) (at a degenerate optimum, e.g. tau = 0 at rest). We hold
+#: MP to MODEL_FACTOR times that model plus FLOOR_REL: the measured worst ratio over the preset
+#: cases is 5.5, so 100 leaves margin without hiding an error of a different kind.
+MODEL_FACTOR = 100.0
+FLOOR_REL = 1e-9
+
+#: min-max is a linear programme (no curvature, no sqrt loss): measured 2e-10 of the scale.
+MINMAX_REL = 1e-8
+
+#: MP vs Eq. 19 for the chosen min-norm torques: worst measured 8e-9 of the scale near a zero
+#: crossing of a motor torque (a nearly degenerate bound tau_i >= 0), bound sqrt(eps) = 1e-5.
+MP_EQ19_REL = 1e-6
+
+#: scipy's HiGHS LP against our min-max optimum value (HiGHS's own feasibility tolerance 1e-7).
+LINPROG_TOL = 1e-6
+
+SUB = {"paper": 4, "preload": 6, "circle": 4}  # subsampling keeps the MP runs short
+
+
+@cache
+def case(mech_name: str, traj_name: str):
+    mech = load_mechanism(mech_name)
+    traj = load_trajectory(traj_name).subsample(SUB[traj_name])
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    return mech, traj, dyn
+
+
+def run(mech_name, traj_name, backend="closed-form", **kw):
+    mech, traj, dyn = case(mech_name, traj_name)
+    return al.allocate(mech, dyn.J, dyn.b, dyn.theta_dot, backend=backend, t=traj.t, **kw)
+
+
+def setup_of(mech_name, traj_name, **kw):
+    mech, traj, dyn = case(mech_name, traj_name)
+    args = dict(
+        method="min-norm",
+        tau_min=0.0,
+        tau_max=None,
+        preload_min=None,
+        preload_sign="positive",
+        weights=None,
+        t=traj.t,
+        tiebreak=None,
+    )
+    args.update(kw)
+    return al._prepare(mech, dyn.J, dyn.b, dyn.theta_dot, **args)
+
+
+# --------------------------------------------------------------------------- null direction
+
+
+def test_null_direction_is_unit_null_and_oriented():
+    mech, traj, dyn = case("4rrr", "circle")
+    B = al.null_direction(dyn.J)
+    assert np.allclose(np.linalg.norm(B, axis=1), 1.0, atol=1e-14)
+    assert np.abs(np.einsum("nij,ni->nj", dyn.J, B)).max() < 1e-12
+    assert np.all(np.linalg.det(np.concatenate([dyn.J, B[:, :, None]], axis=2)) > 0)
+    # Independent: the last right-singular vector of J^T spans the same line.
+    v = np.linalg.svd(np.swapaxes(dyn.J, 1, 2))[2][:, -1, :]
+    assert np.allclose(np.abs(np.einsum("ni,ni->n", v, B)), 1.0, atol=1e-12)
+    # Continuous along the trajectory (no sign flips between neighbouring samples).
+    assert np.einsum("ni,ni->n", B[1:], B[:-1]).min() > 0.99
+
+
+def test_null_direction_rejects_other_shapes():
+    mech, traj, dyn = case("3rrr", "paper")
+    with pytest.raises(AllocationError, match="n = 4"):
+        al.null_direction(dyn.J)
+    J = case("4rrr", "paper")[2].J[:2].copy()
+    J[1, 3] = J[1, 2] = J[1, 1] = J[1, 0]  # rank 1
+    with pytest.raises(AllocationError, match="rank deficient at sample 1"):
+        al.null_direction(J)
+
+
+def test_sign_pattern_order():
+    names, S = al.sign_patterns(4)
+    assert names[0] == "++++" and names[1] == "+++-" and names[15] == "----"
+    assert len(set(names)) == 16
+    for p, name in enumerate(names):
+        assert al.pattern_index(name) == p
+        assert "".join("+" if s > 0 else "-" for s in S[p]) == name
+
+
+# --------------------------------------------------------------------------- MP vs closed form
+
+AGREEMENT_CASES = [
+    ("4rrr", "preload", dict(method="power")),
+    ("4rrr", "preload", dict(method="power", tau_min=0.05, preload_sign="either")),
+    ("4rrr", "preload", dict(method="min-norm", preload_min=0.1, preload_sign="negative")),
+    ("4rrr", "paper", dict(method="power-unbounded")),
+    ("4rrr", "paper", dict(method="power", tau_min=0.5, tau_max=12.3)),
+    ("4rrr", "circle", dict(method="weighted", weights=[1.0, 2.0, 3.0, 4.0])),
+    ("4rrr", "circle", dict(method="min-max")),
+    ("4rrr", "paper", dict(method="min-max", tau_min=0.5, preload_min=0.3)),
+    ("3rrr", "paper", dict(method="power", preload_min=0.0, tau_max=13.0)),
+]
+
+
+def mp_tolerance(setup, sc: al.PatternSolutions) -> np.ndarray:
+    """Allowed |tau_mp - tau_cf| per (sample, pattern), N m (see MODEL_FACTOR)."""
+    s = al.torque_scale(setup)[:, None]
+    if setup.minmax:
+        return np.where(sc.usable, s * MINMAX_REL, np.inf)
+    seg = al._segments(setup)
+    br = sc.branch[..., None]
+    lo = np.take_along_axis(seg.lo, br, 2)[..., 0] / s
+    hi = np.take_along_axis(seg.hi, br, 2)[..., 0] / s
+    qn = setup.q / setup.q.max(axis=1, keepdims=True)
+    a = (qn * setup.B**2).sum(1)[:, None]
+    c = (qn * setup.B * setup.tau0).sum(1)[:, None] / s
+    mu = np.where(sc.usable, sc.mu_exact, 0.0) / s
+    lam = np.abs(2 * (a * mu + c))
+    with np.errstate(invalid="ignore"):
+        sig = np.minimum(np.abs(mu - lo), np.abs(mu - hi))
+    eps = al.SOLVER_TOL
+    with np.errstate(divide="ignore", invalid="ignore"):
+        model = np.where(
+            a > 0,
+            np.minimum(eps / np.maximum(lam, 2 * a * sig), np.sqrt(eps / np.where(a > 0, a, 1))),
+            10 * eps,  # n = 3: a unique point fixed by the equality
+        )
+    return np.where(sc.usable, s * (MODEL_FACTOR * model + FLOOR_REL), np.inf)
+
+
+@pytest.mark.parametrize("mech_name,traj_name,kw", AGREEMENT_CASES)
+def test_mathematical_program_agrees_with_closed_form(mech_name, traj_name, kw):
+    setup = setup_of(mech_name, traj_name, **kw)
+    sm = al._solve(setup, "mp")
+    sc = al._solve(setup, "closed-form")
+    assert sm.solver == "Clarabel" and sc.solver == "closed form"
+    assert not sm.failed.any()
+    # Feasibility: identical on every sample and pattern.
+    np.testing.assert_array_equal(sm.feasible, sc.feasible)
+    np.testing.assert_array_equal(sm.usable, sc.usable)
+    both = sc.feasible
+    assert both.any()
+    np.testing.assert_array_equal(sm.branch[both], sc.branch[both])
+    err = np.where(both, np.abs(sm.tau - sc.tau).max(axis=-1), 0.0)
+    tol = mp_tolerance(setup, sc)
+    k, p = np.unravel_index(np.argmax(err / tol), err.shape)
+    assert np.all(err <= tol), (
+        f"sample {k} pattern {sc.names[p]}: |tau_mp - tau_cf| = {err[k, p]:.3g} > {tol[k, p]:.3g}"
+    )
+
+
+def test_infeasible_patterns_exist_in_agreement_cases():
+    """The agreement cases include infeasible patterns and fully infeasible samples."""
+    setup = setup_of("4rrr", "paper", method="power", tau_min=0.5, tau_max=12.3)
+    sc = al._solve(setup, "closed-form")
+    assert (~sc.feasible).any() and sc.feasible.any()
+    r = run("4rrr", "paper", method="power", tau_min=0.5, tau_max=12.3)
+    assert 0 < r.n_infeasible < r.t.size
+
+
+@pytest.mark.parametrize("mech_name,traj_name,kw", AGREEMENT_CASES[:6])
+def test_allocate_backends_agree(mech_name, traj_name, kw):
+    rm = run(mech_name, traj_name, backend="mp", **kw)
+    rc = run(mech_name, traj_name, backend="closed-form", **kw)
+    np.testing.assert_array_equal(rm.status, rc.status)
+    np.testing.assert_array_equal(rm.pattern, rc.pattern)
+    setup = setup_of(mech_name, traj_name, **kw)
+    sc = al._solve(setup, "closed-form")
+    p = np.array([al.pattern_index(x) if x else 0 for x in rc.pattern])
+    tol = mp_tolerance(setup, sc)[np.arange(p.size), p]
+    err = np.nan_to_num(np.abs(rm.tau - rc.tau).max(axis=1))
+    assert np.all(err <= tol)
+    assert rm.max_snap <= tol.max()
+
+
+# --------------------------------------------------------------------------- the contract
+
+CONTRACT_CASES = [
+    ("4rrr", "paper", dict(method="min-norm")),
+    ("4rrr", "paper", dict(method="power", tau_min=0.5, tau_max=12.5)),
+    ("4rrr", "preload", dict(method="power", tau_min=0.05, preload_sign="either")),
+    ("4rrr", "preload", dict(method="power", hold_pattern=True)),
+    ("4rrr", "circle", dict(method="min-max", tau_min=0.01)),
+    ("4rrr", "circle", dict(method="power-unbounded")),
+    ("3rrr", "paper", dict(method="weighted", weights=[1.0, 2.0, 1.0], tau_max=13.0)),
+]
+
+
+@pytest.mark.parametrize("backend", al.BACKENDS)
+@pytest.mark.parametrize("mech_name,traj_name,kw", CONTRACT_CASES)
+def test_every_tau_satisfies_balance_and_bounds(mech_name, traj_name, kw, backend):
+    mech, traj, dyn = case(mech_name, traj_name)
+    r = run(mech_name, traj_name, backend=backend, **kw)
+    ok = r.ok
+    assert ok.any()
+    tau = r.tau[ok]
+    assert np.abs(np.einsum("nij,ni->nj", dyn.J[ok], tau) - dyn.b[ok]).max() <= FEAS
+    S = np.array([[1.0 if c == "+" else -1.0 for c in p] for p in r.pattern[ok]])
+    st = S * tau
+    assert np.all(st >= r.tau_min - FEAS) and np.all(st <= r.tau_max + FEAS)
+    assert np.all(np.abs(tau) <= r.tau_max + FEAS)
+    if r.preload:
+        mu_min, sign = r.preload
+        mu = r.mu[ok]
+        np.testing.assert_allclose(mu, np.einsum("ni,ni->n", r.B[ok], tau), atol=FEAS)
+        if sign == "positive":
+            assert np.all(mu >= mu_min - FEAS)
+        elif sign == "negative":
+            assert np.all(mu <= -mu_min + FEAS)
+        else:
+            assert np.all(np.abs(mu) >= mu_min - FEAS)
+    assert np.all(np.isnan(r.tau[~ok])) and np.all(r.pattern[~ok] == "")
+    assert set(r.status) <= {"ok", "infeasible"}
+
+
+# --------------------------------------------------------------------------- Eq. 19, n = 3
+
+
+@pytest.mark.parametrize("traj_name", ["paper", "circle"])
+def test_min_norm_is_eq19(traj_name):
+    mech, traj, dyn = case("4rrr", traj_name)
+    ref = min_norm_torques(dyn.J, dyn.b)
+    scale = al.torque_scale(setup_of("4rrr", traj_name))[:, None]
+    rc = run("4rrr", traj_name, method="min-norm")
+    assert np.all(np.abs(rc.tau - ref) <= EXACT_REL * scale)
+    np.testing.assert_allclose(rc.mu, 0.0, atol=EXACT_REL * scale.max())  # B^T (J^T)^+ b = 0
+    rm = run("4rrr", traj_name, method="min-norm", backend="mp")
+    assert np.all(np.abs(rm.tau - ref) <= MP_EQ19_REL * scale)
+    w = np.array([1.0, 3.0, 0.5, 2.0])
+    rw = run("4rrr", traj_name, method="weighted", weights=w)
+    assert np.all(np.abs(rw.tau - min_norm_torques(dyn.J, dyn.b, w)) <= EXACT_REL * scale)
+
+
+def test_3rrr_allocation_is_the_unique_solution():
+    mech, traj, dyn = case("3rrr", "paper")
+    ref = np.linalg.solve(np.swapaxes(dyn.J, 1, 2), dyn.b[..., None])[..., 0]
+    scale = np.abs(ref).max(axis=1, keepdims=True)
+    for method in ("min-norm", "min-max", "power-unbounded"):
+        r = run("3rrr", "paper", method=method)
+        assert np.all(r.ok)
+        assert np.all(np.abs(r.tau - ref) <= EXACT_REL * scale)
+        np.testing.assert_array_equal(r.mu, 0.0)
+        # A torque that is zero to rounding (|tau| <= ROUND_TOL * scale) fits both signs, and
+        # the first pattern in order ('+') wins the tie.
+        zero = al.ROUND_TOL * scale
+        want = ["".join("+" if v >= -z else "-" for v in row) for row, z in zip(ref, zero[:, 0])]
+        np.testing.assert_array_equal(r.pattern, want)
+
+
+def test_3rrr_preload_is_an_error():
+    with pytest.raises(AllocationError, match="no internal force"):
+        run("3rrr", "paper", method="power")
+    with pytest.raises(AllocationError, match="no internal force"):
+        run("3rrr", "paper", method="min-norm", preload_min=0.1)
+
+
+# --------------------------------------------------------------------------- bad input, infeasible
+
+
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(tau_min=5.0, tau_max=2.0), "exceeds tau_max"),
+        (dict(tau_min=-0.1), "must be >= 0"),
+        (dict(tau_max=-1.0), "must be positive"),
+        (dict(tau_max=[20.0, 20.0, 0.0, 20.0]), "must be positive"),
+        (dict(method="fastest"), "unknown allocation method"),
+        (dict(backend="gurobi"), "unknown backend"),
+        (dict(method="power", preload_sign="up"), "preload sign"),
+        (dict(method="power", preload_min=-0.2), "preload_min"),
+        (dict(method="min-norm", weights=[1, 1, 1, 1]), "takes no weights"),
+        (dict(method="weighted", weights=[1, 1, -1, 1]), "positive"),
+        (dict(method="weighted", weights=[1, 1]), "4 numbers"),
+        (dict(method="power-unbounded", tau_max=5.0), "no torque bounds"),
+        (dict(method="power-unbounded", preload_min=0.2), "no preload"),
+        (dict(method="power", tiebreak=0.0), "tiebreak"),
+    ],
+)
+def test_bad_settings_raise_one_clear_error(kw, match):
+    with pytest.raises(AllocationError, match=match) as exc:
+        run("4rrr", "paper", **kw)
+    assert "\n" not in str(exc.value)
+
+
+def test_bad_arrays_raise():
+    mech, traj, dyn = case("4rrr", "paper")
+    b = dyn.b.copy()
+    b[7, 1] = np.nan
+    with pytest.raises(AllocationError, match="b is not finite at sample 7"):
+        al.allocate(mech, dyn.J, b, dyn.theta_dot)
+    with pytest.raises(AllocationError, match="theta_dot must be"):
+        al.allocate(mech, dyn.J, dyn.b, dyn.theta_dot[:, :3])
+
+
+def test_infeasible_samples_are_a_result():
+    mech, traj, dyn = case("3rrr", "paper")
+    limit = 12.0
+    r = run("3rrr", "paper", method="min-norm", tau_max=limit)
+    ref = np.linalg.solve(np.swapaxes(dyn.J, 1, 2), dyn.b[..., None])[..., 0]
+    want_bad = np.abs(ref).max(axis=1) > limit
+    assert want_bad.any() and not want_bad.all()
+    np.testing.assert_array_equal(r.status == "infeasible", want_bad)
+    assert all("tau_2" in b for b in r.binding[want_bad])
+    assert np.all(np.isnan(r.cost[want_bad]))
+    runs = al.infeasible_ranges(r)
+    assert sum(c for _, _, c, _ in runs) == want_bad.sum()
+    # Feasible rows of the pattern matrix: only the sign pattern of the unique tau.
+    # (A torque that is zero to rounding fits both signs: 2^(zeros) patterns.)
+    names = r.patterns
+    for k in np.flatnonzero(~want_bad):
+        zero = np.abs(ref[k]) <= al.ROUND_TOL * np.abs(ref[k]).max()
+        sign = "".join("+" if v >= 0 else "-" for v in ref[k])
+        assert r.feasible[k, names.index(sign)] and r.feasible[k].sum() == 2 ** zero.sum()
+
+
+# --------------------------------------------------------------------------- hold mode
+
+
+def _brute_hold(ok, cost, w):
+    N, P = ok.shape
+    best = None
+    for path in itertools.product(range(P), repeat=N):
+        if not all(ok[k, p] for k, p in enumerate(path)):
+            continue
+        key = (sum(a != b for a, b in zip(path[:-1], path[1:])),
+               sum(w[k] * cost[k, p] for k, p in enumerate(path)))  # fmt: skip
+        if best is None or key < best[0]:
+            best = (key, path)
+    return best
+
+
+def test_hold_path_is_the_shortest_path():
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        N, P = 6, 3
+        ok = rng.random((N, P)) < 0.6
+        ok[np.arange(N), rng.integers(0, P, N)] = True  # every sample has a feasible pattern
+        cost = rng.random((N, P))
+        w = rng.random(N) + 0.1
+        path = al._hold_path(ok, cost, w)
+        (sw, tot), _ = _brute_hold(ok, cost, w)
+        assert all(ok[k, p] for k, p in enumerate(path))
+        assert int(np.count_nonzero(path[1:] != path[:-1])) == sw
+        assert np.isclose(sum(w[k] * cost[k, p] for k, p in enumerate(path)), tot)
+
+
+def test_hold_keeps_one_pattern_without_sign_change():
+    kw = dict(method="power", tau_min=0.5, preload_sign="either")
+    per = run("4rrr", "paper", **kw)
+    assert per.switches, "the per-sample choice switches patterns on this case"
+    held = run("4rrr", "paper", hold_pattern=True, **kw)
+    assert held.hold_pattern and not held.switches
+    assert np.all(held.ok) and len(set(held.pattern)) == 1
+    np.testing.assert_array_equal(al.sign_changes(held.tau), 0)
+    # Independent: the held pattern has the least trapezoid-weighted total cost among the
+    # patterns that are feasible at every sample.
+    setup = setup_of("4rrr", "paper", **kw)
+    sc = al._solve(setup, "closed-form")
+    always = sc.usable.all(axis=0)
+    w = al._trapezoid_weights(held.t)
+    total = np.where(always, (np.where(sc.usable, sc.cost, 0.0) * w[:, None]).sum(axis=0), np.inf)
+    assert held.pattern[0] == sc.names[int(np.argmin(total))]
+    assert held.cost.sum() >= per.cost.sum() - 1e-9 * abs(per.cost.sum())
+
+
+def test_hold_mp_matches_closed_form():
+    kw = dict(method="power", tau_min=0.5, preload_sign="either", hold_pattern=True)
+    rm, rc = run("4rrr", "paper", backend="mp", **kw), run("4rrr", "paper", **kw)
+    np.testing.assert_array_equal(rm.pattern, rc.pattern)
+    assert rm.switches == rc.switches
+
+
+def test_hold_reports_switches_when_needed():
+    # A 3-RRR has one feasible pattern per sample (the signs of its unique torques), so the
+    # fewest switches are the torques' own sign changes, at the same times.
+    per = run("3rrr", "circle", method="min-norm")
+    held = run("3rrr", "circle", method="min-norm", hold_pattern=True)
+    assert len(held.switches) == int(al.sign_changes(held.tau).sum()) > 0
+    assert held.switches == per.switches
+    t_sw = {t for t, _, _ in held.switches}
+    for k in range(1, held.t.size):
+        if held.pattern[k] != held.pattern[k - 1]:
+            assert held.t[k] in t_sw
+
+
+# --------------------------------------------------------------------------- methods
+
+
+def test_preload_either_is_the_better_branch():
+    kw = dict(method="power", tau_min=0.05)
+    pos = run("4rrr", "preload", preload_sign="positive", **kw)
+    neg = run("4rrr", "preload", preload_sign="negative", **kw)
+    either = run("4rrr", "preload", preload_sign="either", **kw)
+    best = np.fmin(pos.cost, neg.cost)
+    np.testing.assert_allclose(either.cost, best, rtol=1e-12, atol=0)
+
+
+def test_min_max_matches_linprog():
+    mech, traj, dyn = case("4rrr", "circle")
+    r = run("4rrr", "circle", method="min-max")
+    n = 4
+    for k in range(0, traj.t.size, 10):
+        c = np.r_[np.zeros(n), 1.0]
+        A_ub = np.block([[np.eye(n), -np.ones((n, 1))], [-np.eye(n), -np.ones((n, 1))]])
+        A_eq = np.hstack([dyn.J[k].T, np.zeros((3, 1))])
+        lim = mech.torque_limits
+        bounds = [(-lim[i], lim[i]) for i in range(n)] + [(0, None)]
+        lp = linprog(c, A_ub=A_ub, b_ub=np.zeros(2 * n), A_eq=A_eq, b_eq=dyn.b[k], bounds=bounds)
+        assert lp.status == 0
+        assert abs(np.abs(r.tau[k]).max() - lp.fun) <= LINPROG_TOL * max(1.0, lp.fun)
+    mn = run("4rrr", "circle", method="min-norm")
+    assert np.all(np.abs(r.tau).max(1) <= np.abs(mn.tau).max(1) + FEAS)
+
+
+def test_power_tiebreak_at_rest_gives_min_norm():
+    # At the rest-to-rest ends thetadot = 0, Theta^2 = 0: only the tie-break eps tau^T tau is
+    # left, so the unbounded power optimum is the min-norm torque (Eq. 19) there.
+    mech, traj, dyn = case("4rrr", "preload")
+    r = run("4rrr", "preload", method="power-unbounded")
+    rest = np.abs(dyn.theta_dot).max(axis=1) == 0
+    assert rest.any()
+    ref = min_norm_torques(dyn.J, dyn.b)
+    np.testing.assert_allclose(r.tau[rest], ref[rest], atol=EXACT_REL)
+    assert r.tiebreak == pytest.approx(al.TIEBREAK_REL * (dyn.theta_dot**2).max())
+    # Continuous in t: no jump between samples larger than the largest torque change of Eq. 19.
+    jump = np.abs(np.diff(r.tau, axis=0)).max()
+    assert jump <= 2 * np.abs(np.diff(ref, axis=0)).max() + 1e-12
+
+
+def test_summarize_against_direct_formulas():
+    mech, traj, dyn = case("4rrr", "circle")
+    r = run("4rrr", "circle", method="power")
+    s = al.summarize(r, dyn.theta_dot, traj.t)
+    tau, t = r.tau, traj.t
+    p = np.abs(tau * dyn.theta_dot).sum(axis=1)
+    energy = float(np.sum((p[1:] + p[:-1]) / 2 * np.diff(t)))
+    assert s["energy_J"] == pytest.approx(energy, rel=1e-12)
+    assert s["peak_abs_tau"] == pytest.approx(np.abs(tau).max(0).tolist(), rel=1e-15)
+    assert s["min_abs_tau"] == pytest.approx(np.abs(tau).min(0).tolist(), rel=1e-15)
+    assert s["mu_min"] >= 0.2 - FEAS
+    assert s["n_infeasible"] == 0 and s["n_samples"] == t.size
+    rms = np.sqrt(
+        np.sum((tau[1:] ** 2 + tau[:-1] ** 2) / 2 * np.diff(t)[:, None], axis=0) / (t[-1] - t[0])
+    )
+    assert s["rms_tau"] == pytest.approx(rms.tolist(), rel=1e-12)
+    assert al.sign_changes(np.array([[1.0], [0.0], [-1.0], [-2.0], [3.0]])).tolist() == [2]
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_allocate_writes_the_contract_csv(tmp_path, capsys):
+    out = tmp_path / "alloc.csv"
+    rc = main(["allocate", "-m", "4rrr", "-t", "circle", "--method", "power", "--backend",
+               "closed-form", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "t,tau_1,tau_2,tau_3,tau_4,mu,pattern,cost,status"
+    assert len(lines) == 1 + load_trajectory("circle").n_samples
+    row = lines[1].split(",")
+    assert row[-1] == "ok" and set(row[6]) <= {"+", "-"} and len(row[6]) == 4
+    text = capsys.readouterr().out
+    assert "peak |tau|" in text and "energy" in text and "sign changes" in text
+    assert "all 401 samples feasible" in text
+
+
+def test_cli_allocate_infeasible_exits_1(tmp_path, capsys):
+    out = tmp_path / "alloc.csv"
+    rc = main(["allocate", "-m", "3rrr", "-t", "paper", "--tau-max", "12", "--backend",
+               "closed-form", "-o", str(out)])  # fmt: skip
+    assert rc == 1
+    text = capsys.readouterr().out
+    assert "INFEASIBLE:" in text and "t = " in text
+    assert "infeasible" in out.read_text()
+
+
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["--tau-min", "3", "--tau-max", "2"], "exceeds tau_max"),
+        (["--tau-max", "-5"], "must be positive"),
+        (["-m", "3rrr", "--method", "power"], "no internal force"),
+        (["--preload-sign", "negative"], "needs a preload"),
+        (["--method", "weighted", "--weights", "1,2"], "expected 4 numbers"),
+    ],
+)
+def test_cli_allocate_bad_input_one_line_exit_2(tmp_path, capsys, args, match):
+    out = tmp_path / "alloc.csv"
+    rc = main(["allocate", "--backend", "closed-form", "-o", str(out)] + args)
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1
+    assert not out.exists()
