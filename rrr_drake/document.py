@@ -122,6 +122,11 @@ def _html_block(b) -> str:
     raise TypeError(type(b))
 
 
+def _md_cell(c) -> str:
+    """A Markdown table cell: pipes escaped, line breaks flattened."""
+    return str(c).replace("|", "\\|").replace("\n", " ")
+
+
 def render_markdown(title: str, banner: Para | None, sections: list[Section]) -> str:
     out = [f"# {title}", ""]
     if banner is not None:
@@ -136,10 +141,10 @@ def render_markdown(title: str, banner: Para | None, sections: list[Section]) ->
             elif isinstance(b, Table):
                 if b.caption:
                     out += [f"*{b.caption}*", ""]
-                out.append("| " + " | ".join(b.header) + " |")
+                out.append("| " + " | ".join(_md_cell(h) for h in b.header) + " |")
                 out.append("|" + "---|" * len(b.header))
                 for k, r in enumerate(b.rows):
-                    cells = [str(c) for c in r]
+                    cells = [_md_cell(c) for c in r]
                     if k in b.failed_rows:
                         cells[0] = f"**FAIL** {cells[0]}"
                     out.append("| " + " | ".join(cells) + " |")

@@ -299,6 +299,109 @@ def section_3v4(mechs: dict[str, Mechanism], traj: Trajectory) -> Section:
     return s
 
 
+#: Weights of the 'weighted' strategy in the report: motors 2 and 4 count double, to show
+#: how W1 moves load between motors (any positive diagonal is allowed).
+REPORT_WEIGHTS = (1.0, 2.0, 1.0, 2.0)
+
+
+def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[Section, str]:
+    """Allocation strategies side by side and the paper's Fig. 2-5; returns the solver name."""
+    from rrr_drake.allocation import allocate, summarize
+    from rrr_drake.figures import figure_data, paper_findings, render_figures
+
+    plt = _plt()
+    s = Section("allocation", "Allocation strategies")
+    strategies = [
+        ("min-norm", {"method": "min-norm"}),
+        ("weighted W1 = diag(1, 2, 1, 2)", {"method": "weighted", "weights": REPORT_WEIGHTS}),
+        ("min-max (LP)", {"method": "min-max"}),
+        ("power, preload >= 0.2, per sample", {"method": "power"}),
+        ("power, preload >= 0.2, held pattern", {"method": "power", "hold_pattern": True}),
+    ]
+    rows, solver = [], ""
+    for tname in ("paper", "preload"):
+        tr = trajs[tname]
+        dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, tr.wrench, t=tr.t)
+        fig, axes = plt.subplots(1, len(strategies), figsize=(15, 3.2), sharey=True)
+        for ax, (label, kw) in zip(axes, strategies):
+            res = allocate(mech, dyn.J, dyn.b, dyn.theta_dot, t=tr.t, backend="mp", **kw)
+            solver = res.solver
+            sm = summarize(res, dyn.theta_dot, tr.t)
+            feas = f"{sm['n_samples'] - sm['n_infeasible']}/{sm['n_samples']}"
+            peak = sm["peak_abs_tau"]
+            rows.append(
+                [
+                    tname,
+                    label,
+                    "-" if peak is None else _g(max(peak)),
+                    "-" if sm["rms_tau"] is None else _g(max(sm["rms_tau"])),
+                    "-" if sm["energy_J"] is None else _g(sm["energy_J"]),
+                    str(sum(sm.get("sign_changes", []) or [0])),
+                    _g(min(sm["min_abs_tau"])) if sm.get("min_abs_tau") is not None else "-",
+                    "-" if sm["mu_min"] is None else f"[{sm['mu_min']:.3g}, {sm['mu_max']:.3g}]",
+                    feas,
+                    str(sm["n_switches"]),
+                ]
+            )
+            for i in range(mech.n):
+                ax.plot(tr.t, res.tau[:, i], label=f"motor {i + 1}")
+            ax.set_title(label, fontsize=8)
+            ax.set_xlabel("t (s)")
+            ax.grid(alpha=0.3)
+        axes[0].set_ylabel("tau (N m)")
+        axes[0].legend(fontsize=7)
+        s.blocks.append(
+            Figure(
+                f"allocation_{tname}.png",
+                figure_png(fig, dpi=90),
+                f"4-RRR torques of each strategy on the '{tname}' trajectory.",
+            )
+        )
+    s.blocks.insert(
+        0,
+        Para(
+            f"4-RRR preset; every strategy through Drake's MathematicalProgram (solver {solver}), "
+            "bounds 0 <= s_i tau_i <= torque limit for the bounded ones. Energy: sum over motors "
+            "of the integral of |tau_i thetadot_i| dt (no regeneration). Sign changes: total over "
+            "the motors (each is a gear crossing its backlash). Switches: pattern changes in hold "
+            "mode."
+        ),
+    )
+    s.blocks.append(
+        Table(
+            [
+                "trajectory",
+                "strategy",
+                "peak |tau| (N m)",
+                "max RMS tau (N m)",
+                "energy (J)",
+                "sign changes",
+                "smallest |tau| (N m)",
+                "preload range (N m)",
+                "feasible samples",
+                "switches",
+            ],
+            rows,
+        )
+    )
+    data = figure_data(backend="closed-form")
+    for name, fig in render_figures(data).items():
+        s.blocks.append(
+            Figure(f"paper_{name}", figure_png(fig), f"Paper figure reproduced: {name}")
+        )
+    findings = paper_findings(
+        tau_4rrr=data.tau_4rrr, tau_3rrr=data.tau_3rrr, power=data.power, unbounded=data.unbounded
+    )
+    s.blocks.append(
+        Table(
+            ["finding", "paper", "ours", "reproduced", "why"],
+            [[f["id"], f["paper"], f["ours"], f["reproduced"], f.get("why", "")] for f in findings],
+            caption="The paper's stated findings against our numbers",
+        )
+    )
+    return s, solver
+
+
 def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Section:
     from rrr_drake.workspace import conditioning_map
 
@@ -549,20 +652,26 @@ def build_report(
     trajs = {k: trajectory_preset(k) for k in ("paper", "preload", "circle")}
     sections: list[Section] = []
     failures: list[str] = []
+    extra_env: dict[str, str] = {}
 
     def agreement():
         sec, failed = section_agreement(_load_verification(verify_json, quick))
         failures.extend(failed)
         return sec
 
+    def allocation():
+        sec, solver = section_allocation(mechs["4rrr"], trajs)
+        extra_env["allocation solver"] = solver
+        return sec
+
     steps = [
         ("conventions", lambda: section_conventions(mechs, trajs)),
         ("agreement", agreement),
         ("3-RRR vs 4-RRR", lambda: section_3v4(mechs, trajs["paper"])),
+        ("allocation", allocation),
         ("conditioning", lambda: section_conditioning(mechs, resolution=61 if quick else 161)),
         ("simulation", lambda: section_simulation(out_dir, quick=quick, animations=animations)),
     ]
-    extra_env: dict[str, str] = {}
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for _, fn in steps:
             sections.append(fn())

@@ -26,9 +26,10 @@ SETTINGS = settings(
 #: FK converges to 1e-12 m in position (FK_TOLERANCE); after Newton the pose error is that
 #: residual amplified by cond(J) < 1e3: 1e-9 covers it with margin.
 FK_TOL = 1.0e-9
-#: J against a 5-point central difference of the closed-form IK angles with step 1e-4:
-#: truncation ~ h^4 |theta^(5)| ~ 1e-14, round-off ~ eps / h ~ 1e-12 rad per unit of x.
-J_FD_STEP = 1.0e-4
+#: J against a 5-point central difference of the closed-form IK angles with step 2.5e-5:
+#: truncation ~ h^4 |theta^(5)| (at 1e-4 it reached 1.5e-8 relative on an awkward random
+#: mechanism, so the step is 4x smaller: 256x less), round-off ~ eps |theta| / h ~ 4e-11.
+J_FD_STEP = 2.5e-5
 J_FD_TOL = 1.0e-8
 #: b against Lagrange's equations with finite-difference mass matrices (two nested 5-point
 #: stencils, lagrange_reference): the measured agreement is ~1e-9 relative; 1e-7 leaves margin
