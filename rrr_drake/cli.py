@@ -39,13 +39,32 @@ def build_parser() -> argparse.ArgumentParser:
     for name, mod in _available():
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _output_dirs=getattr(mod, "OUTPUT_DIRS", ()))
     return parser
+
+
+#: Output-file options, checked before a command runs so a long run never ends on a bad path.
+OUTPUT_FILE_OPTIONS = ("out", "json", "html")
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    from rrr_drake.io import check_output_dir, check_output_file
+
+    mod_dirs = getattr(args, "_output_dirs", ())
+    for key in OUTPUT_FILE_OPTIONS:
+        value = getattr(args, key, None)
+        if value:
+            flag = f"--{key}"
+            if key in mod_dirs:
+                check_output_dir(value, flag)
+            else:
+                check_output_file(value, flag)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        _check_outputs(args)
         return int(args._run(args) or 0)
     except RRRError as exc:
         print(f"rrr-drake {args.command}: error: {exc}", file=sys.stderr)

@@ -20,6 +20,32 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+def check_output_file(path: str | Path, flag: str) -> None:
+    """Fail early (before any long computation) on an output file that cannot be written.
+
+    Raises:
+        InputError: the directory does not exist, or ``path`` is a directory.
+    """
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InputError(f"{flag} {path}: is a directory, expected a file")
+    if not parent.is_dir():
+        raise InputError(f"{flag} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"{flag} {path}: directory {parent} is not writable")
+
+
+def check_output_dir(path: str | Path, flag: str) -> None:
+    """Fail early on an output directory that exists as a file or whose parent is missing."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{flag} {path}: exists and is not a directory")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not path.exists() and not parent.is_dir():
+        raise InputError(f"{flag} {path}: parent directory {parent} does not exist")
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename.
 

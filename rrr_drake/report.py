@@ -611,9 +611,9 @@ def section_environment(extra: dict[str, str] | None = None) -> Section:
     import scipy
 
     try:
-        import pydrake
+        from importlib.metadata import version
 
-        drake_version = getattr(pydrake, "__version__", "unknown")
+        drake_version = version("drake")
     except ImportError:  # pragma: no cover
         drake_version = "not installed"
     import rrr_drake
@@ -647,6 +647,7 @@ def build_report(
 ) -> ReportOutcome:
     """Run what the report needs and write ``out_dir/index.html``, ``report.md`` and PNGs."""
     out_dir = Path(out_dir)
+    verification = _load_verification(verify_json, quick) if verify_json is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
     trajs = {k: trajectory_preset(k) for k in ("paper", "preload", "circle")}
@@ -655,7 +656,8 @@ def build_report(
     extra_env: dict[str, str] = {}
 
     def agreement():
-        sec, failed = section_agreement(_load_verification(verify_json, quick))
+        ver = verification if verification is not None else _load_verification(None, quick)
+        sec, failed = section_agreement(ver)
         failures.extend(failed)
         return sec
 

@@ -8,6 +8,9 @@ from pathlib import Path
 from rrr_drake.allocation import BACKENDS
 from rrr_drake.errors import InputError
 
+#: ``--out`` names a directory.
+OUTPUT_DIRS = ("out",)
+
 HELP = "write the paper's Fig. 2-5 (PNG) and summary.txt (its findings against ours)"
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+#: ``--out`` names a directory.
+OUTPUT_DIRS = ("out",)
+
 HELP = "run the suite and write the compare-formulations report (index.html, report.md, PNGs)"
 
 
