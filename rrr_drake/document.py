@@ -29,6 +29,8 @@ class Table:
     caption: str = ""
     #: indices of rows to show as failed (red)
     failed_rows: tuple[int, ...] = ()
+    #: render folded (HTML <details>, which needs no script) under this summary line
+    folded: str = ""
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,10 @@ def _html_block(b) -> str:
             )
         cap = f"<caption>{html.escape(b.caption)}</caption>" if b.caption else ""
         head = "".join(f"<th>{html.escape(h)}</th>" for h in b.header)
-        return f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+        table = f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+        if b.folded:
+            return f"<details><summary>{html.escape(b.folded)}</summary>{table}</details>"
+        return table
     if isinstance(b, Figure):
         data = base64.b64encode(b.png).decode("ascii")
         return (

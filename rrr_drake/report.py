@@ -211,11 +211,54 @@ def section_agreement(ver) -> tuple[Section, list[str]]:
             "power); and the simulation studies. Relative errors are per sample."
         )
     )
+    summary, summary_failed = [], []
+    for name, _desc, n, checks, _ in cases:
+        by = {r.check: r for r in checks}
+        ok = all(r.passed for r in checks)
+        if not ok:
+            summary_failed.append(len(summary))
+
+        def rel(key, by=by):
+            return _g(by[key].max_rel, 2) if key in by else "-"
+
+        loops = [by[k].max_rel for k in ("loop-pos", "loop-vel", "loop-acc") if k in by]
+        summary.append(
+            [
+                name,
+                "" if n is None else str(n),
+                rel("J"),
+                rel("b"),
+                rel("tau"),
+                rel("energy"),
+                _g(max(loops), 2) if loops else "-",
+                str(len(checks)),
+                "PASS" if ok else "FAIL",
+            ]
+        )
+    s.blocks.append(
+        Table(
+            [
+                "case",
+                "samples",
+                "J max rel",
+                "b max rel",
+                "tau max rel",
+                "energy max rel",
+                "loops max rel",
+                "checks",
+                "result",
+            ],
+            summary,
+            failed_rows=tuple(summary_failed),
+            caption="Per case: largest relative error over the samples (tolerances below)",
+        )
+    )
     s.blocks.append(
         Table(
             ["case", "check", "samples", "max abs", "max rel", "tol", "result"],
             rows,
             failed_rows=tuple(failed_rows),
+            folded=f"every check row ({len(rows)} rows, {len(failed_rows)} failed)",
         )
     )
     if tolerances:
