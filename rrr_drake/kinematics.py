@@ -14,6 +14,7 @@ O' at the current pose, so ``xi_p`` is the platform twist of the trajectory file
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -125,6 +126,123 @@ def reachable(mech: Mechanism, x: np.ndarray) -> np.ndarray:
     return np.all((L < mech.l1 + mech.l2) & (L > np.abs(mech.l1 - mech.l2)), axis=1)
 
 
+#: Samples per block of the batched kernels (IK, Jacobian, cond, inverse dynamics). A block's
+#: temporaries are (n, BLOCK) arrays: at 2048 they stay below glibc's 128 KiB mmap threshold
+#: for n <= 7 (so they are recycled from the heap instead of being mapped and page-faulted
+#: afresh) and in the core's cache, while numpy's per-call overhead (~1 us) stays small against
+#: the work of one call. Measured on the 4-RRR: 2048-3072 best, 1024 and 8192 up to 2x slower.
+BLOCK = 2048
+
+
+def _blocks(N: int) -> list[slice]:
+    return [slice(j, min(j + BLOCK, N)) for j in range(0, N, BLOCK)]
+
+
+class _ChainParts(NamedTuple):
+    """Per-chain IK quantities as (n, N) component arrays, chain-major (the batched hot path:
+    every numpy loop then runs along the samples, and per-chain constants broadcast as (n, 1)).
+    """
+
+    sx: np.ndarray  # s_W = C_i - O'
+    sy: np.ndarray
+    cx: np.ndarray  # p_WC
+    cy: np.ndarray
+    rx: np.ndarray  # p_WB - O_i = l_i1 (cos theta_i1, sin theta_i1)
+    ry: np.ndarray
+    wx: np.ndarray  # p_WC - p_WB = l_i2 (cos theta_i2, sin theta_i2)
+    wy: np.ndarray
+
+
+class _Consts(NamedTuple):
+    """Per-chain constants of a mechanism as (n, 1) columns."""
+
+    ox: np.ndarray
+    oy: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+    elbow: np.ndarray
+
+
+def _consts(mech: Mechanism) -> _Consts:
+    def col(a):
+        return np.ascontiguousarray(a, dtype=float)[:, None]
+
+    return _Consts(
+        col(mech.base[:, 0]),
+        col(mech.base[:, 1]),
+        col(mech.attach[:, 0]),
+        col(mech.attach[:, 1]),
+        col(mech.l1),
+        col(mech.l2),
+        col(mech.elbow),
+    )
+
+
+def _chain_parts(
+    k: _Consts,
+    X: np.ndarray,
+    Y: np.ndarray,
+    PHI: np.ndarray,
+    t: np.ndarray | None = None,
+    offset: int = 0,
+) -> _ChainParts:
+    """Closed-form IK of N samples (X, Y, PHI each (N,)) in chain-major components.
+
+    ``offset`` is the index of the first sample, for the messages.
+    """
+    c, s = np.cos(PHI), np.sin(PHI)
+    sx = c * k.ax - s * k.ay
+    sy = s * k.ax + c * k.ay
+    cx = X + sx
+    cy = Y + sy
+    dx = cx - k.ox
+    dy = cy - k.oy
+    L = np.sqrt(dx * dx + dy * dy)
+    outer = k.l1 + k.l2
+    inner = np.abs(k.l1 - k.l2)
+    bad = (outer <= L) | (inner >= L)
+    if bad.any():
+        j = int(np.argmax(bad.any(axis=0)))  # the first sample, then its first chain
+        i = int(np.argmax(bad[:, j]))
+        far = L[i, j] >= outer[i, 0]
+        raise UnreachablePoseError(
+            f"chain {i + 1} cannot reach the pose at {_where(j + offset, t)}: "
+            f"|O_i C_i| = {L[i, j]:.6g} m, {'reach' if far else 'inner reach'} "
+            f"{(outer if far else inner)[i, 0]:.6g} m"
+        )
+    # The angle a at O_i between O_i -> C_i and O_i -> B_i (law of cosines), on the side of the
+    # working mode: B_i - O_i = l_i1 (cos a d + elbow sin a e_z x d), d = (C_i - O_i) / L.
+    cos_a = (k.l1**2 + L * L - k.l2**2) / (2.0 * k.l1 * L)  # inside (-1, 1) after the check
+    sin_a = np.sqrt((1.0 - cos_a) * (1.0 + cos_a))
+    f = k.l1 / L
+    ca = cos_a * f
+    sa = (k.elbow * sin_a) * f
+    rx = ca * dx - sa * dy
+    ry = ca * dy + sa * dx
+    wx = cx - (k.ox + rx)
+    wy = cy - (k.oy + ry)
+    return _ChainParts(sx, sy, cx, cy, rx, ry, wx, wy)
+
+
+def _rows(x: np.ndarray) -> np.ndarray:
+    """(N, 3) -> contiguous (3, N): the components as rows."""
+    return np.ascontiguousarray(x.T)
+
+
+def _put2(out: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Write chain-major components a, b (n, N) into out (N, n, 2)."""
+    out[..., 0] = a.T
+    out[..., 1] = b.T
+    return out
+
+
+def _unwrap(theta: np.ndarray) -> np.ndarray:
+    """np.unwrap along the samples (axis 0)."""
+    return np.unwrap(theta, axis=0) if theta.shape[0] > 1 else theta
+
+
 def inverse_kinematics(
     mech: Mechanism,
     x: np.ndarray,
@@ -145,30 +263,19 @@ def inverse_kinematics(
         UnreachablePoseError: naming the chain, the sample and the distance against the reach.
     """
     x = as_batch(x)
-    p_WC, s_W = platform_points(mech, x)
-    d = p_WC - mech.base
-    L = np.hypot(d[..., 0], d[..., 1])
-    l1, l2 = mech.l1, mech.l2
-    outer = l1 + l2
-    inner = np.abs(l1 - l2)
-    bad = (outer <= L) | (inner >= L)
-    if np.any(bad):
-        k, i = (int(v[0]) for v in np.nonzero(bad))
-        limit = "reach" if L[k, i] >= outer[i] else "inner reach"
-        bound = outer[i] if L[k, i] >= outer[i] else inner[i]
-        raise UnreachablePoseError(
-            f"chain {i + 1} cannot reach the pose at {_where(k, t)}: "
-            f"|O_i C_i| = {L[k, i]:.6g} m, {limit} {bound:.6g} m"
-        )
-    cos_a = (l1**2 + L**2 - l2**2) / (2.0 * l1 * L)  # strictly inside (-1, 1) after the check
-    theta1 = np.arctan2(d[..., 1], d[..., 0]) + mech.elbow * np.arccos(cos_a)
-    p_WB = mech.base + l1[:, None] * np.stack((np.cos(theta1), np.sin(theta1)), -1)
-    e = p_WC - p_WB
-    theta2 = np.arctan2(e[..., 1], e[..., 0])
-    theta1 = np.arctan2(np.sin(theta1), np.cos(theta1))
-    if continuous and x.shape[0] > 1:
-        theta1 = np.unwrap(theta1, axis=0)
-        theta2 = np.unwrap(theta2, axis=0)
+    N, n = x.shape[0], mech.n
+    k = _consts(mech)
+    theta1, theta2 = np.empty((N, n)), np.empty((N, n))
+    p_WB, p_WC, s_W = np.empty((N, n, 2)), np.empty((N, n, 2)), np.empty((N, n, 2))
+    for sl in _blocks(N):
+        p = _chain_parts(k, *_rows(x[sl]), t, sl.start)
+        theta1[sl] = np.arctan2(p.ry, p.rx).T
+        theta2[sl] = np.arctan2(p.wy, p.wx).T
+        _put2(p_WB[sl], k.ox + p.rx, k.oy + p.ry)
+        _put2(p_WC[sl], p.cx, p.cy)
+        _put2(s_W[sl], p.sx, p.sy)
+    if continuous:
+        theta1, theta2 = _unwrap(theta1), _unwrap(theta2)
     return ChainPoses(x=x, theta1=theta1, theta2=theta2, p_WB=p_WB, p_WC=p_WC, s_W=s_W)
 
 
@@ -194,6 +301,42 @@ class ScrewJacobian:
     J: np.ndarray
 
 
+class _JacobianParts(NamedTuple):
+    """The screw Jacobian in chain-major (n, N) components: zeta_ia = (ux, uy, m),
+    xi_i1 = (vx, vy, 1), J_theta = zeta_ia o xi_i1 and J = zeta_ia / J_theta = (Jx, Jy, Jm)."""
+
+    ux: np.ndarray
+    uy: np.ndarray
+    m: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    J_theta: np.ndarray
+    inv_J_theta: np.ndarray
+    Jx: np.ndarray
+    Jy: np.ndarray
+    Jm: np.ndarray
+
+
+def _jacobian_parts(k: _Consts, X: np.ndarray, Y: np.ndarray, p: _ChainParts) -> _JacobianParts:
+    # zeta_ia: the unit force along B_i -> C_i, its moment about O' (the line passes C_i).
+    ux = p.wx / k.l2
+    uy = p.wy / k.l2
+    m = p.sx * uy - p.sy * ux
+    # xi_i1: unit twist of the revolute at O_i referenced at O': (e_z x (O' - O_i), 1).
+    vx = k.oy - Y
+    vy = X - k.ox
+    J_theta = ux * vx + uy * vy + m  # zeta_ia o xi_i1 (Eq. 5)
+    inv = 1.0 / J_theta
+    return _JacobianParts(ux, uy, m, vx, vy, J_theta, inv, ux * inv, uy * inv, m * inv)
+
+
+def _put3(out: np.ndarray, a, b, c) -> np.ndarray:
+    """Write chain-major components (n, N) (or scalars) into out (N, n, 3)."""
+    for j, v in enumerate((a, b, c)):
+        out[..., j] = v.T if isinstance(v, np.ndarray) else v
+    return out
+
+
 def screw_jacobian(mech: Mechanism, poses: ChainPoses) -> ScrewJacobian:
     """The Jacobian of Gao & Zhang (2014) Eq. 4-8 from planar screws.
 
@@ -201,20 +344,148 @@ def screw_jacobian(mech: Mechanism, poses: ChainPoses) -> ScrewJacobian:
     both passive joints, so it is reciprocal to their twists, and dotting the chain's twist sum
     (Eq. 4) with it leaves only the actuated rate (Eq. 5).
     """
-    p_WO = poses.x[:, None, :2]
-    u = (poses.p_WC - poses.p_WB) / mech.l2[:, None]
-    zeta_a = line_wrench(poses.p_WC, u, p_WO)
-    xi_1 = revolute_twist(mech.base, p_WO)
-    J_theta = reciprocal_product(zeta_a, xi_1)
-    J = zeta_a / J_theta[..., None]
+
+    def rows(a):  # (B, n, 2) -> two (n, B)
+        return a[..., 0].T, a[..., 1].T
+
+    k = _consts(mech)
+    N, n = poses.x.shape[0], mech.n
+    zeta_a, xi_1, J = np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, n, 3))
+    J_theta = np.empty((N, n))
+    for sl in _blocks(N):
+        sx, sy = rows(poses.s_W[sl])
+        cx, cy = rows(poses.p_WC[sl])
+        bx, by = rows(poses.p_WB[sl])
+        p = _ChainParts(sx, sy, cx, cy, bx - k.ox, by - k.oy, cx - bx, cy - by)
+        X, Y, _ = _rows(poses.x[sl])
+        q = _jacobian_parts(k, X, Y, p)
+        _put3(zeta_a[sl], q.ux, q.uy, q.m)
+        _put3(xi_1[sl], q.vx, q.vy, 1.0)
+        _put3(J[sl], q.Jx, q.Jy, q.Jm)
+        J_theta[sl] = q.J_theta.T
     return ScrewJacobian(zeta_a=zeta_a, xi_1=xi_1, J_x=zeta_a, J_theta=J_theta, J=J)
 
 
+#: cond(J) comes from a closed form on J^T J (below) whose relative error is ~eps cond^2; above
+#: this value (2e-10 relative error) it is recomputed by an SVD of J, as are non-finite values.
+_COND_CLOSED_FORM_MAX = 1.0e3
+
+
+def _sym3_extreme_eigenvalues(a00, a01, a02, a11, a12, a22):
+    """(largest, smallest) eigenvalues of symmetric 3x3 matrices from their entries, batched.
+
+    The eigenvalue that stands apart from the other two comes from the trigonometric solution
+    of the characteristic cubic (accurate there); the other two are the Rayleigh-Ritz values on
+    the plane orthogonal to its eigenvector (a 2x2 problem), accurate to eps ||A|| even where
+    they nearly coincide and the roots of the cubic (or of any quadratic built from its
+    coefficients) lose half the digits. Degenerate input gives equal or non-finite values.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = (a00 + a11 + a22) / 3.0
+        d0, d1, d2 = a00 - q, a11 - q, a22 - q
+        p2 = (d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
+        p = np.sqrt(p2)
+        det = (
+            d0 * (d1 * d2 - a12 * a12) - a01 * (a01 * d2 - a12 * a02) + a02 * (a01 * a12 - d1 * a02)
+        )
+        r = np.where(p > 0.0, np.clip(det / (2.0 * p2 * p), -1.0, 1.0), 0.0)
+        top = r >= 0.0  # the largest eigenvalue stands apart; else the smallest does
+        phi = np.arccos(r) / 3.0
+        ls = q + 2.0 * p * np.cos(np.where(top, phi, phi + 2.0 * np.pi / 3.0))
+        lo, hi = _ritz_pair(a00, a01, a02, a11, a12, a22, ls, q)
+        return np.where(top, ls, hi), np.where(top, lo, ls)
+
+
+def _ritz_pair(a00, a01, a02, a11, a12, a22, ls, q):
+    """The two eigenvalues other than ``ls`` (isolated, eigenvalue of A): Rayleigh-Ritz values
+    of A on the plane orthogonal to the eigenvector of ``ls``; (lo, hi)."""
+    # Its eigenvector: the largest cross product of two rows of A - ls I.
+    b00, b11, b22 = a00 - ls, a11 - ls, a22 - ls
+    c = (
+        (a01 * a12 - a02 * b11, a02 * a01 - b00 * a12, b00 * b11 - a01 * a01),  # row0 x row1
+        (a01 * b22 - a02 * a12, a02 * a02 - b00 * b22, b00 * a12 - a01 * a02),  # row0 x row2
+        (b11 * b22 - a12 * a12, a12 * a02 - a01 * b22, a01 * a12 - b11 * a02),  # row1 x row2
+    )
+    n2 = [ci[0] * ci[0] + ci[1] * ci[1] + ci[2] * ci[2] for ci in c]
+    pick1 = n2[1] > n2[0]
+    best = np.where(pick1, n2[1], n2[0])
+    pick2 = n2[2] > best
+    best = np.where(pick2, n2[2], best)
+    inv = 1.0 / np.sqrt(best)
+    v = [np.where(pick2, c[2][k], np.where(pick1, c[1][k], c[0][k])) * inv for k in range(3)]
+    # An orthonormal basis (e, f) of the plane orthogonal to v: e = v x (the axis along which v
+    # is smallest, |v_k| <= 1/sqrt(3)), normalised; f = v x e.
+    ax0 = np.abs(v[0]) <= np.abs(v[1])
+    axk = np.where(ax0, np.abs(v[0]) <= np.abs(v[2]), np.abs(v[1]) <= np.abs(v[2]))
+    zero = np.zeros_like(q)
+    # v x e_0 = (0, v2, -v1); v x e_1 = (-v2, 0, v0); v x e_2 = (v1, -v0, 0).
+    e = [
+        np.where(ax0 & axk, zero, np.where(axk, -v[2], v[1])),
+        np.where(ax0 & axk, v[2], np.where(axk, zero, -v[0])),
+        np.where(ax0 & axk, -v[1], np.where(axk, v[0], zero)),
+    ]
+    inv = 1.0 / np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    e = [ek * inv for ek in e]
+    f = [v[1] * e[2] - v[2] * e[1], v[2] * e[0] - v[0] * e[2], v[0] * e[1] - v[1] * e[0]]
+
+    def A(z):
+        return (
+            a00 * z[0] + a01 * z[1] + a02 * z[2],
+            a01 * z[0] + a11 * z[1] + a12 * z[2],
+            a02 * z[0] + a12 * z[1] + a22 * z[2],
+        )
+
+    Ae, Af = A(e), A(f)
+    m_ee = e[0] * Ae[0] + e[1] * Ae[1] + e[2] * Ae[2]
+    m_ef = f[0] * Ae[0] + f[1] * Ae[1] + f[2] * Ae[2]
+    m_ff = f[0] * Af[0] + f[1] * Af[1] + f[2] * Af[2]
+    mean = 0.5 * (m_ee + m_ff)
+    half = np.hypot(0.5 * (m_ee - m_ff), m_ef)
+    # A = q I (p = 0) or a vanishing cross product: all eigenvalues equal.
+    iso = ~(best > 0.0)
+    return np.where(iso, q, mean - half), np.where(iso, q, mean + half)
+
+
+def _cond_from_normal(a00, a01, a02, a11, a12, a22) -> np.ndarray:
+    """sqrt(lambda_max / lambda_min) of J^T J given its entries; inf where lambda_min <= 0."""
+    lmax, lmin = _sym3_extreme_eigenvalues(a00, a01, a02, a11, a12, a22)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(lmin > 0.0, np.sqrt(lmax / lmin), np.inf)
+
+
+def _cond_svd_fix(J: np.ndarray, cond: np.ndarray) -> np.ndarray:
+    """Recompute by SVD the samples whose closed-form cond is large or not finite."""
+    redo = ~(cond <= _COND_CLOSED_FORM_MAX)
+    if redo.any():
+        sv = np.linalg.svd(J[redo], compute_uv=False)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond[redo] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+    return cond
+
+
 def condition_number(J: np.ndarray) -> np.ndarray:
-    """cond(J) = sigma_max / sigma_min per sample (inf where J loses rank), (N,)."""
-    sv = np.linalg.svd(J, compute_uv=False)
-    with np.errstate(divide="ignore"):
-        return np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+    """cond(J) = sigma_max / sigma_min per sample (inf where J loses rank), (N,).
+
+    For 3 columns, sigma^2 are the eigenvalues of J^T J, found in closed form (batched, several
+    times faster than an SVD per sample); samples with cond > 1e3 fall back to the SVD.
+    """
+    J = np.asarray(J, dtype=float)
+    if J.ndim != 3 or J.shape[2] != 3:
+        sv = np.linalg.svd(J, compute_uv=False)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+    cond = np.empty(J.shape[0])
+    for sl in _blocks(J.shape[0]):
+        c = [J[sl, :, k].T for k in range(3)]  # (n, B) views
+
+        def dot(a, b):
+            return np.add.reduce(a * b, axis=0)
+
+        cond[sl] = _cond_from_normal(
+            dot(c[0], c[0]), dot(c[0], c[1]), dot(c[0], c[2]),
+            dot(c[1], c[1]), dot(c[1], c[2]), dot(c[2], c[2]),
+        )  # fmt: skip
+    return _cond_svd_fix(J, cond)
 
 
 def check_conditioning(

@@ -14,6 +14,7 @@ Conventions (SI units, angles in radians, stated once for the whole package):
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from collections.abc import Mapping
@@ -348,7 +349,8 @@ def mechanism_to_toml(mech: Mechanism) -> str:
     def f(v: float) -> str:
         return repr(float(v))
 
-    lines = [f"name = {mech.name!r}".replace("'", '"')]
+    # A JSON string literal is a valid TOML basic string (same escapes), whatever the quotes.
+    lines = [f"name = {json.dumps(mech.name, ensure_ascii=False)}"]
     lines.append(f"gravity = [{f(mech.gravity[0])}, {f(mech.gravity[1])}]")
     p = mech.platform
     lines += [

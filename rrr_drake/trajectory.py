@@ -212,6 +212,7 @@ def parse_trajectory_csv(text: str, *, source: str = "<csv>") -> Trajectory:
     cols = list(CSV_COLUMNS) + (list(WRENCH_COLUMNS) if all(has_w) else [])
     idx = [header.index(c) for c in cols]
     rows = []
+    row_numbers = []  # the row number of each kept row, as in the other messages
     for r, row in enumerate(reader, start=1):
         if not row or all(not c.strip() for c in row):
             continue
@@ -231,17 +232,18 @@ def parse_trajectory_csv(text: str, *, source: str = "<csv>") -> Trajectory:
                 raise TrajectoryError(f"{source}: row {r}, column {c}: non-finite value {row[j]!r}")
             vals.append(v)
         rows.append(vals)
+        row_numbers.append(r)
     if not rows:
         raise TrajectoryError(f"{source}: no data rows")
     a = np.array(rows)
     t = a[:, 0]
     dt = np.diff(t)
     if np.any(~(dt > 0)):
-        k = int(np.argmax(~(dt > 0))) + 2
-        what = "repeated" if dt[k - 2] == 0 else "decreasing"
+        j = int(np.argmax(~(dt > 0))) + 1
+        what = "repeated" if dt[j - 1] == 0 else "decreasing"
         raise TrajectoryError(
-            f"{source}: row {k}: time {t[k - 1]:.9g} s is {what} (times must be strictly "
-            "increasing)"
+            f"{source}: row {row_numbers[j]}: time {t[j]:.9g} s is {what} (times must be "
+            "strictly increasing)"
         )
     return Trajectory(
         t=t,

@@ -1,0 +1,282 @@
+"""Trajectories: the paper's move, rest-to-rest, circle, CSV files and their errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rrr_drake.errors import RRRError, TrajectoryError
+from rrr_drake.trajectory import (
+    CSV_COLUMNS,
+    PAPER_ACCELERATION,
+    PAPER_DURATION,
+    PRESETS,
+    Trajectory,
+    circle,
+    constant_acceleration,
+    load_trajectory,
+    parse_trajectory_csv,
+    point_to_point,
+    preset,
+    trajectory_to_csv,
+)
+
+#: Closed-form values (positions of 0.01-0.1 m, products of a few exact binary fractions):
+#: equal to a few ulps.
+EXACT_TOL = 1e-15
+
+#: Central differences of the analytic evaluators: five-point stencil, step 1e-4 s on motions
+#: whose time scale is >= 0.04 s (paper) and 2 s / 2 pi (circle): truncation (h w)^4 / 30 ~
+#: 1e-15 relative, rounding eps |x| / h ~ 1e-13 m/s; 1e-8 relative to the largest derivative.
+FD_STEP = 1e-4
+FD_RTOL = 1e-8
+
+
+def _d1(f, t, h=FD_STEP):
+    return (8 * (f(t + h) - f(t - h)) - (f(t + 2 * h) - f(t - 2 * h))) / (12 * h)
+
+
+def _check_derivatives(traj: Trajectory, t: np.ndarray) -> None:
+    x = lambda tt: traj.at(tt)[0]  # noqa: E731
+    xi = lambda tt: traj.at(tt)[1]  # noqa: E731
+    for got, fd in ((traj.at(t)[1], _d1(x, t)), (traj.at(t)[2], _d1(xi, t))):
+        scale = max(np.abs(got).max(), 1e-300)
+        assert np.max(np.abs(got - fd)) <= FD_RTOL * scale
+
+
+# --------------------------------------------------------------------------- presets
+
+
+def test_paper_move_covers_78_4_mm_at_10_g():
+    traj = preset("paper")
+    assert PAPER_ACCELERATION == 98.0 and PAPER_DURATION == 0.04
+    assert traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(0.04, abs=EXACT_TOL)
+    # From rest at the origin with constant 98 m/s^2 along +x: s = a t^2 / 2, v = a t.
+    np.testing.assert_array_equal(traj.x[0], 0.0)
+    np.testing.assert_array_equal(traj.xi[0], 0.0)
+    np.testing.assert_allclose(traj.xi_dot, np.tile([98.0, 0.0, 0.0], (traj.n_samples, 1)))
+    assert traj.x[-1, 0] == pytest.approx(0.5 * 98.0 * 0.04**2, abs=EXACT_TOL)
+    assert traj.x[-1, 0] == pytest.approx(0.0784, abs=EXACT_TOL)  # not the 80 mm of the text
+    assert traj.xi[-1, 0] == pytest.approx(3.92, abs=EXACT_TOL)
+    np.testing.assert_allclose(traj.x[:, 0], 49.0 * traj.t**2, rtol=0, atol=EXACT_TOL)
+    np.testing.assert_array_equal(traj.x[:, 1:], 0.0)
+    np.testing.assert_array_equal(traj.xi[:, 1:], 0.0)
+    assert traj.wrench is None
+
+
+def test_point_to_point_is_rest_to_rest():
+    traj = preset("preload")
+    assert traj.t[-1] == 6.0
+    np.testing.assert_array_equal(traj.x[0], 0.0)
+    np.testing.assert_allclose(traj.x[-1], [0.08, 0.0, 0.0], atol=EXACT_TOL)
+    for a in (traj.xi, traj.xi_dot):
+        np.testing.assert_allclose(a[[0, -1]], 0.0, atol=EXACT_TOL)
+    # Quintic 10 s^3 - 15 s^4 + 6 s^5: half-way at half time, peak speed 15/8 d/T,
+    # peak acceleration 10 / sqrt(3) d / T^2 at s = (3 -+ sqrt 3) / 6.
+    mid = traj.at(np.array([3.0]))
+    np.testing.assert_allclose(mid[0][0], [0.04, 0, 0], atol=EXACT_TOL)
+    np.testing.assert_allclose(mid[1][0], [15 / 8 * 0.08 / 6, 0, 0], atol=EXACT_TOL)
+    s_peak = (3 - np.sqrt(3)) / 6
+    acc = traj.at(np.array([6 * s_peak]))[2][0, 0]
+    assert acc == pytest.approx(10 / np.sqrt(3) * 0.08 / 36, rel=1e-14)
+    assert np.all(np.diff(traj.x[:, 0]) > 0)  # monotone
+    assert np.max(np.abs(traj.xi_dot[:, 0])) <= acc * (1 + 1e-12)
+
+
+def test_point_to_point_general():
+    start, end = (0.01, -0.02, 0.1), (-0.03, 0.015, -0.2)
+    traj = point_to_point(start=start, end=end, duration=1.5, n_samples=31, name="p2p")
+    np.testing.assert_allclose(traj.x[0], start, atol=EXACT_TOL)
+    np.testing.assert_allclose(traj.x[-1], end, atol=EXACT_TOL)
+    np.testing.assert_allclose(traj.xi[[0, -1]], 0.0, atol=EXACT_TOL)
+    # Straight line in pose space: x - start is parallel to end - start.
+    d = np.subtract(end, start)
+    s = (traj.x - start) @ d / (d @ d)
+    np.testing.assert_allclose(traj.x, start + s[:, None] * d, atol=EXACT_TOL)
+    _check_derivatives(traj, np.linspace(0.01, 1.49, 40))
+
+
+def test_circle_geometry_and_rotation():
+    traj = circle(radius=0.03, period=2.0, phi_amplitude=0.3, center=(0.01, -0.02))
+    r = np.hypot(traj.x[:, 0] - 0.01, traj.x[:, 1] + 0.02)
+    np.testing.assert_allclose(r, 0.03, rtol=EXACT_TOL * 10)
+    np.testing.assert_allclose(traj.x[:, 2], 0.3 * np.sin(np.pi * traj.t), atol=EXACT_TOL)
+    np.testing.assert_allclose(traj.x[0], traj.x[-1], atol=EXACT_TOL)  # one closed turn
+    np.testing.assert_allclose(traj.xi[0], traj.xi[-1], atol=EXACT_TOL)
+    assert traj.t[-1] == 2.0
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_derivatives_match_finite_differences(name):
+    traj = preset(name)
+    T = traj.t[-1]
+    t = np.linspace(0.05 * T, 0.95 * T, 50)
+    _check_derivatives(traj, t)
+    # The sampled arrays are the evaluator at the sample times.
+    x, xi, xi_dot = traj.at(traj.t)
+    np.testing.assert_array_equal(x, traj.x)
+    np.testing.assert_array_equal(xi, traj.xi)
+    np.testing.assert_array_equal(xi_dot, traj.xi_dot)
+
+
+def test_sampled_trajectory_derivatives_match_finite_differences_of_x():
+    """Central differences of the sampled x of the circle against its xi, xi_dot."""
+    traj = circle(n_samples=4001)
+    h = traj.t[1] - traj.t[0]
+    x = traj.x
+    v_fd = (x[2:] - x[:-2]) / (2 * h)
+    a_fd = (x[2:] - 2 * x[1:-1] + x[:-2]) / h**2
+    # Second-order central differences: error h^2 |x'''| / 6 with h = 5e-4 s, w = pi rad/s.
+    tol = h**2 * np.pi**3 * 0.3 / 6 * 2
+    np.testing.assert_allclose(v_fd, traj.xi[1:-1], rtol=0, atol=tol)
+    np.testing.assert_allclose(a_fd, traj.xi_dot[1:-1], rtol=0, atol=tol * np.pi)
+
+
+def test_preset_options_and_errors():
+    assert preset("paper", n_samples=11).n_samples == 11
+    with pytest.raises(TrajectoryError, match="unknown trajectory preset 'zigzag'"):
+        preset("zigzag")
+    for fn in (constant_acceleration, point_to_point):
+        with pytest.raises(TrajectoryError, match="duration > 0"):
+            fn(duration=0.0)
+        with pytest.raises(TrajectoryError, match="n_samples >= 2"):
+            fn(n_samples=1)
+    with pytest.raises(TrajectoryError, match="period > 0"):
+        circle(period=-1.0)
+
+
+def test_subsample_and_wrench():
+    traj = preset("paper")
+    sub = traj.subsample(7)
+    assert sub.t[0] == 0.0 and sub.t[-1] == traj.t[-1]
+    np.testing.assert_array_equal(sub.t[1], traj.t[7])
+    w = traj.with_wrench([1.0, 2.0, 3.0])
+    assert w.wrench.shape == (traj.n_samples, 3) and np.all(w.wrench[:, 2] == 3.0)
+    assert traj.wrench is None  # unchanged (frozen)
+
+
+def test_trajectory_validation():
+    t = np.array([0.0, 1.0, 2.0])
+    z = np.zeros((3, 3))
+    with pytest.raises(TrajectoryError, match="x has shape"):
+        Trajectory(t=t, x=np.zeros((2, 3)), xi=z, xi_dot=z)
+    with pytest.raises(TrajectoryError, match="strictly increasing; sample 2"):
+        Trajectory(t=np.array([0.0, 1.0, 1.0]), x=z, xi=z, xi_dot=z)
+    with pytest.raises(TrajectoryError, match="cannot be evaluated"):
+        Trajectory(t=t, x=z, xi=z, xi_dot=z).at(t)
+
+
+# --------------------------------------------------------------------------- CSV
+
+
+@pytest.mark.parametrize("with_wrench", [False, True])
+def test_csv_round_trip(with_wrench):
+    traj = circle(n_samples=57)
+    if with_wrench:
+        rng = np.random.default_rng(0)
+        traj = traj.with_wrench(rng.normal(size=(57, 3)))
+    back = parse_trajectory_csv(trajectory_to_csv(traj), source="c.csv")
+    for key in ("t", "x", "xi", "xi_dot"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(traj, key))
+    if with_wrench:
+        np.testing.assert_array_equal(back.wrench, traj.wrench)
+    else:
+        assert back.wrench is None
+    assert back.name == "c"
+
+
+def test_csv_column_order_spaces_and_extra_columns(tmp_path):
+    traj = preset("paper", n_samples=5)
+    text = trajectory_to_csv(traj)
+    rows = [line.split(",") for line in text.strip().splitlines()]
+    order = [9, 0, 3, 1, 2, 4, 6, 5, 8, 7]
+    shuffled = "\n".join(
+        ", ".join([r[j] for j in order] + ["note" if i == 0 else "x"]) for i, r in enumerate(rows)
+    )
+    back = parse_trajectory_csv(shuffled)
+    np.testing.assert_array_equal(back.x, traj.x)
+    np.testing.assert_array_equal(back.xi_dot, traj.xi_dot)
+    path = tmp_path / "p.csv"
+    path.write_text(text + "\n\n")  # trailing blank lines are ignored
+    np.testing.assert_array_equal(load_trajectory(path).t, traj.t)
+
+
+HEADER = ",".join(CSV_COLUMNS)
+ROW = "0.{k},0,0,0,0,0,0,0,0,0"
+
+
+def _csv(*rows, header=HEADER):
+    return "\n".join([header, *rows]) + "\n"
+
+
+def _good_rows(n=4):
+    return [ROW.format(k=k) for k in range(n)]
+
+
+def _bad(text, *words):
+    with pytest.raises(RRRError) as info:
+        parse_trajectory_csv(text, source="bad.csv")
+    assert isinstance(info.value, TrajectoryError)
+    msg = str(info.value)
+    assert "\n" not in msg and msg.startswith("bad.csv")
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_csv_missing_columns():
+    header = HEADER.replace(",omega", "").replace(",ay", "")
+    _bad(_csv("0,0,0,0,0,0,0,0", header=header), "missing column", "omega", "ay")
+    _bad(_csv(header=HEADER + ",fx,fy"), "fx, fy, mz")
+
+
+@pytest.mark.parametrize(
+    ("value", "words"),
+    [
+        ("nan", ["non-finite"]),
+        ("inf", ["non-finite"]),
+        ("-Infinity", ["non-finite"]),
+        ("abc", ["not a number", "'abc'"]),
+        ("", ["not a number"]),
+        ("1,5", ["fields"]),
+    ],
+)
+def test_csv_bad_values_name_row_and_column(value, words):
+    rows = _good_rows()
+    rows[2] = "0.2,0,0,0,0," + value + ",0,0,0,0"  # vy of data row 3
+    if value == "1,5":
+        _bad(_csv(*rows), "row 3", "11 fields", "has 10")
+    else:
+        _bad(_csv(*rows), "row 3", "column vy", *words)
+
+
+def test_csv_bad_wrench_value():
+    rows = [r + ",0,0,0" for r in _good_rows()]
+    rows[1] = rows[1][: -len("0,0,0")] + "0,nan,0"
+    _bad(_csv(*rows, header=HEADER + ",fx,fy,mz"), "row 2", "column fy", "non-finite")
+
+
+def test_csv_times_must_increase():
+    rows = _good_rows()
+    rows[2] = ROW.format(k=1)  # repeats row 2's time
+    _bad(_csv(*rows), "row 3", "repeated")
+    rows = _good_rows()
+    rows[3] = ROW.format(k=0)  # goes back
+    _bad(_csv(*rows), "row 4", "decreasing")
+
+
+def test_csv_row_numbers_are_consistent_across_blank_lines():
+    """A blank line counts the same way for a bad value and for a bad time."""
+    rows = _good_rows()
+    bad_value = rows[:2] + [""] + ["0.2,0,0,0,0,x,0,0,0,0"]
+    bad_time = rows[:2] + [""] + [ROW.format(k=1)]
+    _bad(_csv(*bad_value), "row 4", "column vy")
+    _bad(_csv(*bad_time), "row 4", "repeated")
+
+
+def test_csv_empty_and_header_only(tmp_path):
+    _bad("", "empty file")
+    _bad(_csv(), "no data rows")
+    with pytest.raises(TrajectoryError, match="no such trajectory file or preset"):
+        load_trajectory(tmp_path / "none.csv")
+    with pytest.raises(TrajectoryError, match="cannot read"):
+        load_trajectory(tmp_path)
