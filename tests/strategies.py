@@ -12,6 +12,12 @@ from rrr_drake.mechanism import Chain, Link, Mechanism, Platform
 #: Poses whose cond(J) exceeds this are rejected: the comparisons below are relative, and their
 #: error grows with cond(J); 1e3 keeps them meaningful while covering awkward geometry.
 WELL_CONDITIONED = 1.0e3
+#: Every chain keeps at least this distance (m) from the edges of its annulus
+#: |l1 - l2| < |O_i C_i| < l1 + l2. Near an edge the IK angles have derivatives ~ 1/sqrt(gap),
+#: so the finite-difference references lose their accuracy (seen: 3.6 mm from the inner edge,
+#: a 5-point stencil erred by 4e-4 relative while screw and Drake agreed to 4e-14), although
+#: cond(J) stays moderate there.
+REACH_MARGIN = 0.02
 
 
 @st.composite
@@ -60,7 +66,11 @@ def states(draw, mech: Mechanism, n_samples: int = 4):
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1, 1, (n_samples, 3)) * [0.03, 0.03, 0.2]
     assume(bool(np.all(reachable(mech, x))))
-    jac = screw_jacobian(mech, inverse_kinematics(mech, x, continuous=False))
+    P = inverse_kinematics(mech, x, continuous=False)
+    L = np.linalg.norm(P.p_WC - mech.base, axis=-1)
+    gap = np.minimum(mech.l1 + mech.l2 - L, L - np.abs(mech.l1 - mech.l2))
+    assume(bool(np.all(gap > REACH_MARGIN)))
+    jac = screw_jacobian(mech, P)
     assume(bool(np.all(condition_number(jac.J) < WELL_CONDITIONED)))
     xi = rng.normal(size=(n_samples, 3)) * [0.3, 0.3, 1.0]
     xi_dot = rng.normal(size=(n_samples, 3)) * [10.0, 10.0, 50.0]

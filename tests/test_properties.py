@@ -104,3 +104,60 @@ def test_min_norm_solves_the_projection(data, mech):
     tau = min_norm_torques(dyn.J, dyn.b)
     res = np.einsum("nij,ni->nj", dyn.J, tau) - dyn.b
     assert (np.abs(res).max(axis=1) / np.abs(dyn.b).max(axis=1)).max() < SOLVE_TOL
+
+
+#: Screw b against the Drake reference: two exact formulations in floating point; measured
+#: agreement is a few 1e-15 relative on the presets and 4e-14 on awkward random geometry.
+DRAKE_TOL = 1.0e-11
+#: Allocation contract (issue 4): J^T tau = b and every bound to 1e-9.
+ALLOCATION_TOL = 1.0e-9
+
+
+@settings(SETTINGS, max_examples=8)
+@given(data=st.data(), mech=mechanisms())
+def test_b_matches_drake(data, mech):
+    from rrr_drake.drake_reference import DrakeReference
+    from rrr_drake.trajectory import Trajectory
+
+    x, xi, xi_dot, wrench = data.draw(states(mech, n_samples=3))
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)
+    traj = Trajectory(t=np.arange(3.0), x=x, xi=xi, xi_dot=xi_dot, wrench=wrench)
+    ref = DrakeReference(mech).solve_trajectory(traj)
+    rel = np.abs(dyn.b - ref.b).max(axis=1) / np.abs(ref.b).max(axis=1)
+    assert rel.max() < DRAKE_TOL
+    assert np.abs(dyn.J - ref.J).max() / np.abs(ref.J).max() < DRAKE_TOL
+
+
+@SETTINGS
+@given(
+    data=st.data(),
+    mech=mechanisms(n_min=4, n_max=4),
+    method=st.sampled_from(("power", "min-max", "weighted")),
+)
+def test_allocation_constraints_hold(data, mech, method):
+    from rrr_drake.allocation import allocate
+
+    x, xi, xi_dot, wrench = data.draw(states(mech, n_samples=4))
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)
+    tau_max = 1.5 * np.abs(min_norm_torques(dyn.J, dyn.b)).max() + 1.0
+    kw = {"weights": (1.0, 2.0, 3.0, 4.0)} if method == "weighted" else {}
+    res = allocate(
+        mech,
+        dyn.J,
+        dyn.b,
+        dyn.theta_dot,
+        method=method,
+        tau_max=tau_max,
+        backend="closed-form" if method == "power" else "mp",
+        **kw,
+    )
+    ok = res.status == "ok"
+    assert ok.any()
+    tau = res.tau[ok]
+    res_b = np.einsum("nij,ni->nj", dyn.J[ok], tau) - dyn.b[ok]
+    assert np.abs(res_b).max() <= ALLOCATION_TOL * max(1.0, np.abs(dyn.b).max())
+    assert np.abs(tau).max() <= tau_max + ALLOCATION_TOL
+    signs = np.array([[1.0 if c == "+" else -1.0 for c in p] for p in res.pattern[ok]])
+    assert (signs * tau).min() >= -ALLOCATION_TOL
+    if method == "power":
+        assert res.mu[ok].min() >= 0.2 - ALLOCATION_TOL
