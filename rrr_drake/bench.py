@@ -69,15 +69,16 @@ def machine_info() -> dict:
 
 
 def versions() -> dict:
+    from importlib.metadata import version
+
     import numpy
-    import pydrake
     import scipy
 
     import rrr_drake
 
     return {
         "rrr_drake": rrr_drake.__version__,
-        "drake": getattr(pydrake, "__version__", "?"),
+        "drake": version("drake"),
         "numpy": numpy.__version__,
         "scipy": scipy.__version__,
         "python": platform.python_version(),

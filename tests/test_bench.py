@@ -1,0 +1,31 @@
+"""The benchmark's plumbing and its JSON contract (issue 7); no speed is asserted here."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from rrr_drake.cli import main
+
+CONTRACT_KEYS = (
+    "screw_id_samples_per_s",
+    "drake_reference_us_per_sample",
+    "mp_allocation_us_per_sample",
+    "closed_form_allocation_us_per_sample",
+    "sim_realtime_factor_h1e-3",
+    "sim_realtime_factor_h1e-4",
+    "peak_memory_mb_n1e5",
+)
+
+
+def test_bench_json_contract(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--json", str(out)]) == 0
+    table = capsys.readouterr().out
+    res = json.loads(out.read_text())
+    for key in CONTRACT_KEYS:
+        assert math.isfinite(res[key]) and res[key] > 0, key
+        assert key.split(" ")[0] in table
+    assert res["machine"]["cores"] >= 1 and res["machine"]["cpu"]
+    assert set(res["versions"]) >= {"drake", "numpy", "scipy", "python"}
+    assert ">= 1e+06" in table  # the targets are printed beside the figures
