@@ -373,9 +373,11 @@ def _prepare(
             f"{mech.name}: allocation supports 3 or 4 chains (at most one degree of actuation "
             f"redundancy), got {n}"
         )
-    J = np.asarray(J, dtype=float)
-    b = np.asarray(b, dtype=float)
-    theta_dot = np.asarray(theta_dot, dtype=float)
+    # C order: the per-sample rows handed to the MathematicalProgram bindings must be
+    # contiguous, or every coefficient update copies through a strided view (2x slower).
+    J = np.ascontiguousarray(J, dtype=float)
+    b = np.ascontiguousarray(b, dtype=float)
+    theta_dot = np.ascontiguousarray(theta_dot, dtype=float)
     if J.ndim != 3 or J.shape[1:] != (n, 3):
         raise AllocationError(f"{mech.name}: J must be (N, {n}, 3), got shape {J.shape}")
     N = J.shape[0]

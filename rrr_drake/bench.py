@@ -114,26 +114,23 @@ def bench_drake_reference(n: int = 200) -> float:
     return 1e6 * dt / n
 
 
-def bench_allocation(n_mp: int = 100, n_cf: int = 100_000) -> dict:
+def bench_allocation(n_mp: int = 601, n_cf: int = 100_000) -> dict:
+    """The paper's allocation (power, preload >= 0.2 N m, motor limits, 16 sign patterns per
+    sample) on the ``preload`` trajectory of the 4-RRR: MathematicalProgram on its first
+    ``n_mp`` samples, the closed form on the trajectory tiled to ``n_cf`` samples."""
     from rrr_drake.allocation import allocate
+    from rrr_drake.trajectory import preset
 
     mech = load_mechanism("4rrr")
+    tr = preset("preload")
+    dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, t=tr.t, with_cond=False)
     res = {}
     for key, n, backend in (("mp", n_mp, "mp"), ("closed_form", n_cf, "closed-form")):
-        tr = random_samples(n, seed=2)
-        tr = Trajectory(t=tr.t, x=tr.x, xi=tr.xi, xi_dot=0.02 * tr.xi_dot, name="random")
-        dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, continuous=False, with_cond=False)
+        idx = np.arange(n) % tr.n_samples
+        J, b, thd = dyn.J[idx], dyn.b[idx], dyn.theta_dot[idx]
 
-        def fn(dyn=dyn, backend=backend):
-            return allocate(
-                mech,
-                dyn.J,
-                dyn.b,
-                dyn.theta_dot,
-                method="power",
-                tau_max=np.full(mech.n, 1e3),
-                backend=backend,
-            )
+        def fn(J=J, b=b, thd=thd, backend=backend):
+            return allocate(mech, J, b, thd, method="power", backend=backend)
 
         res[key] = 1e6 * _best_time(fn, repeats=3 if backend == "mp" else 5) / n
     return res
@@ -156,7 +153,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         bar.update()
         drake_us = bench_drake_reference(20 if quick else 200)
         bar.update()
-        alloc = bench_allocation(n_mp=10 if quick else 100, n_cf=1_000 if quick else 100_000)
+        alloc = bench_allocation(n_mp=20 if quick else 601, n_cf=1_000 if quick else 100_000)
         bar.update()
         rtf3 = bench_simulation(1e-3, 0.04 if quick else 0.2)
         bar.update()
