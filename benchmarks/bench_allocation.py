@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import time
 
 import numpy as np
 
 from rrr_drake.allocation import SOLVER_NAME, allocate
+from rrr_drake.bench import machine_info
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import load_trajectory
@@ -90,17 +90,6 @@ def measure(*, n_mp: int = 601, n_cf: int = 100_000, repeats: int = 3) -> dict:
     }
 
 
-def _cpu() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n-mp", type=int, default=601, help="samples for the MP run (default 601)")
@@ -108,7 +97,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     a = p.parse_args()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"machine: {_cpu()}, {os.cpu_count()} cores, load average {load:.2f}")
+    print(f"machine: {machine_info()['cpu']}, {os.cpu_count()} cores, load average {load:.2f}")
     r = measure(n_mp=a.n_mp, n_cf=a.n_cf, repeats=a.repeats)
     print(f"case: {r['case']}")
     print(

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
+from rrr_drake.bench import machine_info
 from rrr_drake.drake_reference import DrakeReference
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.trajectory import preset
@@ -26,22 +26,11 @@ def best(fn, repeats: int) -> float:
     return min(times)
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    print(f"machine: {cpu_model()}, {os.cpu_count()} cores")
+    print(f"machine: {machine_info()['cpu']}, {os.cpu_count()} cores")
     print(f"{'mechanism':<10} {'trajectory':<10} {'N':>6} {'us/sample':>10} {'kinematics':>11}")
     for name in ("4rrr", "3rrr"):
         ref = DrakeReference(load_mechanism(name))

@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from rrr_drake.bench import machine_info
 from rrr_drake.kinematics import BLOCK
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics, min_norm_torques
@@ -50,17 +51,6 @@ def samples(n: int, seed: int = 0):
     return x, xi, xi_dot
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mechanism", default="4rrr")
@@ -71,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.cold:
         inverse_dynamics(mech, *samples(max(args.sizes)), continuous=False)
     print(
-        f"machine: {cpu_model()}, {os.cpu_count()} cores; numpy {np.__version__}, "
+        f"machine: {machine_info()['cpu']}, {os.cpu_count()} cores; numpy {np.__version__}, "
         f"Python {platform.python_version()}"
     )
     print(

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 
+from rrr_drake.errors import InputError
 from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
 from rrr_drake.mechanism import Mechanism, load_mechanism
 from rrr_drake.trajectory import PRESETS as TRAJECTORY_PRESETS
@@ -40,3 +42,81 @@ def trajectory(args: argparse.Namespace) -> Trajectory:
 
 def fmt_row(values, fmt: str = "{:9.4f}") -> str:
     return " ".join(fmt.format(v) for v in values)
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return v
+
+
+def add_allocation_bounds(p: argparse.ArgumentParser) -> None:
+    """The bound, preload and weight options shared by ``allocate`` and ``simulate``."""
+    from rrr_drake.allocation import PAPER_PRELOAD_MIN, PRELOAD_SIGNS
+
+    p.add_argument(
+        "--tau-min",
+        type=finite_float,
+        default=0.0,
+        metavar="N_M",
+        help="dead band: every |tau_i| >= this, N m (default 0)",
+    )
+    p.add_argument(
+        "--tau-max",
+        type=finite_float,
+        default=None,
+        metavar="N_M",
+        help="torque limit of every motor, N m (default: the mechanism's torque_limit)",
+    )
+    p.add_argument(
+        "--preload-min",
+        type=finite_float,
+        default=None,
+        metavar="N_M",
+        help=f"preload bound mu_min, N m (default {PAPER_PRELOAD_MIN:g} for power, "
+        "none otherwise; 0 disables)",
+    )
+    p.add_argument(
+        "--preload-sign",
+        choices=PRELOAD_SIGNS,
+        default=None,
+        help="mu >= mu_min (positive, default), mu <= -mu_min (negative) or the better (either)",
+    )
+    p.add_argument(
+        "--weights",
+        default=None,
+        metavar="W1,W2,..",
+        help="diagonal weights W, one per motor (weighted, power, power-unbounded)",
+    )
+    p.add_argument(
+        "--hold-pattern",
+        action="store_true",
+        help="backlash-safe: keep one sign pattern for the whole move (fewest switches)",
+    )
+
+
+def check_preload_sign(args: argparse.Namespace, method: str, flag: str) -> None:
+    """``--preload-sign`` means something only when a preload is asked for."""
+    if args.preload_sign is not None and not (
+        (args.preload_min is not None and args.preload_min > 0)
+        or (args.preload_min is None and method == "power")
+    ):
+        raise InputError(f"--preload-sign needs a preload (--preload-min > 0, or {flag} power)")
+
+
+def weights(text: str | None, n: int) -> tuple[float, ...] | None:
+    """Parse ``--weights`` into n numbers."""
+    if text is None:
+        return None
+    try:
+        w = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--weights {text!r}: expected {n} comma-separated numbers") from None
+    if len(w) != n:
+        raise InputError(f"--weights {text!r}: expected {n} numbers (one per motor), got {len(w)}")
+    return w

@@ -8,7 +8,6 @@ import numpy as np
 
 from rrr_drake import allocation
 from rrr_drake.commands import _common
-from rrr_drake.errors import InputError
 from rrr_drake.io import atomic_write_text, csv_text, numbered
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
 
@@ -27,45 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="min-norm",
         help="objective (default min-norm; power is the paper's Sec. 3.2 allocation)",
     )
-    p.add_argument(
-        "--tau-min",
-        type=float,
-        default=None,
-        metavar="N_M",
-        help="dead band: every |tau_i| >= this, N m (default 0)",
-    )
-    p.add_argument(
-        "--tau-max",
-        type=float,
-        default=None,
-        metavar="N_M",
-        help="torque limit of every motor, N m (default: the mechanism's torque_limit)",
-    )
-    p.add_argument(
-        "--preload-min",
-        type=float,
-        default=None,
-        metavar="N_M",
-        help=f"preload bound mu_min, N m (default {allocation.PAPER_PRELOAD_MIN:g} for power, "
-        "none otherwise; 0 disables)",
-    )
-    p.add_argument(
-        "--preload-sign",
-        choices=allocation.PRELOAD_SIGNS,
-        default=None,
-        help="mu >= mu_min (positive, default), mu <= -mu_min (negative) or the better (either)",
-    )
-    p.add_argument(
-        "--weights",
-        default=None,
-        metavar="W1,W2,..",
-        help="diagonal weights W, one per motor (weighted, power, power-unbounded)",
-    )
-    p.add_argument(
-        "--hold-pattern",
-        action="store_true",
-        help="backlash-safe: keep one sign pattern for the whole move (fewest switches)",
-    )
+    _common.add_allocation_bounds(p)
     p.add_argument(
         "--backend",
         choices=allocation.BACKENDS,
@@ -85,18 +46,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def allocate_columns(n: int) -> list[str]:
     """The ``allocate`` CSV header (a contract): t, tau_1..tau_n, mu, pattern, cost, status."""
     return ["t"] + numbered("tau", n) + ["mu", "pattern", "cost", "status"]
-
-
-def _weights(text: str | None, n: int):
-    if text is None:
-        return None
-    try:
-        w = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise InputError(f"--weights {text!r}: expected {n} comma-separated numbers") from None
-    if len(w) != n:
-        raise InputError(f"--weights {text!r}: expected {n} numbers (one per motor), got {len(w)}")
-    return w
 
 
 def _fmt(values, fmt="{:10.4g}") -> str:
@@ -145,11 +94,7 @@ def print_summary(result: allocation.AllocationResult, s: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
-    if args.preload_sign is not None and not (
-        (args.preload_min is not None and args.preload_min > 0)
-        or (args.preload_min is None and args.method == "power")
-    ):
-        raise InputError("--preload-sign needs a preload (--preload-min > 0, or --method power)")
+    _common.check_preload_sign(args, args.method, "--method")
     from rrr_drake.screw import inverse_dynamics
 
     dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
@@ -160,11 +105,11 @@ def run(args: argparse.Namespace) -> int:
         dyn.b,
         dyn.theta_dot,
         method=args.method,
-        tau_min=0.0 if args.tau_min is None else args.tau_min,
+        tau_min=args.tau_min,
         tau_max=args.tau_max,
         preload_min=args.preload_min,
         preload_sign=args.preload_sign or "positive",
-        weights=_weights(args.weights, mech.n),
+        weights=_common.weights(args.weights, mech.n),
         hold_pattern=args.hold_pattern,
         backend=args.backend,
         t=traj.t,

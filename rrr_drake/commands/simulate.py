@@ -30,16 +30,6 @@ def _allocation_methods() -> tuple[str, ...]:
     return tuple(METHODS)
 
 
-def _float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return v
-
-
 def _pulse(text: str):
     from rrr_drake.simulation import Disturbance
 
@@ -48,23 +38,11 @@ def _pulse(text: str):
         raise argparse.ArgumentTypeError(
             f"expected START,DURATION,FX,FY,MZ (s, s, N, N, N m), got {text!r}"
         )
-    v = [_float(p) for p in parts]
+    v = [_common.finite_float(p) for p in parts]
     try:
         return Disturbance(start=v[0], duration=v[1], wrench=(v[2], v[3], v[4]))
     except SimulationError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-def _weights(text: str | None, n: int):
-    if text is None:
-        return None
-    try:
-        w = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"--weights {text!r}: expected {n} comma-separated numbers") from None
-    if len(w) != n:
-        raise InputError(f"--weights {text!r}: expected {n} numbers (one per motor), got {len(w)}")
-    return w
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -94,40 +72,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"allocation of the planned torques ({', '.join(_allocation_methods())}; "
         "default min-norm), as in `rrr-drake allocate`",
     )
-    p.add_argument(
-        "--tau-min", type=_float, default=0.0, metavar="N_M", help="backlash dead band (default 0)"
-    )
-    p.add_argument(
-        "--tau-max",
-        type=_float,
-        default=None,
-        metavar="N_M",
-        help="torque limit (default: the mechanism's)",
-    )
-    p.add_argument(
-        "--preload-min",
-        type=_float,
-        default=None,
-        metavar="N_M",
-        help="internal force parameter mu >= this (default 0.2 for power, none otherwise)",
-    )
-    p.add_argument(
-        "--preload-sign",
-        choices=("positive", "negative", "either"),
-        default=None,
-        help="mu >= mu_min (positive, default), mu <= -mu_min (negative) or the better (either)",
-    )
-    p.add_argument(
-        "--weights",
-        default=None,
-        metavar="W1,W2,..",
-        help="diagonal weights W, one per motor (weighted, power, power-unbounded)",
-    )
-    p.add_argument(
-        "--hold-pattern",
-        action="store_true",
-        help="backlash-safe: keep one motor sign pattern along the whole plan",
-    )
+    _common.add_allocation_bounds(p)
     p.add_argument(
         "--allocation-backend",
         choices=("closed-form", "mp"),
@@ -137,21 +82,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--time-step",
         "-H",
-        type=_float,
+        type=_common.finite_float,
         default=DEFAULT_TIME_STEP,
         metavar="h",
         help=f"time step of the discrete plant, s (default {DEFAULT_TIME_STEP:g})",
     )
     p.add_argument(
         "--bandwidth",
-        type=_float,
+        type=_common.finite_float,
         default=DEFAULT_BANDWIDTH_HZ,
         metavar="HZ",
         help=f"computed-torque PD bandwidth, Hz (default {DEFAULT_BANDWIDTH_HZ:g})",
     )
     p.add_argument(
         "--damping",
-        type=_float,
+        type=_common.finite_float,
         default=DEFAULT_DAMPING_RATIO,
         metavar="ZETA",
         help=f"computed-torque PD damping ratio (default {DEFAULT_DAMPING_RATIO:g})",
@@ -165,14 +110,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-cond",
-        type=_float,
+        type=_common.finite_float,
         default=DEFAULT_COND_LIMIT,
         metavar="C",
         help=f"refuse a planned pose, or stop the run at a simulated one, whose cond(J) exceeds "
         f"C (default {DEFAULT_COND_LIMIT:g})",
     )
     p.add_argument(
-        "--until", type=_float, default=None, metavar="T", help="stop at trajectory time T, s"
+        "--until",
+        type=_common.finite_float,
+        default=None,
+        metavar="T",
+        help="stop at trajectory time T, s",
     )
     p.add_argument(
         "--no-cross-check",
@@ -262,20 +211,14 @@ def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
     gains = Gains(bandwidth_hz=args.bandwidth, damping_ratio=args.damping)
-    if args.preload_sign is not None and not (
-        (args.preload_min is not None and args.preload_min > 0)
-        or (args.preload_min is None and args.allocation == "power")
-    ):
-        raise InputError(
-            "--preload-sign needs a preload (--preload-min > 0, or --allocation power)"
-        )
+    _common.check_preload_sign(args, args.allocation, "--allocation")
     settings = AllocationSettings(
         method=args.allocation,
         tau_min=args.tau_min,
         tau_max=args.tau_max,
         preload_min=args.preload_min,
         preload_sign=args.preload_sign or "positive",
-        weights=_weights(args.weights, mech.n),
+        weights=_common.weights(args.weights, mech.n),
         hold_pattern=args.hold_pattern,
         backend=args.allocation_backend,
     )
