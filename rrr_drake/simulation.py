@@ -1038,6 +1038,11 @@ def export_html(mech: Mechanism, result: SimulationResult) -> tuple[str, float]:
         context = diagram.CreateDefaultContext()
         pc = plant.GetMyMutableContextFromRoot(context)
         vc = vis.GetMyContextFromRoot(context)
+        # Look down on the mechanism from the front, close enough that it fills the view.
+        reach = float(np.max(np.linalg.norm(mech.base, axis=1)) + np.max(mech.l1))
+        meshcat.SetCameraPose(
+            camera_in_world=[0.0, -1.1 * reach, 1.6 * reach], target_in_world=[0.0, 0.0, 0.0]
+        )
         z = 0.01  # draw the paths just above the platform
         for name, x, rgba, width in (
             ("plan", result.x_ref, _PLAN_RGBA, 3.0),
