@@ -688,6 +688,31 @@ def _select(setup: _Setup, mu: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, 
     return np.argmax(cand, axis=-1), cand.any(axis=-1)
 
 
+def _continue_ties(setup: _Setup, mu: np.ndarray, ok: np.ndarray, br: np.ndarray) -> np.ndarray:
+    """Preload sign 'either': where both branches tie (mu* = 0 at rest), take the branch of
+    the nearest sample without a tie, so that mu does not jump from +mu_min to -mu_min between
+    a rest sample and its neighbour. (N, P) branch indices in, the same out."""
+    key = np.where(ok, _selection_key(setup, np.where(ok, mu, 0.0)), np.inf)
+    kmin = key.min(axis=-1, keepdims=True)
+    cand = ok & (key <= kmin + TIE_RTOL * _expand(setup.scale, mu.ndim))
+    tie = cand.sum(axis=-1) > 1
+    if not tie.any() or tie.all():
+        return br
+    N = br.shape[0]
+    idx = np.where(~tie, np.arange(N)[:, None], -1)
+    prev = np.maximum.accumulate(idx, axis=0)  # last untied sample at or before k
+    nxt = np.where(~tie, np.arange(N)[:, None], N)
+    nxt = np.minimum.accumulate(nxt[::-1], axis=0)[::-1]  # first untied at or after k
+    k = np.arange(N)[:, None]
+    use_prev = (prev >= 0) & ((nxt >= N) | (k - prev <= nxt - k))
+    src = np.where(use_prev, prev, np.where(nxt < N, nxt, k))
+    cols = np.arange(br.shape[1])[None, :]
+    filled = br[src, cols]
+    # keep a filled branch only where it is one of the tied candidates of this sample
+    usable_fill = np.take_along_axis(cand, filled[..., None], -1)[..., 0]
+    return np.where(tie & usable_fill, filled, br)
+
+
 def _closed_form_block(setup: _Setup, seg: _Segments, sl: slice) -> np.ndarray:
     """Closed-form optimal mu of every (sample, pattern, branch) for the samples ``sl``."""
     lo, hi = seg.lo[sl], seg.hi[sl]
@@ -893,6 +918,8 @@ def _solve(setup: _Setup, backend: str, seg: _Segments | None = None) -> Pattern
     with np.errstate(invalid="ignore"):
         mu_exact = np.where(usable, np.clip(mu, seg.lo, seg.hi), np.nan)
     br, _ = _select(setup, mu_exact, usable)
+    if len(setup.branches) > 1:
+        br = _continue_ties(setup, mu_exact, usable, br)
     take = br[..., None]
 
     def pick(a):

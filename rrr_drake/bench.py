@@ -146,7 +146,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
     """Run every benchmark; ``quick`` shrinks sizes (for tests of the plumbing only)."""
     from rrr_drake.progress import Progress
 
-    sizes = (1_000, 10_000) if quick else (1_000, 10_000, 100_000)
+    sizes = (1_000, 100_000) if quick else (1_000, 10_000, 100_000)  # the key is N = 1e5
     steps = 5
     with Progress(steps, "bench", enabled=progress) as bar:
         screw = bench_screw(sizes)

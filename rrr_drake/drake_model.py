@@ -57,6 +57,9 @@ _HEADER = """\
   C_i. Its z row is identically satisfied (all bodies stay in z = 0); the two in-plane rows are
   the loop-closure equations.
 
+  Gravity is not part of an SDF model: set it on the plant (rrr_drake's make_plant sets the
+  mechanism's in-plane gravity; a plain Parser load keeps Drake's default, -9.81 m/s^2 along z,
+  which is normal to the plane of motion and does no work here).
   Masses, centres of mass and inertias about z come from the mechanism description; the other
   two axes carry small inertias that keep every inertia physically valid. Passive revolutes have
   <effort>0</effort> so that the parser gives them no actuator. Visual geometry only.

@@ -44,6 +44,9 @@ def check_output_dir(path: str | Path, flag: str) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if not path.exists() and not parent.is_dir():
         raise InputError(f"{flag} {path}: parent directory {parent} does not exist")
+    target = path if path.exists() else parent
+    if not os.access(target, os.W_OK):
+        raise InputError(f"{flag} {path}: directory {target} is not writable")
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

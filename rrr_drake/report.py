@@ -347,6 +347,55 @@ def section_3v4(mechs: dict[str, Mechanism], traj: Trajectory) -> Section:
 REPORT_WEIGHTS = (1.0, 2.0, 1.0, 2.0)
 
 
+#: The loaded preload case of the report: the platform moving in a vertical plane, and a dead
+#: band (Eq. 33's tau_min) that the preload must keep every motor out of.
+LOADED_GRAVITY = (0.0, -9.81)
+LOADED_TAU_MIN = 0.2
+
+
+def _loaded_preload_figure(mech: Mechanism, traj: Trajectory) -> Figure:
+    """mu(t) and tau(t) of the power allocation when the loads are large against the floor."""
+    import dataclasses
+
+    from rrr_drake.allocation import allocate
+
+    plt = _plt()
+    m = dataclasses.replace(mech, gravity=LOADED_GRAVITY, name=f"{mech.name} (vertical)")
+    dyn = inverse_dynamics(m, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    res = allocate(
+        m,
+        dyn.J,
+        dyn.b,
+        dyn.theta_dot,
+        method="power",
+        tau_min=LOADED_TAU_MIN,
+        backend="closed-form",
+        t=traj.t,
+    )
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.4))
+    a1.plot(traj.t, res.mu, label="mu = B^T tau")
+    a1.axhline(0.2, color="C3", ls="--", lw=0.8, label="floor 0.2 N m")
+    a1.set_xlabel("t (s)")
+    a1.set_ylabel("mu (N m)")
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3)
+    for i in range(m.n):
+        a2.plot(traj.t, res.tau[:, i], label=f"motor {i + 1}")
+    a2.set_xlabel("t (s)")
+    a2.set_ylabel("tau (N m)")
+    a2.legend(fontsize=8)
+    a2.grid(alpha=0.3)
+    return Figure(
+        "allocation_preload_loaded.png",
+        figure_png(fig),
+        "The preload when the loads matter: the same 6 s move in a vertical plane (gravity "
+        f"{LOADED_GRAVITY[1]:g} m/s^2 along y) with a dead band tau_min = {LOADED_TAU_MIN:g} N m "
+        "(Eq. 33). mu now rises above the 0.2 N m floor wherever a motor's load would pull it "
+        f"into the dead band (mu in [{np.nanmin(res.mu):.3g}, {np.nanmax(res.mu):.3g}] N m; "
+        f"{int(np.sum(res.status == 'ok'))}/{traj.n_samples} samples feasible).",
+    )
+
+
 def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[Section, str]:
     """Allocation strategies side by side and the paper's Fig. 2-5; returns the solver name."""
     from rrr_drake.allocation import allocate, summarize
@@ -427,6 +476,7 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
             rows,
         )
     )
+    s.blocks.append(_loaded_preload_figure(mech, trajs["preload"]))
     data = figure_data(backend="closed-form")
     for name, fig in render_figures(data).items():
         s.blocks.append(
@@ -691,7 +741,12 @@ def build_report(
     """Run what the report needs and write ``out_dir/index.html``, ``report.md`` and PNGs."""
     out_dir = Path(out_dir)
     verification = _load_verification(verify_json, quick) if verify_json is not None else None
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        from rrr_drake.errors import InputError
+
+        raise InputError(f"--out {out_dir}: cannot create the directory: {exc.strerror}") from None
     mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
     trajs = {k: trajectory_preset(k) for k in ("paper", "preload", "circle")}
     sections: list[Section] = []

@@ -120,3 +120,11 @@ def weights(text: str | None, n: int) -> tuple[float, ...] | None:
     if len(w) != n:
         raise InputError(f"--weights {text!r}: expected {n} numbers (one per motor), got {len(w)}")
     return w
+
+
+def cond_limit(text: str) -> float:
+    """argparse type for ``--max-cond``: cond(J) >= 1 always, so a limit must exceed 1."""
+    v = finite_float(text)
+    if not v > 1.0:
+        raise argparse.ArgumentTypeError(f"must exceed 1 (cond(J) >= 1 always), got {text!r}")
+    return v

@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-cond",
-        type=float,
+        type=_common.cond_limit,
         default=DEFAULT_COND_LIMIT,
         metavar="C",
         help=f"stop at a pose whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
@@ -136,6 +136,11 @@ def run(args: argparse.Namespace) -> int:
     print_summary(result, s)
     if result.solver_failures:
         print(f"  solver failures (counted infeasible): {result.solver_failures}")
+    if args.backend == "mp":
+        print(
+            f"  solver answers moved onto the exact pattern segment by at most "
+            f"{result.max_snap:.3g} N m"
+        )
     if args.out:
         print(f"  wrote {args.out} ({traj.n_samples} rows)")
     if result.n_infeasible:

@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-cond",
-        type=float,
+        type=_common.cond_limit,
         default=DEFAULT_COND_LIMIT,
         metavar="C",
         help=f"stop at a pose whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
@@ -65,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     check_conditioning(cond, t=traj.t, limit=args.max_cond)
     if args.out:
         atomic_write_text(
-            args.out, csv_text(id_columns(mech.n), [traj.t, theta1, theta_dot, b, tau, cond])
+            args.out,
+            csv_text(id_columns(mech.n), [traj.t, theta1, theta_dot, b + 0.0, tau + 0.0, cond]),
         )
     peak = np.abs(tau).max(axis=0)
     print(

@@ -110,7 +110,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-cond",
-        type=_common.finite_float,
+        type=_common.cond_limit,
         default=DEFAULT_COND_LIMIT,
         metavar="C",
         help=f"refuse a planned pose, or stop the run at a simulated one, whose cond(J) exceeds "
