@@ -42,6 +42,42 @@ MP_EQ19_REL = 1e-6
 #: scipy's HiGHS LP against our min-max optimum value (HiGHS's own feasibility tolerance 1e-7).
 LINPROG_TOL = 1e-6
 
+#: |B| = 1 for a normalized vector: a few ulps (2.2e-16 measured on the circle).
+UNIT_TOL = 1e-14
+
+#: J^T B = 0 for the null direction: rounding of eps |J| |B| with |J| ~ 6 (2.9e-15 measured).
+NULL_TOL = 1e-12
+
+#: |v . B| = 1 against numpy's SVD null vector: both unit, accurate to ~eps cond(J) on these
+#: well-conditioned poses (2.2e-16 measured).
+SVD_ALIGN_TOL = 1e-12
+
+#: Neighbouring samples of a continuous B: min dot 0.99993 measured on the circle (a sign flip
+#: gives -1, so 0.99 separates the two cleanly).
+CONTINUITY_MIN_DOT = 0.99
+
+#: Held pattern against per-sample switching: per sample the switching optimum is never worse,
+#: so the totals differ in the held direction up to summation rounding only (~1e-14 relative of
+#: the sum); 1e-9 is the issue's contract tolerance, as FEAS.
+HOLD_COST_REL = 1e-9
+
+#: preload_sign="either" keeps the cheaper of the two branches, each solved as in the one-sign
+#: runs: equal up to rounding (0 measured).
+BRANCH_REL = 1e-12
+
+#: Jump bound at rest-to-rest: the unbounded power torques may change between samples at most
+#: JUMP_FACTOR times Eq. 19's largest change (ratio 0.49 of that bound measured on the preload
+#: move), plus JUMP_SLACK N m so that equal changes at rounding level still pass.
+JUMP_FACTOR = 2.0
+JUMP_SLACK = 1e-12
+
+#: summarize's trapezoid integrals (energy, RMS) against the same formula written here: equal up
+#: to the summation order, a few eps times the number of samples.
+SUMMARY_REL = 1e-12
+
+#: summarize's peak / min |tau| pick entries of the same array: equal bit for bit.
+SELECTION_REL = 1e-15
+
 SUB = {"paper": 4, "preload": 6, "circle": 4}  # subsampling keeps the MP runs short
 
 
@@ -80,14 +116,14 @@ def setup_of(mech_name, traj_name, **kw):
 def test_null_direction_is_unit_null_and_oriented():
     mech, traj, dyn = case("4rrr", "circle")
     B = al.null_direction(dyn.J)
-    assert np.allclose(np.linalg.norm(B, axis=1), 1.0, atol=1e-14)
-    assert np.abs(np.einsum("nij,ni->nj", dyn.J, B)).max() < 1e-12
+    assert np.allclose(np.linalg.norm(B, axis=1), 1.0, atol=UNIT_TOL)
+    assert np.abs(np.einsum("nij,ni->nj", dyn.J, B)).max() < NULL_TOL
     assert np.all(np.linalg.det(np.concatenate([dyn.J, B[:, :, None]], axis=2)) > 0)
     # Independent: the last right-singular vector of J^T spans the same line.
     v = np.linalg.svd(np.swapaxes(dyn.J, 1, 2))[2][:, -1, :]
-    assert np.allclose(np.abs(np.einsum("ni,ni->n", v, B)), 1.0, atol=1e-12)
+    assert np.allclose(np.abs(np.einsum("ni,ni->n", v, B)), 1.0, atol=SVD_ALIGN_TOL)
     # Continuous along the trajectory (no sign flips between neighbouring samples).
-    assert np.einsum("ni,ni->n", B[1:], B[:-1]).min() > 0.99
+    assert np.einsum("ni,ni->n", B[1:], B[:-1]).min() > CONTINUITY_MIN_DOT
 
 
 def test_null_direction_rejects_other_shapes():
@@ -382,7 +418,7 @@ def test_hold_keeps_one_pattern_without_sign_change():
     w = al._trapezoid_weights(held.t)
     total = np.where(always, (np.where(sc.usable, sc.cost, 0.0) * w[:, None]).sum(axis=0), np.inf)
     assert held.pattern[0] == sc.names[int(np.argmin(total))]
-    assert held.cost.sum() >= per.cost.sum() - 1e-9 * abs(per.cost.sum())
+    assert held.cost.sum() >= per.cost.sum() - HOLD_COST_REL * abs(per.cost.sum())
 
 
 def test_hold_mp_matches_closed_form():
@@ -414,7 +450,7 @@ def test_preload_either_is_the_better_branch():
     neg = run("4rrr", "preload", preload_sign="negative", **kw)
     either = run("4rrr", "preload", preload_sign="either", **kw)
     best = np.fmin(pos.cost, neg.cost)
-    np.testing.assert_allclose(either.cost, best, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(either.cost, best, rtol=BRANCH_REL, atol=0)
 
 
 def test_min_max_matches_linprog():
@@ -446,7 +482,7 @@ def test_power_tiebreak_at_rest_gives_min_norm():
     assert r.tiebreak == pytest.approx(al.TIEBREAK_REL * (dyn.theta_dot**2).max())
     # Continuous in t: no jump between samples larger than the largest torque change of Eq. 19.
     jump = np.abs(np.diff(r.tau, axis=0)).max()
-    assert jump <= 2 * np.abs(np.diff(ref, axis=0)).max() + 1e-12
+    assert jump <= JUMP_FACTOR * np.abs(np.diff(ref, axis=0)).max() + JUMP_SLACK
 
 
 def test_summarize_against_direct_formulas():
@@ -456,15 +492,15 @@ def test_summarize_against_direct_formulas():
     tau, t = r.tau, traj.t
     p = np.abs(tau * dyn.theta_dot).sum(axis=1)
     energy = float(np.sum((p[1:] + p[:-1]) / 2 * np.diff(t)))
-    assert s["energy_J"] == pytest.approx(energy, rel=1e-12)
-    assert s["peak_abs_tau"] == pytest.approx(np.abs(tau).max(0).tolist(), rel=1e-15)
-    assert s["min_abs_tau"] == pytest.approx(np.abs(tau).min(0).tolist(), rel=1e-15)
+    assert s["energy_J"] == pytest.approx(energy, rel=SUMMARY_REL)
+    assert s["peak_abs_tau"] == pytest.approx(np.abs(tau).max(0).tolist(), rel=SELECTION_REL)
+    assert s["min_abs_tau"] == pytest.approx(np.abs(tau).min(0).tolist(), rel=SELECTION_REL)
     assert s["mu_min"] >= 0.2 - FEAS
     assert s["n_infeasible"] == 0 and s["n_samples"] == t.size
     rms = np.sqrt(
         np.sum((tau[1:] ** 2 + tau[:-1] ** 2) / 2 * np.diff(t)[:, None], axis=0) / (t[-1] - t[0])
     )
-    assert s["rms_tau"] == pytest.approx(rms.tolist(), rel=1e-12)
+    assert s["rms_tau"] == pytest.approx(rms.tolist(), rel=SUMMARY_REL)
     assert al.sign_changes(np.array([[1.0], [0.0], [-1.0], [-2.0], [3.0]])).tolist() == [2]
 
 
@@ -513,3 +549,26 @@ def test_cli_allocate_bad_input_one_line_exit_2(tmp_path, capsys, args, match):
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1
     assert not out.exists()
+
+
+#: At rest mu* = 0, so with preload sign 'either' both branches tie exactly; the tie must be
+#: broken toward the neighbouring sample's branch, so mu keeps its sign across the first step.
+def test_either_keeps_the_branch_across_a_rest_tie():
+    from rrr_drake.mechanism import load_mechanism
+    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.trajectory import load_trajectory
+
+    mech, traj = load_mechanism("4rrr"), load_trajectory("paper")
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    for backend in ("closed-form", "mp"):
+        res = al.allocate(
+            mech,
+            dyn.J[:5],
+            dyn.b[:5],
+            dyn.theta_dot[:5],
+            method="power",
+            preload_sign="either",
+            backend=backend,
+            t=traj.t[:5],
+        )
+        assert np.all(np.sign(res.mu) == np.sign(res.mu[1])), backend

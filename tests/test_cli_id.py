@@ -19,6 +19,11 @@ from rrr_drake.trajectory import preset, trajectory_to_csv
 #: 5e-12 relative of each column's largest magnitude.
 CSV_RTOL = 5e-12
 
+#: J^T tau = b on the CSV's rounded tau and b, relative to max |b|: |J| |tau| x 5e-12 from the
+#: 12 digits, |J| |tau| / |b| a few on the paper move (5.6e-12 on the 4-RRR, 7.3e-12 on the
+#: 3-RRR measured).
+CSV_RESIDUAL_RTOL = 1e-10
+
 #: The printed summary has 4 decimals.
 PRINT_ATOL = 5e-5
 
@@ -69,7 +74,7 @@ def test_id_writes_the_contract_csv(tmp_path, capsys, mech):
         np.einsum("nij,ni->nj", J, data[:, 1 + 2 * n + 3 : 1 + 3 * n + 3])
         - data[:, 1 + 2 * n : 1 + 2 * n + 3]
     )
-    assert np.max(np.abs(resid)) <= 1e-10 * np.abs(dyn.b).max()
+    assert np.max(np.abs(resid)) <= CSV_RESIDUAL_RTOL * np.abs(dyn.b).max()
     assert f"wrote {out}" in stdout and f"({traj.n_samples} rows)" in stdout
 
 

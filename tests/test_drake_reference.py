@@ -40,6 +40,29 @@ DT = 1e-4
 VDOT_RTOL = 1e-8
 #: Two exact formulations of the same quantity, relative per sample (see verification.py).
 EXACT_RTOL = 1e-12
+#: cond(J) from Drake's J against the screw module's: the same closed form on J's that agree to
+#: EXACT_RTOL, amplified by up to ~cond (<= ~30 here): 3.6e-14 relative measured.
+COND_RTOL = 1e-10
+#: Platform Newton-Euler from Drake's loop forces, relative to the largest term: the forces come
+#: from one linear solve on cond(J) <= ~30 poses (3.3e-15 on F, 3.8e-14 on the moment measured;
+#: the moment adds lever arms of ~0.1 m, hence the looser bound).
+NEWTON_EULER_FORCE_RTOL = 1e-11
+NEWTON_EULER_MOMENT_RTOL = 1e-10
+#: Loop residuals of Drake's kinematics at IK-closed states, rounding only: position on 0.2 m
+#: links (1.7e-16 m measured), velocity on ~1 m/s (3.3e-16 m/s), acceleration on ~50 m/s^2
+#: (8.8e-15 m/s^2); the force balance relative to max |tau_tree| (5.1e-16 measured).
+LOOP_POSITION_TOL = 1e-15  # m
+LOOP_VELOCITY_TOL = 1e-13  # m/s
+LOOP_ACCELERATION_TOL = 1e-11  # m/s^2
+FORCE_RESIDUAL_RTOL = 1e-11
+#: Drake's unwrapped theta1 against the closed-form IK, modulo 2 pi: both atan2 of the same
+#: points, rounding of |theta| <~ 2 pi only (2.4e-16 rad measured).
+ANGLE_TOL = 1e-12  # rad
+#: The id CSV keeps 12 significant digits (%.12g): half a unit in the 12th digit is 5e-12
+#: relative, per value or of the column's largest magnitude.
+CSV_RTOL = 1e-11
+#: A model slip the loop check must catch: link 2 of one chain 1 um longer than the mechanism's.
+MODEL_SLIP = 1e-6  # m
 #: Seeded random samples per mechanism.
 N_RANDOM = 25
 
@@ -124,7 +147,7 @@ def test_b_and_tau_against_the_screw_formulation(spec, gravity):
     assert _rel(dyn.b, res.b) < EXACT_RTOL
     assert _rel(dyn.theta_dot, res.theta_dot) < EXACT_RTOL
     assert _rel(min_norm_torques(dyn.J, dyn.b), res.tau) < EXACT_RTOL * 10
-    np.testing.assert_allclose(res.cond, dyn.cond, rtol=1e-10)
+    np.testing.assert_allclose(res.cond, dyn.cond, rtol=COND_RTOL)
 
 
 def test_tau_solves_the_projected_equation_with_minimum_norm(ref4):
@@ -155,8 +178,8 @@ def test_loop_forces_balance_the_platform():
         + cross2(r_c, p.mass * np.asarray(mech.gravity_vector))
     )
     M_inertia = p.inertia * xi_dot[:, 2] + p.mass * cross2(r_c, a_c)  # about O'
-    assert _rel(F, p.mass * a_c) < 1e-11
-    assert _rel(M[:, None], M_inertia[:, None]) < 1e-10
+    assert _rel(F, p.mass * a_c) < NEWTON_EULER_FORCE_RTOL
+    assert _rel(M[:, None], M_inertia[:, None]) < NEWTON_EULER_MOMENT_RTOL
 
 
 def test_kinetic_energy_against_the_screw_module():
@@ -171,10 +194,10 @@ def test_residuals_are_at_rounding_level(ref4):
     x, xi, xi_dot, wrench = _random_samples(_rng(), N_RANDOM)
     res = ref4.solve(x, xi, xi_dot, wrench)
     assert isinstance(res, DrakeIDResult) and res.n_samples == N_RANDOM
-    assert res.loop_position_residual.max() < 1e-15  # m, on 0.2 m links
-    assert res.loop_velocity_residual.max() < 1e-13  # m/s, on ~1 m/s
-    assert res.loop_acceleration_residual.max() < 1e-11  # m/s^2, on ~50 m/s^2
-    assert res.force_residual.max() < 1e-11 * np.abs(res.tau_tree).max()
+    assert res.loop_position_residual.max() < LOOP_POSITION_TOL
+    assert res.loop_velocity_residual.max() < LOOP_VELOCITY_TOL
+    assert res.loop_acceleration_residual.max() < LOOP_ACCELERATION_TOL
+    assert res.force_residual.max() < FORCE_RESIDUAL_RTOL * np.abs(res.tau_tree).max()
     assert res.loop_forces.shape == (N_RANDOM, 4, 2)
     np.testing.assert_allclose(res.external_power, np.einsum("ni,ni->n", wrench, xi))
     assert np.all(res.gravity_power == 0.0)
@@ -186,21 +209,21 @@ def test_theta1_is_unwrapped_along_the_samples(ref4):
     assert np.abs(np.diff(res.theta1, axis=0)).max() < 0.1
     dyn = inverse_dynamics(ref4.mech, traj.x, traj.xi, traj.xi_dot, continuous=False)
     wrapped = np.angle(np.exp(1j * (res.theta1 - dyn.poses.theta1)))
-    assert np.abs(wrapped).max() < 1e-12
+    assert np.abs(wrapped).max() < ANGLE_TOL
     assert res.theta1[:, 3].max() - res.theta1[:, 3].min() < np.pi
 
 
 def test_a_model_that_does_not_match_fails_the_loop_check():
     mech = load_mechanism("4rrr")
     c = mech.chains[2]
-    longer = replace(c, link2=replace(c.link2, length=c.link2.length + 1e-6))
+    longer = replace(c, link2=replace(c.link2, length=c.link2.length + MODEL_SLIP))
     other = replace(mech, chains=mech.chains[:2] + (longer,) + mech.chains[3:])
     ref = DrakeReference(mech, sdf_text=make_sdf(other))
     with pytest.raises(DrakeModelError) as exc:
         ref.solve_trajectory(preset("paper", n_samples=3))
     msg = str(exc.value)
-    assert "chain 3" in msg and "1e-06 m" in msg and "\n" not in msg
-    assert LOOP_CLOSURE_TOLERANCE < 1e-6
+    assert "chain 3" in msg and f"{MODEL_SLIP:g} m" in msg and "\n" not in msg
+    assert LOOP_CLOSURE_TOLERANCE < MODEL_SLIP
 
 
 def test_the_committed_sdf_gives_the_same_reference(tmp_path):
@@ -271,4 +294,4 @@ def test_cli_id_formulation_drake_matches_screw(tmp_path, capsys):
     db = np.loadtxt(b, delimiter=",", skiprows=1)
     assert a.read_text().splitlines()[0] == b.read_text().splitlines()[0]
     # The CSV keeps 12 significant digits.
-    np.testing.assert_allclose(da, db, rtol=1e-11, atol=1e-11 * np.abs(db).max())
+    np.testing.assert_allclose(da, db, rtol=CSV_RTOL, atol=CSV_RTOL * np.abs(db).max())

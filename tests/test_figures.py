@@ -23,6 +23,10 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: Eq. 19 is evaluated twice the same way (allocation closed form, min_norm_torques): rounding.
 EXACT = 1e-12
 
+#: Peak / trough times found on the synthetic mu curve, sampled every 0.01 s: the extremum of
+#: the samples is within half a step of the true one, 0.02 s allows the finder two samples.
+PEAK_T_TOL = 0.02  # s
+
 
 @cache
 def data() -> F.FigureData:
@@ -75,7 +79,7 @@ def test_findings_peak_reduction_matches_direct_computation():
     f = {x["id"]: x for x in F.paper_findings(tau_4rrr=d.tau_4rrr, tau_3rrr=d.tau_3rrr,
                                               power=d.power)}  # fmt: skip
     p4, p3 = np.abs(d.tau_4rrr).max(), np.abs(d.tau_3rrr).max()
-    assert f["peak_reduction"]["value"] == pytest.approx(100 * (p3 - p4) / p3, rel=1e-12)
+    assert f["peak_reduction"]["value"] == pytest.approx(100 * (p3 - p4) / p3, rel=EXACT)
     assert f["peak_reduction"]["reproduced"] == ("yes" if p4 < p3 else "no")
 
 
@@ -94,8 +98,10 @@ def test_findings_signs_and_the_mirrored_preload():
     dp = inverse_dynamics(m4, pre.x, pre.xi, pre.xi_dot, t=pre.t)
     neg = allocate(m4, dp.J, dp.b, dp.theta_dot, method="power", preload_sign="negative",
                    backend="closed-form")  # fmt: skip
-    if f["motor_signs"]["reproduced"] == "partly":
-        assert np.all(neg.tau[:, [0, 2]] < 0) and np.all(neg.tau[:, [1, 3]] > 0)
+    # The paper's signs (motors 1, 3 negative; 2, 4 positive) appear only with the preload
+    # mirrored, so the finding is "partly" reproduced.
+    assert f["motor_signs"]["reproduced"] == "partly"
+    assert np.all(neg.tau[:, [0, 2]] < 0) and np.all(neg.tau[:, [1, 3]] > 0)
     swing = np.ptp(d.power.tau, axis=0)
     assert f["swing"]["value"] == pytest.approx(swing.tolist())
     assert f["swing"]["reproduced"] == ("yes" if min(swing[[1, 3]]) > max(swing[[0, 2]]) else "no")
@@ -109,11 +115,12 @@ def test_findings_mu_shape_on_synthetic_curves():
     fake = _with_mu(d.power, t, mu)
     f = F.paper_findings(tau_4rrr=d.tau_4rrr, tau_3rrr=d.tau_3rrr, power=fake)[-1]
     assert f["id"] == "mu_shape" and f["reproduced"] == "yes"
-    assert f["value"]["peaks_t"] == pytest.approx([1.5, 4.5], abs=0.02)
-    assert f["value"]["troughs_t"] == pytest.approx([3.0], abs=0.02)
+    assert f["value"]["peaks_t"] == pytest.approx([1.5, 4.5], abs=PEAK_T_TOL)
+    assert f["value"]["troughs_t"] == pytest.approx([3.0], abs=PEAK_T_TOL)
     flat = F.paper_findings(tau_4rrr=d.tau_4rrr, tau_3rrr=d.tau_3rrr, power=d.power)[-1]
-    if np.ptp(d.power.mu) <= F.FLAT_MU:
-        assert flat["reproduced"] == "no" and "floor" in flat["ours"]
+    # On the preload move the floor mu >= 0.2 binds at every sample: mu is flat, not reproduced.
+    assert np.ptp(d.power.mu) <= F.FLAT_MU
+    assert flat["reproduced"] == "no" and "floor" in flat["ours"]
 
 
 def _with_mu(res, t, mu):

@@ -43,6 +43,14 @@ IDENTITY_TOL = 1e-14
 #: eps cond^2 ~ 2e-11; 1e-10 relative.
 COND_RTOL = 1e-10
 
+#: Unwrapped IK angles against the wrapped ones, modulo 2 pi: both atan2 of the same points,
+#: the unwrapping adds multiples of 2 pi, rounding of |theta| <~ 4 pi (0 measured).
+UNWRAP_TOL = 1e-12
+
+#: Error messages print lengths with 6 significant digits (:.6g): half a unit in the 6th digit
+#: is <= 5e-6 relative.
+MESSAGE_RTOL = 1e-5
+
 #: Sampled poses keep cond(J) below this so that the finite differences above are meaningful.
 WELL_CONDITIONED = 300.0
 
@@ -121,8 +129,12 @@ def test_ik_satisfies_loop_lengths_and_working_mode(name):
     side = np.sign(OC[..., 0] * OB[..., 1] - OC[..., 1] * OB[..., 0])
     assert np.all(side == mech.elbow)
     # The angles are those of the link vectors.
-    np.testing.assert_allclose(_wrap(p.theta1 - np.arctan2(OB[..., 1], OB[..., 0])), 0, atol=1e-14)
-    np.testing.assert_allclose(_wrap(p.theta2 - np.arctan2(BC[..., 1], BC[..., 0])), 0, atol=1e-14)
+    np.testing.assert_allclose(
+        _wrap(p.theta1 - np.arctan2(OB[..., 1], OB[..., 0])), 0, atol=IDENTITY_TOL
+    )
+    np.testing.assert_allclose(
+        _wrap(p.theta2 - np.arctan2(BC[..., 1], BC[..., 0])), 0, atol=IDENTITY_TOL
+    )
 
 
 def test_both_working_modes_mirror_each_other():
@@ -134,7 +146,9 @@ def test_both_working_modes_mirror_each_other():
     C, _ = _ref_points(mech, x)
     d = C - mech.base
     line = np.arctan2(d[..., 1], d[..., 0])
-    np.testing.assert_allclose(_wrap(a.theta1 - line), -_wrap(b.theta1 - line), atol=1e-14)
+    np.testing.assert_allclose(
+        _wrap(a.theta1 - line), -_wrap(b.theta1 - line), rtol=0, atol=IDENTITY_TOL
+    )
     assert np.all(_wrap(a.theta1 - line) > 0)
 
 
@@ -145,7 +159,7 @@ def test_ik_continuous_unwraps_along_a_trajectory():
     cont = inverse_kinematics(mech, x, continuous=True)
     wrapped = inverse_kinematics(mech, x, continuous=False)
     assert np.all(np.abs(np.diff(cont.theta1, axis=0)) < 0.1)
-    np.testing.assert_allclose(_wrap(cont.theta1 - wrapped.theta1), 0, atol=1e-12)
+    np.testing.assert_allclose(_wrap(cont.theta1 - wrapped.theta1), 0, atol=UNWRAP_TOL)
     assert np.all(np.abs(wrapped.theta1) <= np.pi)
 
 
@@ -167,8 +181,8 @@ def test_unreachable_pose_names_chain_time_distance_and_reach():
     assert "\n" not in msg
     assert f"chain {i + 1} " in msg and "sample 2" in msg and "t = 1.25 s" in msg
     nums = _floats(msg)
-    assert any(abs(v - L[2, i]) <= 1e-5 * L[2, i] for v in nums), msg
-    assert any(abs(v - reach[i]) <= 1e-5 * reach[i] for v in nums), msg
+    assert any(abs(v - L[2, i]) <= MESSAGE_RTOL * L[2, i] for v in nums), msg
+    assert any(abs(v - reach[i]) <= MESSAGE_RTOL * reach[i] for v in nums), msg
     assert "reach" in msg
 
 

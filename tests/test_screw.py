@@ -57,6 +57,21 @@ LINALG_RTOL = 1e-10
 #: scipy's SLSQP stops at ftol; 1e-12 on the objective gives tau to ~1e-6 relative.
 SLSQP_RTOL = 1e-5
 
+#: theta_dot from inverse_dynamics against J xi recomputed here: the same product, so equal to
+#: rounding of ~3 rad/s rates (0 measured on every case).
+RATE_ATOL = 1e-13
+
+#: Platform-only static load (link masses 1e-300 kg, their weights far below rounding): the
+#: force is -m_p g computed once more (0 measured), the moment a cross product of 0.1 m and
+#: ~10 N numbers (2.2e-16 relative measured).
+STATIC_FORCE_RTOL = 1e-14
+STATIC_MOMENT_RTOL = 1e-12
+
+#: Batched against one-sample calls: the same floating-point operations per sample, so equal to
+#: the last ulp (0 measured); 1e-15 relative only absorbs a different summation order.
+BATCH_RTOL = 1e-15
+BATCH_ATOL = 1e-15
+
 # Central-difference weights (offset, weight).
 D1_8 = ((1, 4 / 5), (2, -1 / 5), (3, 4 / 105), (4, -1 / 280))
 D2_8 = ((0, -205 / 72), (1, 8 / 5), (2, -1 / 5), (3, 8 / 315), (4, -1 / 560))
@@ -244,7 +259,9 @@ def test_rates_match_finite_differences(name):
         (dyn.alpha2, al[:, n : 2 * n]),
     ):
         assert np.max(np.abs(got - ref)) <= B_RTOL * np.max(np.abs(ref))
-    np.testing.assert_allclose(dyn.theta_dot, np.einsum("nij,nj->ni", dyn.J, xi), atol=1e-13)
+    np.testing.assert_allclose(
+        dyn.theta_dot, np.einsum("nij,nj->ni", dyn.J, xi), rtol=0, atol=RATE_ATOL
+    )
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -295,8 +312,10 @@ def test_gravity_alone_is_the_static_load():
     d = inverse_dynamics(only_platform, x, np.zeros((1, 3)), np.zeros((1, 3)))
     mp = mech.platform.mass
     r = pos[0, -1] - x[0, :2]
-    np.testing.assert_allclose(d.b[0, :2], -mp * g, rtol=1e-14)
-    np.testing.assert_allclose(d.b[0, 2], -mp * (r[0] * g[1] - r[1] * g[0]), rtol=1e-12)
+    np.testing.assert_allclose(d.b[0, :2], -mp * g, rtol=STATIC_FORCE_RTOL)
+    np.testing.assert_allclose(
+        d.b[0, 2], -mp * (r[0] * g[1] - r[1] * g[0]), rtol=STATIC_MOMENT_RTOL
+    )
 
 
 # ---------------------------------------------------------------- torques
@@ -359,9 +378,9 @@ def test_batched_torques_equal_per_sample():
     mech, x, xi, xi_dot, wrench, dyn = _run("asym4-wrench")
     tau = min_norm_torques(dyn.J, dyn.b)
     one = np.concatenate([min_norm_torques(dyn.J[k : k + 1], dyn.b[k : k + 1]) for k in range(5)])
-    np.testing.assert_allclose(tau[:5], one, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(tau[:5], one, rtol=BATCH_RTOL, atol=0)
     single = inverse_dynamics(mech, x[7], xi[7], xi_dot[7], None if wrench is None else wrench[7])
-    np.testing.assert_allclose(single.b[0], dyn.b[7], rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(single.b[0], dyn.b[7], rtol=BATCH_RTOL, atol=BATCH_ATOL)
     assert condition_number(dyn.J).shape == (len(TIMES),)
 
 

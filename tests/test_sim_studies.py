@@ -26,6 +26,9 @@ from rrr_drake.trajectory import preset
 
 #: Orders of an exact power law come back to rounding.
 ORDER_ATOL = 1e-12
+#: Fitted convergence order against PREDICTED_ORDER (first order): 1.002 measured in quick mode;
+#: 0.15 still tells first order from half or second order.
+CONVERGENCE_ORDER_TOL = 0.15
 #: The closed-form step response against a tight adaptive ODE solve (rtol 1e-11): equal up to
 #: the integrator's tolerance, relative to the peak.
 RESPONSE_RTOL = 1e-6
@@ -121,7 +124,7 @@ def test_study_data_has_the_report_series():
     d = study_data(quick=True)
     c = d["convergence"]
     assert list(c["h"]) == list(CONVERGENCE_STEPS)
-    assert abs(c["order"] - PREDICTED_ORDER) < 0.15
+    assert abs(c["order"] - PREDICTED_ORDER) < CONVERGENCE_ORDER_TOL
     assert len(c["series"]) == len(CONVERGENCE_STEPS)
     for s in c["series"]:
         assert s["t"].shape == s["error"].shape

@@ -60,6 +60,19 @@ MU_ROUNDING = 1e-13
 PRELOAD_CROSSCHECK_TOL = 1e-6  # N m
 #: Motor work against the kinetic energy change: SAP dissipates O(h), 0.3 % at 1e-4 s.
 ENERGY_RTOL = 0.01
+#: The platform's translational velocity at the start, as Drake evaluates it, against the plan's:
+#: the state is set from the plan, so equal to rounding of ~0.1 m/s (0 measured).
+START_TWIST_TOL = 1e-15  # m/s
+#: Plan from the CSV-sampled circle (Hermite interpolation of 5 ms samples) against the
+#: analytic one: |x^(4)| dt^4 / 384 ~ 1e-11 m on the pose (4.4e-11 m measured); the acceleration
+#: is the twist spline's derivative, O(dt^2) ~ 1e-5 relative on the torques at worst (3.2e-8 of
+#: max |tau| measured).
+SAMPLED_POSE_TOL = 1e-10  # m
+SAMPLED_TAU_RTOL = 1e-4
+#: Slack on the bound |mu - mu_plan| <= |B - B_ref| |tau_plan|: rounding of ~15 N m torques.
+MU_BOUND_SLACK = 1e-12  # N m
+#: The printed max position error has 4 significant digits (:.4g): <= 5e-4 relative.
+PRINTED_RTOL = 1e-3
 #: CSV values are written with 12 significant digits.
 CSV_RTOL = 5e-12
 #: A pulse that drives the open-loop mechanism through a chain's alignment at t ~ 0.02 s.
@@ -132,7 +145,9 @@ def test_start_is_assembled_with_loop_consistent_velocities(mech):
         v_tip = V_L.Shift(X_L.rotation().multiply([mech.l2[i], 0, 0])).translational()
         v_C = V_P.Shift(X_P.rotation().multiply(np.r_[mech.attach[i], 0.0])).translational()
         assert np.linalg.norm(v_tip - v_C) < START_VEL_TOL
-    np.testing.assert_allclose(V_P.translational()[:2], plan.xi[0, :2], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        V_P.translational()[:2], plan.xi[0, :2], rtol=0, atol=START_TWIST_TOL
+    )
 
 
 def test_feedforward_error_is_first_order_in_h(mech, paper):
@@ -190,7 +205,7 @@ def test_preload_sign_is_held(mech, paper):
     kin = ActualKinematics(mech, smap)
     B = np.array([kin(q)[2] for q in r.q])
     B_ref = allocation_null_direction(plan.J)
-    bound = np.linalg.norm(B - B_ref, axis=1) * np.linalg.norm(plan.tau, axis=1) + 1e-12
+    bound = np.linalg.norm(B - B_ref, axis=1) * np.linalg.norm(plan.tau, axis=1) + MU_BOUND_SLACK
     assert np.all(r.mu >= 0.2 - bound)
     assert np.abs(r.mu - r.mu_reaction).max() < PRELOAD_CROSSCHECK_TOL
     slow = simulate(
@@ -231,10 +246,8 @@ def test_sampled_trajectory_gives_the_analytic_plan(mech, tmp_path):
     sampled = load_trajectory(str(path))
     a = make_plan(mech, circle, time_step=1e-3, t_end=0.5)
     b = make_plan(mech, sampled, time_step=1e-3, t_end=0.5)
-    # Hermite interpolation from 5 ms samples: |x''''| dt^4 / 384 ~ 1e-11 m on the pose; the
-    # acceleration is the twist spline's derivative, O(dt^2) ~ 1e-5 relative on the torques.
-    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-4 * np.abs(a.tau).max())
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=SAMPLED_POSE_TOL)
+    np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=SAMPLED_TAU_RTOL * np.abs(a.tau).max())
 
 
 # --------------------------------------------------------------------------- CLI
@@ -266,7 +279,7 @@ def test_cli_writes_the_contract_csv_and_summary(tmp_path, capsys, mech, paper):
                  "real-time factor", "preload mu", "energy supplied"):  # fmt: skip
         assert what in stdout
     m = re.search(r"position error\s+max ([0-9.e+-]+) mm", stdout)
-    assert float(m.group(1)) == pytest.approx(r.max_position_error * 1e3, rel=1e-3)
+    assert float(m.group(1)) == pytest.approx(r.max_position_error * 1e3, rel=PRINTED_RTOL)
 
 
 def test_cli_stopped_run_writes_the_partial_log_and_exits_2(tmp_path, capsys):

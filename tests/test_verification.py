@@ -19,12 +19,17 @@ from rrr_drake.verification import (
     B_TOL,
     DEFAULT_CASES_DIR,
     J_TOL,
+    TAU_TOL,
     CaseError,
     case_files,
     load_case,
     run_case,
     run_verification,
 )
+
+#: The project's requirement on J and b (screw vs Drake), relative on every sample; the suite's
+#: own J_TOL and B_TOL are tighter, this pins the promise to users independently of them.
+PROJECT_REL = 1e-9
 
 #: Cases longer than this run on a subsample of SUBSAMPLE samples (ends kept); the rest in full.
 LONG = 450
@@ -93,7 +98,7 @@ def test_case_passes(path, references):
     } <= checks
     for r in res.checks:
         if r.check in ("J", "b"):
-            assert r.max_rel <= 1e-9  # the project's requirement, on every sample
+            assert r.max_rel <= PROJECT_REL
     n = case.mechanism.n
     assert res.b_screw.shape == res.b_drake.shape == (res.n_samples, 3)
     assert res.tau_screw.shape == res.tau_drake.shape == (res.n_samples, n)
@@ -107,7 +112,9 @@ def test_the_near_singular_case_is_reported():
     assert row.passed and row.max_abs >= case.expect_cond_min
     assert "cond(J)" in row.note and "grow" in row.note
     tau = next(r for r in res.checks if r.check == "tau")
-    assert tau.max_rel > 0  # a finite, reported error, not a hidden one
+    # A finite, reported error, not a hidden one: above zero (cond ~4e3 amplifies rounding) and
+    # within the suite's TAU_TOL (2e-14 measured at this pose).
+    assert 0 < tau.max_rel <= TAU_TOL
 
 
 def _write(tmp_path, name, text):
