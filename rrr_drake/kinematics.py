@@ -330,39 +330,21 @@ def _jacobian_parts(k: _Consts, X: np.ndarray, Y: np.ndarray, p: _ChainParts) ->
     return _JacobianParts(ux, uy, m, vx, vy, J_theta, inv, ux * inv, uy * inv, m * inv)
 
 
-def _put3(out: np.ndarray, a, b, c) -> np.ndarray:
-    """Write chain-major components (n, N) (or scalars) into out (N, n, 3)."""
-    for j, v in enumerate((a, b, c)):
-        out[..., j] = v.T if isinstance(v, np.ndarray) else v
-    return out
-
-
 def screw_jacobian(mech: Mechanism, poses: ChainPoses) -> ScrewJacobian:
-    """The Jacobian of Gao & Zhang (2014) Eq. 4-8 from planar screws.
+    """The Jacobian of Gao & Zhang (2014) Eq. 4-8 from planar screws, written as the paper does.
 
     The actuation wrench of chain i is the unit force along B_i -> C_i: its line passes through
     both passive joints, so it is reciprocal to their twists, and dotting the chain's twist sum
-    (Eq. 4) with it leaves only the actuated rate (Eq. 5).
+    (Eq. 4) with it leaves only the actuated rate (Eq. 5). Every screw is referenced at O'.
+    :func:`rrr_drake.screw.inverse_dynamics` evaluates the same quantities in a fused, blocked
+    kernel; the tests hold the two to rounding.
     """
-
-    def rows(a):  # (B, n, 2) -> two (n, B)
-        return a[..., 0].T, a[..., 1].T
-
-    k = _consts(mech)
-    N, n = poses.x.shape[0], mech.n
-    zeta_a, xi_1, J = np.empty((N, n, 3)), np.empty((N, n, 3)), np.empty((N, n, 3))
-    J_theta = np.empty((N, n))
-    for sl in _blocks(N):
-        sx, sy = rows(poses.s_W[sl])
-        cx, cy = rows(poses.p_WC[sl])
-        bx, by = rows(poses.p_WB[sl])
-        p = _ChainParts(sx, sy, cx, cy, bx - k.ox, by - k.oy, cx - bx, cy - by)
-        X, Y, _ = _rows(poses.x[sl])
-        q = _jacobian_parts(k, X, Y, p)
-        _put3(zeta_a[sl], q.ux, q.uy, q.m)
-        _put3(xi_1[sl], q.vx, q.vy, 1.0)
-        _put3(J[sl], q.Jx, q.Jy, q.Jm)
-        J_theta[sl] = q.J_theta.T
+    p_WO = poses.x[:, None, :2]
+    u = (poses.p_WC - poses.p_WB) / mech.l2[:, None]
+    zeta_a = line_wrench(poses.p_WC, u, p_WO)  # zeta_ia, reciprocal to the joints at B_i, C_i
+    xi_1 = revolute_twist(mech.base, p_WO)  # xi_i1, the actuated joint's unit twist
+    J_theta = reciprocal_product(zeta_a, xi_1)  # Eq. 5: zeta_ia o xi_i1
+    J = zeta_a / J_theta[..., None]  # Eq. 8: J = J_theta^-1 J_x
     return ScrewJacobian(zeta_a=zeta_a, xi_1=xi_1, J_x=zeta_a, J_theta=J_theta, J=J)
 
 

@@ -392,3 +392,25 @@ def test_singular_jacobian_is_a_typed_error(name):
     J[4, :, 2] = 0.0  # no motor can produce a moment: J^T loses rank
     with pytest.raises(SingularityError, match="singular at sample 4"):
         min_norm_torques(J, dyn.b)
+
+
+#: Two implementations of the same Jacobian: the paper-form screw_jacobian (twists, wrenches,
+#: reciprocal products) and the fused kernel inside inverse_dynamics. Same formulas, different
+#: order of floating-point operations: they agree to a few eps.
+KERNEL_TOL = 1.0e-13
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_fused_kernel_matches_the_paper_form_jacobian(n):
+    from rrr_drake.kinematics import inverse_kinematics, screw_jacobian
+
+    mech = asymmetric(n)
+    rng = np.random.default_rng(77 + n)
+    x = rng.uniform(-1, 1, (300, 3)) * [0.02, 0.02, 0.1]
+    xi = rng.normal(size=(300, 3))
+    dyn = inverse_dynamics(mech, x, xi, 0 * xi, continuous=False)
+    ref = screw_jacobian(mech, inverse_kinematics(mech, x, continuous=False))
+    scale = np.abs(ref.J).max()
+    assert np.abs(dyn.J - ref.J).max() <= KERNEL_TOL * scale
+    assert np.abs(dyn.jac.J_theta - ref.J_theta).max() <= KERNEL_TOL
+    assert np.abs(dyn.jac.zeta_a - ref.zeta_a).max() <= KERNEL_TOL
