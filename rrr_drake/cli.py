@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rrr-drake",
         description="Dynamics of redundantly actuated planar n-RRR robots, verified with Drake.",
     )
+    from rrr_drake import __version__
+
+    parser.add_argument("--version", action="version", version=f"rrr-drake {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, mod in _available():
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
