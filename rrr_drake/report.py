@@ -495,12 +495,19 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
     return s, solver
 
 
+#: Half width of the conditioning map, m: the presets reach about 0.2 m from the centre.
+CONDITIONING_HALF_WIDTH = 0.2
+
+
 def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Section:
     from rrr_drake.workspace import conditioning_map
 
     plt = _plt()
     s = Section("conditioning", "Workspace conditioning")
-    maps = {k: conditioning_map(m, resolution=resolution) for k, m in mechs.items()}
+    maps = {
+        k: conditioning_map(m, half_width=CONDITIONING_HALF_WIDTH, resolution=resolution)
+        for k, m in mechs.items()
+    }
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
     sing = maps["3rrr"]
     rows = []
