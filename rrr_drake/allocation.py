@@ -652,11 +652,6 @@ def torque_scale(setup: _Setup) -> np.ndarray:
     return setup.scale
 
 
-def unconstrained_mu(setup: _Setup) -> np.ndarray:
-    """mu* minimising a quadratic objective on the whole line, (N,) (0 for n = 3, min-max)."""
-    return setup.mu_star
-
-
 def _expand(a: np.ndarray, ndim: int) -> np.ndarray:
     """(N, ...) per-sample data with singleton axes up to ``ndim`` (before its own axes)."""
     return a.reshape(a.shape[:1] + (1,) * (ndim - 1) + a.shape[1:])
@@ -680,11 +675,16 @@ def _on_line(setup: _Setup, mu: np.ndarray) -> np.ndarray:
     return _expand(setup.tau0, mu.ndim) + mu[..., None] * _expand(setup.B, mu.ndim)
 
 
-def _select(setup: _Setup, mu: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Best index along the last axis: least key; keys within TIE_RTOL * scale tie, first wins."""
+def _candidates(setup: _Setup, mu: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Mask of the best entries along the last axis: least key, keys within TIE_RTOL * scale."""
     key = np.where(ok, _selection_key(setup, np.where(ok, mu, 0.0)), np.inf)
     kmin = key.min(axis=-1, keepdims=True)
-    cand = ok & (key <= kmin + TIE_RTOL * _expand(setup.scale, mu.ndim))
+    return ok & (key <= kmin + TIE_RTOL * _expand(setup.scale, mu.ndim))
+
+
+def _select(setup: _Setup, mu: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Best index along the last axis (:func:`_candidates`); among ties the first wins."""
+    cand = _candidates(setup, mu, ok)
     return np.argmax(cand, axis=-1), cand.any(axis=-1)
 
 
@@ -692,9 +692,7 @@ def _continue_ties(setup: _Setup, mu: np.ndarray, ok: np.ndarray, br: np.ndarray
     """Preload sign 'either': where both branches tie (mu* = 0 at rest), take the branch of
     the nearest sample without a tie, so that mu does not jump from +mu_min to -mu_min between
     a rest sample and its neighbour. (N, P) branch indices in, the same out."""
-    key = np.where(ok, _selection_key(setup, np.where(ok, mu, 0.0)), np.inf)
-    kmin = key.min(axis=-1, keepdims=True)
-    cand = ok & (key <= kmin + TIE_RTOL * _expand(setup.scale, mu.ndim))
+    cand = _candidates(setup, mu, ok)
     tie = cand.sum(axis=-1) > 1
     if not tie.any() or tie.all():
         return br

@@ -69,6 +69,7 @@ def machine_info() -> dict:
 
 
 def versions() -> dict:
+    """Versions of rrr_drake and of what it stands on (the one source for JSON and report)."""
     from importlib.metadata import version
 
     import numpy

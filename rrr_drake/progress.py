@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterable, Iterator
-from typing import TypeVar
-
-T = TypeVar("T")
 
 
 class Progress:
@@ -42,11 +38,3 @@ class Progress:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def track(items: Iterable[T], total: int, label: str = "") -> Iterator[T]:
-    """Iterate with a progress bar."""
-    with Progress(total, label) as p:
-        for it in items:
-            yield it
-            p.update()

@@ -7,7 +7,6 @@ against 4-RRR; allocation strategies; workspace conditioning; simulated runs; en
 from __future__ import annotations
 
 import datetime as _dt
-import platform as _platform
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -707,26 +706,12 @@ def section_simulation(out_dir: Path, *, quick: bool, animations: bool) -> Secti
 
 
 def section_environment(extra: dict[str, str] | None = None) -> Section:
-    import numpy
-    import scipy
+    from rrr_drake.bench import machine_info, versions
 
-    try:
-        from importlib.metadata import version
-
-        drake_version = version("drake")
-    except ImportError:  # pragma: no cover
-        drake_version = "not installed"
-    import rrr_drake
-
-    rows = [
-        ["date", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")],
-        ["rrr_drake", rrr_drake.__version__],
-        ["drake", drake_version],
-        ["numpy", numpy.__version__],
-        ["scipy", scipy.__version__],
-        ["python", _platform.python_version()],
-        ["machine", f"{_platform.machine()} {_platform.processor() or ''}".strip()],
-    ]
+    m = machine_info()
+    rows = [["date", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")]]
+    rows += [[k, v] for k, v in versions().items()]
+    rows.append(["machine", f"{m['cpu']}, {m['cores']} cores"])
     for k, v in (extra or {}).items():
         rows.append([k, v])
     s = Section("environment", "Environment")

@@ -41,7 +41,6 @@ import importlib
 import importlib.util
 import json
 import math
-import platform as _platform
 import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -652,22 +651,10 @@ class VerificationReport:
 
 
 def environment() -> dict:
-    """Versions and date of this run."""
-    from importlib.metadata import PackageNotFoundError, version
+    """Versions (:func:`rrr_drake.bench.versions`) and date of this run."""
+    from rrr_drake.bench import versions
 
-    def ver(pkg: str) -> str:
-        try:
-            return version(pkg)
-        except PackageNotFoundError:
-            return "not installed"
-
-    return {
-        "drake": ver("drake"),
-        "numpy": np.__version__,
-        "scipy": ver("scipy"),
-        "python": _platform.python_version(),
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-    }
+    return {**versions(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds")}
 
 
 def sim_study_results(quick: bool) -> list[CaseResult]:

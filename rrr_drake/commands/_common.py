@@ -40,10 +40,6 @@ def trajectory(args: argparse.Namespace) -> Trajectory:
     return load_trajectory(args.trajectory)
 
 
-def fmt_row(values, fmt: str = "{:9.4f}") -> str:
-    return " ".join(fmt.format(v) for v in values)
-
-
 def finite_float(text: str) -> float:
     """argparse type: a finite number."""
     try:
@@ -128,3 +124,16 @@ def cond_limit(text: str) -> float:
     if not v > 1.0:
         raise argparse.ArgumentTypeError(f"must exceed 1 (cond(J) >= 1 always), got {text!r}")
     return v
+
+
+def add_max_cond(p: argparse.ArgumentParser, what: str = "stop at a pose") -> None:
+    """``--max-cond C``: the cond(J) above which a pose counts as singular."""
+    from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+
+    p.add_argument(
+        "--max-cond",
+        type=cond_limit,
+        default=DEFAULT_COND_LIMIT,
+        metavar="C",
+        help=f"{what} whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
+    )

@@ -9,7 +9,7 @@ import numpy as np
 from rrr_drake import allocation
 from rrr_drake.commands import _common
 from rrr_drake.io import atomic_write_text, csv_text, numbered
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
+from rrr_drake.kinematics import check_conditioning
 
 HELP = (
     "torque allocation: min-norm (Eq. 19), weighted, min-max, power-optimal with preload over "
@@ -33,13 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="mp",
         help="mp: Drake MathematicalProgram + Clarabel (default); closed-form: exact, batched",
     )
-    p.add_argument(
-        "--max-cond",
-        type=_common.cond_limit,
-        default=DEFAULT_COND_LIMIT,
-        metavar="C",
-        help=f"stop at a pose whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
-    )
+    _common.add_max_cond(p)
     p.add_argument("--out", "-o", metavar="FILE.csv", help="write one row per sample")
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from rrr_drake.commands import _common
 from rrr_drake.io import atomic_write_text, csv_text, numbered
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
+from rrr_drake.kinematics import check_conditioning
 
 HELP = "inverse dynamics (paper's screw formulation or the Drake reference), min-norm torques"
 
@@ -24,13 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="screw: Gao & Zhang's screw theory + virtual work (default); drake: the "
         "independent MultibodyPlant reference",
     )
-    p.add_argument(
-        "--max-cond",
-        type=_common.cond_limit,
-        default=DEFAULT_COND_LIMIT,
-        metavar="C",
-        help=f"stop at a pose whose cond(J) exceeds C (default {DEFAULT_COND_LIMIT:g})",
-    )
+    _common.add_max_cond(p)
 
 
 def id_columns(n: int) -> list[str]:

@@ -46,7 +46,6 @@ def _pulse(text: str):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from rrr_drake.kinematics import DEFAULT_COND_LIMIT
     from rrr_drake.simulation import (
         CONTROLLERS,
         DEFAULT_BANDWIDTH_HZ,
@@ -108,14 +107,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="T0,DT,FX,FY,MZ",
         help="an unplanned external wrench pulse on the platform at O' (world frame)",
     )
-    p.add_argument(
-        "--max-cond",
-        type=_common.cond_limit,
-        default=DEFAULT_COND_LIMIT,
-        metavar="C",
-        help=f"refuse a planned pose, or stop the run at a simulated one, whose cond(J) exceeds "
-        f"C (default {DEFAULT_COND_LIMIT:g})",
-    )
+    _common.add_max_cond(p, "refuse a planned pose, or stop the run at a simulated one,")
     p.add_argument(
         "--until",
         type=_common.finite_float,
