@@ -654,7 +654,9 @@ def environment() -> dict:
     """Versions (:func:`rrr_drake.bench.versions`) and date of this run."""
     from rrr_drake.bench import versions
 
-    return {**versions(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    v = versions()
+    env = {k: v[k] for k in ("drake", "numpy", "scipy", "python")}  # the JSON's keys, unchanged
+    return {**env, "date": datetime.now(timezone.utc).isoformat(timespec="seconds")}
 
 
 def sim_study_results(quick: bool) -> list[CaseResult]:
