@@ -53,7 +53,7 @@ import numpy as np
 
 from rrr_drake.checks import CheckResult, compare
 from rrr_drake.errors import InputError, RRRError
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+from rrr_drake.kinematics import DEFAULT_COND_LIMIT, perp, platform_points
 from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
 from rrr_drake.mechanism import Mechanism, load_mechanism
 from rrr_drake.progress import Progress
@@ -427,10 +427,8 @@ def _residual_row(
 
 def _point_kinematics(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Speed and acceleration magnitudes of the points C_i from the platform motion, (N, n)."""
-    c, s = np.cos(traj.x[:, 2]), np.sin(traj.x[:, 2])
-    R = np.stack((np.stack((c, -s), -1), np.stack((s, c), -1)), -2)
-    r = np.einsum("nij,cj->nci", R, mech.attach)
-    perp_r = np.stack((-r[..., 1], r[..., 0]), -1)
+    _, r = platform_points(mech, traj.x)  # r = C_i - O' in W
+    perp_r = perp(r)
     w, al = traj.xi[:, 2, None, None], traj.xi_dot[:, 2, None, None]
     v = traj.xi[:, None, :2] + w * perp_r
     a = traj.xi_dot[:, None, :2] + al * perp_r - w**2 * r
