@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -430,18 +431,34 @@ def _conv_rows(case: str, cs: ConvergenceStudy) -> list[CheckResult]:
     return rows
 
 
+@lru_cache(maxsize=1)
+def _paper_studies() -> tuple[ConvergenceStudy, TrackingStudy, DisturbanceStudy]:
+    """The 4rrr / paper-trajectory studies, run once per process: ``verify`` and the report's
+    plots (:func:`study_data`) read the same deterministic runs."""
+    mech, traj = load_mechanism("4rrr"), trajectory_preset("paper")
+    return (
+        convergence_study(mech, traj),
+        tracking_study(mech, traj),
+        disturbance_study(mech, traj),
+    )
+
+
+@lru_cache(maxsize=1)
+def _preload_study() -> PreloadStudy:
+    """The 6 s preload run of the 4rrr, once per process."""
+    return preload_study(load_mechanism("4rrr"))
+
+
 def verification_checks(quick: bool = False) -> list[CheckResult]:
     """Rows for ``rrr-drake verify``: convergence, tracking, loops, preload, energy, pulse.
 
     ``quick`` drops the 6 s preload run (6000 steps, ~3 s); the others are a few hundred
     steps each (about 2 s in all).
     """
-    mech = load_mechanism("4rrr")
-    traj = trajectory_preset("paper")
     case = "4rrr-paper"
-    rows = _conv_rows(case, convergence_study(mech, traj))
+    cs, tr, ds = _paper_studies()
+    rows = _conv_rows(case, cs)
 
-    tr = tracking_study(mech, traj)
     r = tr.result
     err = r.max_position_error
     rows.append(
@@ -504,7 +521,6 @@ def verification_checks(quick: bool = False) -> list[CheckResult]:
         )
     )
 
-    ds = disturbance_study(mech, traj)
     rel_p = abs(ds.peak / ds.predicted_peak - 1.0)
     ok = (
         math.isfinite(ds.recovery_time)
@@ -529,7 +545,7 @@ def verification_checks(quick: bool = False) -> list[CheckResult]:
         )
     )
     if not quick:
-        ps = preload_study(mech)
+        ps = _preload_study()
         r = ps.result
         short = float(ps.preload_min - np.min(r.mu))
         extra = int(np.abs(ps.sign_changes - ps.plan_sign_changes).sum())
@@ -564,11 +580,7 @@ def study_data(quick: bool = False) -> dict:
     predicted, open_loop_error, peak, recovery_time, pulse), and unless ``quick``,
     ``preload`` (t, mu, mu_plan, tau).
     """
-    mech = load_mechanism("4rrr")
-    traj = trajectory_preset("paper")
-    cs = convergence_study(mech, traj)
-    tr = tracking_study(mech, traj)
-    ds = disturbance_study(mech, traj)
+    cs, tr, ds = _paper_studies()
     out = {
         "convergence": {
             "h": cs.h,
@@ -610,7 +622,7 @@ def study_data(quick: bool = False) -> dict:
         },
     }
     if not quick:
-        ps = preload_study(mech)
+        ps = _preload_study()
         out["preload"] = {
             "t": ps.result.t,
             "mu": ps.result.mu,
