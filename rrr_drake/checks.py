@@ -6,6 +6,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+KINDS = ("independent", "residual")
+"""``independent``: the two sides share no solve. ``residual``: the residual of a solve that
+produced one of its sides (it can only fail through ill-conditioning or a solver bug)."""
+
+TOL_ON = ("rel", "abs")
+
 
 @dataclass(frozen=True)
 class CheckResult:
@@ -20,6 +26,11 @@ class CheckResult:
         passed: whether it passed.
         note: what is compared and why the tolerance is what it is; may carry a finding
             (for example a near-singular pose) that is reported, not hidden.
+        kind: ``independent`` or ``residual`` (see :data:`KINDS`).
+        unit: unit of ``max_abs`` (``""`` for a dimensionless quantity); ``max_rel`` is always
+            dimensionless.
+        tol_on: which value ``tol`` bounds: ``rel`` (``max_rel``) or ``abs`` (``max_abs``, in
+            ``unit``).
     """
 
     case: str
@@ -29,6 +40,17 @@ class CheckResult:
     tol: float
     passed: bool
     note: str = ""
+    kind: str = "independent"
+    unit: str = ""
+    tol_on: str = "rel"
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"check {self.case}/{self.check}: kind {self.kind!r} not in {KINDS}")
+        if self.tol_on not in TOL_ON:
+            raise ValueError(
+                f"check {self.case}/{self.check}: tol_on {self.tol_on!r} not in {TOL_ON}"
+            )
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -46,6 +68,9 @@ class CheckResult:
             tol=float(d["tol"]),
             passed=bool(d["passed"]),
             note=d.get("note", ""),
+            kind=d.get("kind", "independent"),
+            unit=d.get("unit", ""),
+            tol_on=d.get("tol_on", "rel"),
         )
 
 
@@ -58,6 +83,8 @@ def compare(
     tol: float,
     scale: float | None = None,
     note: str = "",
+    kind: str = "independent",
+    unit: str = "",
 ) -> CheckResult:
     """Compare two arrays sample by sample (first axis = samples).
 
@@ -74,4 +101,5 @@ def compare(
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(ref > 0, err / ref, np.where(err > 0, np.inf, 0.0))
     max_rel = float(rel.max())
-    return CheckResult(case, check, float(err.max()), max_rel, tol, bool(max_rel <= tol), note)
+    passed = bool(max_rel <= tol)
+    return CheckResult(case, check, float(err.max()), max_rel, tol, passed, note, kind, unit)
