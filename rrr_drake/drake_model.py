@@ -119,6 +119,16 @@ def _bar_visual(name: str, length: float, rgba: str) -> str:
     )
 
 
+def _rotor(drive) -> str:
+    """Drake's reflected inertia on an actuated joint: rho^2 I_r on its mass-matrix diagonal."""
+    if drive is None:
+        return ""
+    return (
+        f"      <drake:rotor_inertia>{_f(drive.rotor_inertia)}</drake:rotor_inertia>\n"
+        f"      <drake:gear_ratio>{_f(drive.gear_ratio)}</drake:gear_ratio>\n"
+    )
+
+
 def _comment_safe(text: str) -> str:
     """``text`` made safe inside an XML comment (escaped, no ``--``)."""
     out = escape(text)
@@ -220,7 +230,7 @@ def make_sdf(mech: Mechanism, *, spec: str | None = None) -> str:
         out.append(
             f'    <joint name="{names.joint(i, 1)}" type="revolute">\n'
             f"      <parent>{names.ground}</parent>\n      <child>{names.link(i, 1)}</child>\n"
-            f"      <axis><xyz>0 0 1</xyz></axis>\n    </joint>\n"
+            f"      <axis><xyz>0 0 1</xyz></axis>\n{_rotor(c.drive)}    </joint>\n"
         )
         out.append(f'    <link name="{names.link(i, 2)}">\n')
         out.append(f"      <pose>{_f(bx)} {_f(c.base[1])} 0 0 0 0</pose>\n")

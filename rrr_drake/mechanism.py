@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from rrr_drake.drive import Drive, drive_from_dict
 from rrr_drake.errors import MechanismError
 
 if sys.version_info >= (3, 11):
@@ -33,7 +34,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-PRESETS = ("4rrr", "3rrr")
+PRESETS = ("4rrr", "3rrr", "4rrr-geared", "3rrr-geared")
 
 
 def _number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -85,7 +86,12 @@ class Link:
 
 @dataclass(frozen=True)
 class Chain:
-    """One RRR chain: base point, platform attachment, working mode and links."""
+    """One RRR chain: base point, platform attachment, working mode and links.
+
+    ``torque_limit`` is the output (joint-side) limit, N m; ``drive`` the optional gearmotor
+    (:class:`~rrr_drake.drive.Drive`, none: direct drive); ``motor_torque_limit`` the optional
+    limit at the motor shaft, N m.
+    """
 
     base: tuple[float, float]
     attach: tuple[float, float]
@@ -93,12 +99,18 @@ class Chain:
     link1: Link
     link2: Link
     torque_limit: float | None = None
+    drive: Drive | None = None
+    motor_torque_limit: float | None = None
 
     def __post_init__(self) -> None:
         if self.elbow not in (1, -1):
             raise MechanismError(f"chain.elbow: expected +1 or -1, got {self.elbow!r}")
         if self.torque_limit is not None:
             _number(self.torque_limit, "chain.torque_limit", positive=True)
+        if self.drive is not None and not isinstance(self.drive, Drive):
+            raise MechanismError(f"chain.drive: expected a Drive, got {type(self.drive).__name__}")
+        if self.motor_torque_limit is not None:
+            _number(self.motor_torque_limit, "chain.motor_torque_limit", positive=True)
 
 
 @dataclass(frozen=True)
@@ -212,6 +224,7 @@ class Mechanism:
 _TOP_KEYS = {"name", "gravity", "platform", "chains"}
 _PLATFORM_KEYS = {"mass", "inertia", "com"}
 _CHAIN_KEYS = {"base", "attach", "elbow", "torque_limit", "link1", "link2"}
+_CHAIN_KEYS |= {"drive", "motor_torque_limit"}  # optional gearmotor (rrr_drake.drive)
 _LINK_KEYS = {"length", "mass", "inertia", "com"}
 
 
@@ -292,6 +305,9 @@ def mechanism_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> M
         limit = c.get("torque_limit")
         if limit is not None:
             limit = _number(limit, f"{where}.torque_limit", positive=True)
+        motor_limit = c.get("motor_torque_limit")
+        if motor_limit is not None:
+            motor_limit = _number(motor_limit, f"{where}.motor_torque_limit", positive=True)
         chains.append(
             Chain(
                 base=_vec2(_require(c, "base", where, "[x, y], m"), f"{where}.base"),
@@ -300,6 +316,8 @@ def mechanism_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> M
                 link1=_link(_require(c, "link1", where, "an inline table"), f"{where}.link1"),
                 link2=_link(_require(c, "link2", where, "an inline table"), f"{where}.link2"),
                 torque_limit=limit,
+                drive=None if "drive" not in c else drive_from_dict(c["drive"], f"{where}.drive"),
+                motor_torque_limit=motor_limit,
             )
         )
     return Mechanism(
@@ -370,6 +388,10 @@ def mechanism_to_toml(mech: Mechanism) -> str:
         ]
         if c.torque_limit is not None:
             lines.append(f"torque_limit = {f(c.torque_limit)}")
+        if c.motor_torque_limit is not None:
+            lines.append(f"motor_torque_limit = {f(c.motor_torque_limit)}")
+        if c.drive is not None:
+            lines.append(f"drive = {c.drive.to_toml()}")
         for key, ln in (("link1", c.link1), ("link2", c.link2)):
             lines.append(
                 f"{key} = {{ length = {f(ln.length)}, mass = {f(ln.mass)}, "

@@ -448,6 +448,7 @@ def run_case(
         RRRError: the case cannot be evaluated (unreachable pose, model error, ...).
     """
     from rrr_drake.drake_reference import DrakeReference
+    from rrr_drake.drive import has_drives, rotor_wrench
     from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
     t0 = time.perf_counter()
@@ -458,7 +459,10 @@ def run_case(
         ref = refs[mech] = DrakeReference(mech)
 
     dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
-    tau_s = min_norm_torques(dyn.J, dyn.b)
+    b_s = dyn.b  # with drives, plus the rotors' reflected inertia that Drake's model carries:
+    if has_drives(mech):
+        b_s = dyn.b + rotor_wrench(mech, dyn.J, dyn.theta_ddot)
+    tau_s = min_norm_torques(dyn.J, b_s)
     dr = ref.solve_trajectory(traj)
     rows: list[CheckResult] = []
 
@@ -478,7 +482,7 @@ def run_case(
         compare(
             name,
             "b",
-            dyn.b,
+            b_s,
             dr.b,
             tol=B_TOL,
             scale=REL_FLOOR * _peak(dr.b),
@@ -552,7 +556,7 @@ def run_case(
         description=case.description,
         checks=tuple(rows),
         t=traj.t,
-        b_screw=dyn.b,
+        b_screw=b_s,
         b_drake=dr.b,
         tau_screw=tau_s,
         tau_drake=dr.tau,

@@ -98,7 +98,7 @@ def test_good_file_parses_to_the_stated_values():
 @pytest.mark.parametrize("name", PRESETS)
 def test_presets_load(name):
     mech = load_mechanism(name)
-    assert mech.n == {"4rrr": 4, "3rrr": 3}[name]
+    assert mech.n == int(name[0])  # 4rrr, 4rrr-geared: 4 chains
     assert mech.name == name
     # The file on disk is the same preset.
     assert load_mechanism(preset_path(name)) == mech

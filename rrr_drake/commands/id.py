@@ -7,6 +7,7 @@ import argparse
 import numpy as np
 
 from rrr_drake.commands import _common
+from rrr_drake.drive import has_drives, motor_torques
 from rrr_drake.io import atomic_write_text, csv_text, numbered
 from rrr_drake.kinematics import check_conditioning
 
@@ -27,8 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     _common.add_max_cond(p)
 
 
-def id_columns(n: int) -> list[str]:
-    """The ``id`` CSV header (a contract)."""
+def id_columns(n: int, *, drives: bool = False) -> list[str]:
+    """The ``id`` CSV header (a contract); ``tau_motor_1..n`` only for a mechanism with drives."""
     return (
         ["t"]
         + numbered("theta", n)
@@ -36,32 +37,41 @@ def id_columns(n: int) -> list[str]:
         + ["b_fx", "b_fy", "b_mz"]
         + numbered("tau", n)
         + ["cond_J"]
+        + (numbered("tau_motor", n) if drives else [])
     )
 
 
 def compute(mech, traj, formulation: str):
-    """(theta1, theta_dot, b, tau, cond) along ``traj`` with the chosen formulation."""
+    """(theta1, theta_dot, b, tau, cond, theta_ddot) along ``traj`` with the chosen formulation.
+
+    b and tau are output-side (the links and platform only, without the drives' rotors).
+    """
     if formulation == "drake":
         from rrr_drake.drake_reference import DrakeReference
+        from rrr_drake.drive import drake_actuated_accelerations, without_drives
 
-        ref = DrakeReference(mech).solve_trajectory(traj)
-        return ref.theta1, ref.theta_dot, ref.b, ref.tau, ref.cond
+        ref = DrakeReference(without_drives(mech))
+        res = ref.solve_trajectory(traj)
+        theta_ddot = drake_actuated_accelerations(ref, res)
+        return res.theta1, res.theta_dot, res.b, res.tau, res.cond, theta_ddot
     from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
     dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
-    return dyn.poses.theta1, dyn.theta_dot, dyn.b, min_norm_torques(dyn.J, dyn.b), dyn.cond
+    tau = min_norm_torques(dyn.J, dyn.b)
+    return dyn.poses.theta1, dyn.theta_dot, dyn.b, tau, dyn.cond, dyn.theta_ddot
 
 
 def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
-    theta1, theta_dot, b, tau, cond = compute(mech, traj, args.formulation)
+    theta1, theta_dot, b, tau, cond, theta_ddot = compute(mech, traj, args.formulation)
     check_conditioning(cond, t=traj.t, limit=args.max_cond)
+    geared = has_drives(mech)
+    cols = [traj.t, theta1, theta_dot, b + 0.0, tau + 0.0, cond]
+    if geared:
+        cols.append(motor_torques(mech, tau, theta_dot, theta_ddot) + 0.0)
     if args.out:
-        atomic_write_text(
-            args.out,
-            csv_text(id_columns(mech.n), [traj.t, theta1, theta_dot, b + 0.0, tau + 0.0, cond]),
-        )
+        atomic_write_text(args.out, csv_text(id_columns(mech.n, drives=geared), cols))
     peak = np.abs(tau).max(axis=0)
     print(
         f"mechanism {mech.name} ({mech.n} chains), trajectory {traj.name} "
@@ -72,6 +82,9 @@ def run(args: argparse.Namespace) -> int:
         k = int(np.argmax(np.abs(tau[:, i - 1])))
         print(f"  peak |tau_{i}| = {v:8.4f} N m at t = {traj.t[k]:.4g} s")
     print(f"  peak single-motor |tau| = {peak.max():.4f} N m (motor {int(np.argmax(peak)) + 1})")
+    if geared:
+        peak_m = np.abs(cols[-1]).max(axis=0)
+        print("  peak |tau_motor| [N m] = " + ", ".join(f"{v:.4f}" for v in peak_m))
     k = int(np.argmax(cond))
     print(f"  worst cond(J) = {cond[k]:.4g} at t = {traj.t[k]:.4g} s")
     if args.out:
