@@ -275,10 +275,7 @@ def output_torque_bounds(
     N = gear_ratios(mech)
     r = motor_torques(mech, np.zeros_like(theta_dot, dtype=float), theta_dot, theta_ddot)
     L = motor_torque_limits(mech)
-    with np.errstate(invalid="ignore"):
-        lo = np.where(np.isfinite(L), N * (-L - r), -np.inf)
-        hi = np.where(np.isfinite(L), N * (L - r), np.inf)
-    return lo, hi
+    return N * (-L - r), N * (L - r)
 
 
 def drake_actuated_accelerations(ref, result) -> np.ndarray:
