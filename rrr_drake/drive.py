@@ -133,7 +133,7 @@ def drive_from_dict(data: Any, where: str) -> Drive:
 
 def has_drives(mech: Mechanism) -> bool:
     """Whether any chain carries a drive."""
-    return any(getattr(c, "drive", None) is not None for c in mech.chains)
+    return any(c.drive is not None for c in mech.chains)
 
 
 #: A chain without a drive: N = 1, no rotor, no play, no friction (the mesh is rigid).
@@ -151,10 +151,7 @@ _DIRECT = {
 def _column(mech: Mechanism, attr: str) -> np.ndarray:
     """Per-chain drive attribute (n,), the direct-drive value where a chain has no drive."""
     return np.array(
-        [
-            _DIRECT[attr] if getattr(c, "drive", None) is None else getattr(c.drive, attr)
-            for c in mech.chains
-        ],
+        [_DIRECT[attr] if c.drive is None else getattr(c.drive, attr) for c in mech.chains],
         dtype=float,
     )
 
@@ -172,10 +169,7 @@ def reflected_inertias(mech: Mechanism) -> np.ndarray:
 def motor_torque_limits(mech: Mechanism) -> np.ndarray:
     """Per-motor shaft torque limit, N m, inf where none is given, (n,)."""
     return np.array(
-        [
-            math.inf if getattr(c, "motor_torque_limit", None) is None else c.motor_torque_limit
-            for c in mech.chains
-        ]
+        [math.inf if c.motor_torque_limit is None else c.motor_torque_limit for c in mech.chains]
     )
 
 

@@ -8,6 +8,7 @@ closed-chain simulation uses), the rotor is actuated by a constant torque.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -39,12 +40,7 @@ DRIVE = Drive(
     viscous=1.0e-5,
 )
 J_LINK = 4.0e-3
-FRICTIONLESS = Drive(
-    gear_ratio=DRIVE.gear_ratio,
-    rotor_inertia=DRIVE.rotor_inertia,
-    backlash=DRIVE.backlash,
-    mesh_stiffness=DRIVE.mesh_stiffness,
-)
+FRICTIONLESS = replace(DRIVE, mesh_damping=0.0, coulomb=0.0, viscous=0.0)
 #: Free motion inside the gap: both bodies coast; the positions after n steps of h are
 #: theta0 + omega n h with n roundings of a sum, ~n eps |theta| ~ 1e-12 rad over 2000 steps.
 FREE_MOTION_ATOL = 1.0e-11
@@ -145,13 +141,7 @@ def test_contact_torque_never_pulls_when_the_teeth_separate():
     # Strong damping and the teeth separating fast from a small deflection on flank +1: the
     # classical dead zone k (delta - b/2) + c delta_dot is negative here (it would pull the
     # teeth together); the mesh torque must stay >= 0 on flank +1 and <= 0 on flank -1.
-    damped = Drive(
-        gear_ratio=50.0,
-        rotor_inertia=7.0e-6,
-        backlash=3.4907e-3,
-        mesh_stiffness=3.4377e3,
-        mesh_damping=5.0,
-    )
+    damped = replace(FRICTIONLESS, mesh_damping=5.0)
     half = 0.5 * damped.backlash
     t, x, tau_mesh, play, flank = _simulate(
         damped, h=1.0e-5, T=0.05, delta0=half + 1.0e-4, delta_dot0=-0.6
@@ -176,13 +166,7 @@ def test_positive_motor_torque_loads_flank_plus_one_and_momentum_balances():
     # impulse of the torques on it: the discrete step applies the logged torque of step n over
     # [t_n, t_n+1], so J_l omega_l = h sum(tau_mesh) and I_r omega_r = u t - h sum(tau_mesh) / N
     # to rounding (~n eps of the momentum).
-    damped = Drive(
-        gear_ratio=50.0,
-        rotor_inertia=7.0e-6,
-        backlash=3.4907e-3,
-        mesh_stiffness=3.4377e3,
-        mesh_damping=0.37,
-    )
+    damped = replace(FRICTIONLESS, mesh_damping=DRIVE.mesh_damping)
     h, u = 1.0e-4, 0.02
     t, x, tau_mesh, play, flank = _simulate(damped, h=h, T=0.1, u=u)
     assert set(np.unique(flank)) == {0.0, 1.0} and np.all(tau_mesh >= 0.0)
@@ -229,23 +213,13 @@ def test_a_drive_without_rotor_inertia_cannot_be_simulated():
         check_time_step([rigid], [J_LINK], 1.0e-4)
 
 
-def _free_rotor(drive: Drive):
-    """The drive with a play so large that the rotor never meets a flank in these runs."""
-    return Drive(
-        gear_ratio=drive.gear_ratio,
-        rotor_inertia=drive.rotor_inertia,
-        backlash=100.0,
-        mesh_stiffness=drive.mesh_stiffness,
-        coulomb=drive.coulomb,
-        viscous=drive.viscous,
-    )
+#: The rotor alone: a play so large that it never meets a flank in these runs, no mesh damping.
+FREE_ROTOR = replace(FRICTIONLESS, backlash=100.0)
 
 
 def test_coulomb_friction_stops_the_rotor_in_the_analytic_time_without_chatter():
     # Coulomb only: omega_r(t) = omega0 - (c / I_r) t until it stops at t_stop = I_r omega0 / c.
-    d = _free_rotor(
-        Drive(gear_ratio=50.0, rotor_inertia=7.0e-6, backlash=0.0, mesh_stiffness=1.0, coulomb=0.01)
-    )
+    d = replace(FREE_ROTOR, coulomb=0.01)
     h, omega0 = 1.0e-4, 50.0
     t, x, *_ = _simulate(d, h=h, T=0.06, delta_dot0=omega0 / d.gear_ratio)
     w = x[2]
@@ -262,11 +236,7 @@ def test_coulomb_friction_stops_the_rotor_in_the_analytic_time_without_chatter()
 
 
 def test_viscous_friction_decays_the_rotor_exponentially():
-    d = _free_rotor(
-        Drive(
-            gear_ratio=50.0, rotor_inertia=7.0e-6, backlash=0.0, mesh_stiffness=1.0, viscous=1.0e-5
-        )
-    )
+    d = replace(FREE_ROTOR, viscous=1.0e-5)
     h, omega0, T = 1.0e-4, 50.0, 0.5
     t, x, *_ = _simulate(d, h=h, T=T, delta_dot0=omega0 / d.gear_ratio)
     lam = d.viscous / d.rotor_inertia
