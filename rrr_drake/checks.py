@@ -20,9 +20,10 @@ class CheckResult:
     Attributes:
         case: case name (e.g. ``4rrr-paper``).
         check: check name (e.g. ``J``, ``b``, ``tau``, ``loop``, ``energy``).
-        max_abs: largest absolute error over the samples.
-        max_rel: largest relative error (error / a stated scale), over the samples.
-        tol: the tolerance the check is held to (on ``max_rel`` unless ``note`` says otherwise).
+        max_abs: largest absolute error over the samples, in ``unit``.
+        max_rel: largest relative error (error / a stated scale), over the samples; always
+            dimensionless, NaN for a row that has no relative error (it bounds ``max_abs``).
+        tol: the tolerance the check is held to, on the value ``tol_on`` names.
         passed: whether it passed.
         note: what is compared and why the tolerance is what it is; may carry a finding
             (for example a near-singular pose) that is reported, not hidden.
@@ -51,6 +52,11 @@ class CheckResult:
             raise ValueError(
                 f"check {self.case}/{self.check}: tol_on {self.tol_on!r} not in {TOL_ON}"
             )
+
+    @property
+    def bounded(self) -> float:
+        """The value ``tol`` bounds: ``max_rel`` or ``max_abs`` (see ``tol_on``)."""
+        return self.max_rel if self.tol_on == "rel" else self.max_abs
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -103,3 +109,27 @@ def compare(
     max_rel = float(rel.max())
     passed = bool(max_rel <= tol)
     return CheckResult(case, check, float(err.max()), max_rel, tol, passed, note, kind, unit)
+
+
+def scaled_error(
+    case: str,
+    check: str,
+    err: np.ndarray,
+    *,
+    scale: float,
+    tol: float,
+    note: str = "",
+    kind: str = "independent",
+    unit: str = "",
+) -> CheckResult:
+    """A row from errors (ideally 0) against one scale: max_abs = max err, max_rel = / scale.
+
+    Args:
+        err: non-negative errors, any shape (for example per sample), in ``unit``.
+        scale: the magnitude the errors are relative to (the case's peak of the quantity), in
+            ``unit``; a zero scale makes any non-zero error infinitely large.
+    """
+    max_abs = float(np.max(err))
+    max_rel = max_abs / scale if scale > 0 else (0.0 if max_abs == 0 else np.inf)
+    passed = bool(max_rel <= tol)
+    return CheckResult(case, check, max_abs, float(max_rel), tol, passed, note, kind, unit)

@@ -33,7 +33,7 @@ import numpy as np
 
 from rrr_drake.drake_model import ModelNames, make_plant, make_sdf
 from rrr_drake.errors import DrakeModelError, SingularityError
-from rrr_drake.kinematics import inverse_kinematics
+from rrr_drake.kinematics import as_batch, inverse_kinematics, sample_label
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.trajectory import Trajectory
 
@@ -123,15 +123,6 @@ class DrakeIDResult:
         return int(self.theta1.shape[0])
 
 
-def _batch(a, N: int, name: str) -> np.ndarray:
-    a = np.asarray(a, dtype=float)
-    if a.ndim == 1:
-        a = a[None, :]
-    if a.shape != (N, 3):
-        raise ValueError(f"{name}: expected shape ({N}, 3), got {a.shape}")
-    return a
-
-
 _DRAKE_NS = "{http://drake.mit.edu}"
 
 
@@ -184,8 +175,30 @@ def _ball_constraints(sdf_text: str, names: ModelNames, source: str) -> list:
     return out
 
 
-def _where(k: int, t: np.ndarray | None) -> str:
-    return f"sample {k}" if t is None else f"sample {k} (t = {t[k]:.6g} s)"
+@dataclass(frozen=True)
+class ChainPoints:
+    """Drake's world-frame points of every chain at N states, (N, n, 3) each, m (m/s, m/s^2).
+
+    Attributes:
+        p_WO: O_i, the axis of joint i1 (its frame on link i1).
+        p_WB: B_i, the axis of joint i2 (its frame on link i2).
+        p_Wtip: the ball constraint's point on link i2 (the chain's side of C_i).
+        p_WC: the ball constraint's point on the platform (the platform's side of C_i).
+        v_WB, v_Wtip, v_WC: their velocities at the given v (None without v).
+        a_WB, a_Wtip, a_WC: their accelerations J vdot + Jdot v at the given v, vdot (None
+            without vdot).
+    """
+
+    p_WO: np.ndarray
+    p_WB: np.ndarray
+    p_Wtip: np.ndarray
+    p_WC: np.ndarray
+    v_WB: np.ndarray | None = None
+    v_Wtip: np.ndarray | None = None
+    v_WC: np.ndarray | None = None
+    a_WB: np.ndarray | None = None
+    a_Wtip: np.ndarray | None = None
+    a_WC: np.ndarray | None = None
 
 
 class DrakeReference:
@@ -268,6 +281,9 @@ class DrakeReference:
                 f"({plant.num_actuators()} actuators for {n} chains)"
             )
         self._world = plant.world_frame()
+        # The joint axes O_i (joint i1) and B_i (joint i2), as the model places them.
+        self._framesO = [j.frame_on_child() for j in j1]
+        self._framesB = [j.frame_on_child() for j in j2]
         self._frames2 = [body.body_frame() for body in self._links2]
         self._frameP = self._platform.body_frame()
         self._p_tip = [p_AP.reshape(3, 1).copy() for p_AP, _ in loops]
@@ -314,7 +330,7 @@ class DrakeReference:
         if np.any(bad):
             k, i = (int(a[0]) for a in np.nonzero(bad))
             raise DrakeModelError(
-                f"{self.mech.name}: chain {i + 1}: loop cannot be closed at {_where(k, t)}: "
+                f"{self.mech.name}: chain {i + 1}: loop cannot be closed at {sample_label(k, t)}: "
                 f"|p_W(tip of {self.names.link(i + 1, 2)}) - p_W(C_{i + 1})| = {dist[k, i]:.3g} m "
                 f"> {LOOP_CLOSURE_TOLERANCE:.0e} m (the Drake model does not match the mechanism)"
             )
@@ -327,8 +343,8 @@ class DrakeReference:
         except np.linalg.LinAlgError:
             k = int(np.argmin(np.abs(np.linalg.det(A_c))))
             raise SingularityError(
-                f"{self.mech.name}: a chain is at a serial singularity at {_where(k, t)}: the loop "
-                "Jacobian of its passive and actuated joints is singular"
+                f"{self.mech.name}: a chain is at a serial singularity at {sample_label(k, t)}: "
+                "the loop Jacobian of its passive and actuated joints is singular"
             ) from None
         V = np.zeros((N, nv, 3))
         V[:, self._vc, :] = X
@@ -342,10 +358,68 @@ class DrakeReference:
         q = self.positions(x, t=t)
         return q, self._kinematics(q, t)[3]
 
+    def chain_points(
+        self, q: np.ndarray, v: np.ndarray | None = None, vdot: np.ndarray | None = None
+    ) -> ChainPoints:
+        """Drake's positions (and velocities, accelerations) of the chain points at N states.
+
+        Positions from ``CalcPointsPositions``; velocities ``Jv v`` and accelerations
+        ``Jv vdot + Jdot v`` from ``CalcJacobianTranslationalVelocity`` and
+        ``CalcBiasTranslationalAcceleration`` (kV). Nothing here enforces the loops.
+
+        Args:
+            q: tree positions (N, nq); v, vdot: tree velocities and accelerations (N, nv).
+        """
+        plant, ctx, kV, W = self.plant, self.context, self._kV, self._world
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        N, n = q.shape[0], self.mech.n
+        want_v, want_a = v is not None, vdot is not None
+        if want_a and not want_v:
+            raise ValueError("chain_points: vdot needs v")
+        # Per chain: O_i on joint i1's frame; B_i and the tip on link i2 (one call, 2 points).
+        pts2 = [np.hstack((np.zeros((3, 1)), tip)) for tip in self._p_tip]
+        origin = np.zeros((3, 1))
+        P = np.empty((4, N, n, 3))
+        Vel = np.empty((3, N, n, 3)) if want_v else None
+        Acc = np.empty((3, N, n, 3)) if want_a else None
+        frameP, p_PC = self._frameP, self._p_PC
+        pos = plant.CalcPointsPositions
+        jac = plant.CalcJacobianTranslationalVelocity
+        bias = plant.CalcBiasTranslationalAcceleration
+        for k in range(N):
+            if want_v:
+                plant.SetPositionsAndVelocities(ctx, np.concatenate((q[k], v[k])))
+            else:
+                plant.SetPositions(ctx, q[k])
+            P[3, k] = pos(ctx, frameP, p_PC, W).T
+            if want_v:
+                Jc = jac(ctx, kV, frameP, p_PC, W, W)  # (3n, nv), point-major
+                Vel[2, k] = (Jc @ v[k]).reshape(n, 3)
+                if want_a:
+                    Acc[2, k] = (Jc @ vdot[k]).reshape(n, 3) + bias(ctx, kV, frameP, p_PC, W, W).T
+            for i in range(n):
+                P[0, k, i] = pos(ctx, self._framesO[i], origin, W)[:, 0]
+                frame = self._frames2[i]
+                pb = pos(ctx, frame, pts2[i], W)
+                P[1, k, i], P[2, k, i] = pb[:, 0], pb[:, 1]
+                if want_v:
+                    Jb = jac(ctx, kV, frame, pts2[i], W, W)  # (6, nv): B rows, then the tip's
+                    vb = (Jb @ v[k]).reshape(2, 3)
+                    Vel[0, k, i], Vel[1, k, i] = vb
+                    if want_a:
+                        ab = (Jb @ vdot[k]).reshape(2, 3) + bias(ctx, kV, frame, pts2[i], W, W).T
+                        Acc[0, k, i], Acc[1, k, i] = ab
+        out = dict(p_WO=P[0], p_WB=P[1], p_Wtip=P[2], p_WC=P[3])
+        if want_v:
+            out.update(v_WB=Vel[0], v_Wtip=Vel[1], v_WC=Vel[2])
+        if want_a:
+            out.update(a_WB=Acc[0], a_Wtip=Acc[1], a_WC=Acc[2])
+        return ChainPoints(**out)
+
     def kinetic_energy(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Drake's CalcKineticEnergy at poses x (N, 3) with platform twists xi (N, 3), (N,) J."""
         q, V = self.velocity_map(x)
-        v = np.einsum("nij,nj->ni", V, _batch(xi, q.shape[0], "xi"))
+        v = np.einsum("nij,nj->ni", V, as_batch(xi, "xi", q.shape[0]))
         plant, ctx = self.plant, self.context
         T = np.empty(q.shape[0])
         for k in range(q.shape[0]):
@@ -379,10 +453,10 @@ class DrakeReference:
 
         x = np.asarray(x, dtype=float)
         N = 1 if x.ndim == 1 else x.shape[0]
-        x = _batch(x, N, "x")
-        xi = _batch(xi, N, "xi")
-        xi_dot = _batch(xi_dot, N, "xi_dot")
-        wrench = None if wrench is None else _batch(wrench, N, "wrench")
+        x = as_batch(x, "x", N)
+        xi = as_batch(xi, "xi", N)
+        xi_dot = as_batch(xi_dot, "xi_dot", N)
+        wrench = None if wrench is None else as_batch(wrench, "wrench", N)
         mech, plant, ctx, kV, W = self.mech, self.plant, self.context, self._kV, self._world
         n, nv = mech.n, self.nv
 

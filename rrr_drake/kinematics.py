@@ -49,17 +49,23 @@ def rotation(phi: np.ndarray) -> np.ndarray:
     return np.stack((np.stack((c, -s), -1), np.stack((s, c), -1)), -2)
 
 
-def as_batch(x: np.ndarray, name: str = "x") -> np.ndarray:
-    """Return ``x`` as a float array of shape (N, 3)."""
+def as_batch(x: np.ndarray, name: str = "x", n_samples: int | None = None) -> np.ndarray:
+    """Return ``x`` as a float array of shape (N, 3) (a single (3,) row becomes (1, 3)).
+
+    Args:
+        n_samples: if given, the N that ``x`` must have.
+    """
     x = np.asarray(x, dtype=float)
     if x.ndim == 1:
         x = x[None, :]
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"{name}: expected shape (N, 3), got {x.shape}")
+    if x.ndim != 2 or x.shape[1] != 3 or (n_samples is not None and x.shape[0] != n_samples):
+        want = "N" if n_samples is None else str(n_samples)
+        raise ValueError(f"{name}: expected shape ({want}, 3), got {x.shape}")
     return x
 
 
-def _where(k: int, t: np.ndarray | None) -> str:
+def sample_label(k: int, t: np.ndarray | None) -> str:
+    """``sample k`` (with its time if ``t`` is given), for error messages."""
     return f"sample {k}" if t is None else f"sample {k} (t = {t[k]:.6g} s)"
 
 
@@ -208,7 +214,7 @@ def _chain_parts(
         i = int(np.argmax(bad[:, j]))
         far = L[i, j] >= outer[i, 0]
         raise UnreachablePoseError(
-            f"chain {i + 1} cannot reach the pose at {_where(j + offset, t)}: "
+            f"chain {i + 1} cannot reach the pose at {sample_label(j + offset, t)}: "
             f"|O_i C_i| = {L[i, j]:.6g} m, {'reach' if far else 'inner reach'} "
             f"{(outer if far else inner)[i, 0]:.6g} m"
         )
@@ -478,7 +484,7 @@ def check_conditioning(
     if np.any(bad):
         k = int(np.argmax(bad))
         raise SingularityError(
-            f"pose at or near a singularity at {_where(k, t)}: cond(J) = {cond[k]:.3g} "
+            f"pose at or near a singularity at {sample_label(k, t)}: cond(J) = {cond[k]:.3g} "
             f"> limit {limit:.3g}"
         )
 

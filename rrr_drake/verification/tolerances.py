@@ -1,0 +1,108 @@
+"""The verification suite's tolerances and finite-difference steps, each with its reason.
+
+Relative errors of J, b and tau are per sample: error / (largest magnitude of the Drake value in
+that sample), the scale floored at REL_FLOOR times the case's peak so that samples at rest
+(where both formulations give an exact zero) do not divide by zero. The loop, force-balance,
+energy and finite-difference rows divide by the case's peak of the quantity they compare.
+"""
+
+from __future__ import annotations
+
+from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+
+#: Floor of the per-sample scale, as a fraction of the case's peak magnitude.
+REL_FLOOR = 1.0e-6
+#: J: two closed forms of the same rational function of the pose, each a handful of flops
+#: from the IK angles; measured <= 1.3e-15 (a few eps) on every case. 1e-12 (~4500 eps) leaves
+#: room for the amplification near a serial singularity and is 1000x tighter than the
+#: project's goal of about 1e-9.
+J_TOL = 1.0e-12
+#: b: Newton-Euler + virtual work against Drake's recursive Newton-Euler and V^T projection;
+#: measured <= 5e-15, same margin as J.
+B_TOL = 1.0e-12
+#: tau = (J^T)^+ b amplifies the J and b errors by up to cond(J); the id command stops at
+#: cond(J) = 1e4, and 1e4 x ~1e-14 gives 1e-10. Measured ~1e-15 at cond ~20, 2e-14 at the
+#: near-singular pose (cond ~4e3).
+TAU_TOL = 1.0e-10
+#: Loop gap |p_W(tip of link i2) - p_W(C_i)| over the longest link: IK closes the loop
+#: exactly, Drake's pose composition leaves rounding (~1e-15 relative); 1e-13 ~ 500 eps.
+LOOP_POSITION_TOL = 1.0e-13
+#: Solver residuals |A v| and |A vdot + Adot v| over the case's peak speed / acceleration of the
+#: points C_i: the same linear solves that produced v and vdot, so rounding only (measured
+#: <= 6e-16); 1e-12 flags a badly conditioned chain block.
+LOOP_VELOCITY_TOL = 1.0e-12
+LOOP_ACCELERATION_TOL = 1.0e-12
+#: tau_tree - B tau - A^T lambda over the case's peak |tau_tree|: the platform rows are
+#: J^T tau = b with the min-norm torques (rounding x cond(J)), the chain rows the lambda solve;
+#: measured <= 5e-15, 1e-12 covers cond(J) up to ~1e3 more than the suite's worst.
+FORCE_BALANCE_TOL = 1.0e-12
+#: Central-difference step of dT/dt, as a fraction of the case's time scale (duration).
+ENERGY_FD_STEP = 1.0e-4
+#: Energy balance over the case's peak power term. dT/dt is the 5-point central difference
+#: (error h^4 T^(5) / 30): with h = 1e-4 of the duration and the few harmonics of these smooth
+#: trajectories, T^(5) ~ (2 pi k / duration)^4 T', k <~ 4, gives ~1e-11 of the peak power;
+#: rounding adds ~eps T / h ~ 1e-12. Measured <= 5e-11 (the preload quintic, whose clipped ends
+#: are only C^3); 1e-9 leaves a factor 20. Each row's note gives a Richardson estimate of the
+#: FD error actually reached (D5(2h) against D5(h)).
+ENERGY_TOL = 1.0e-9
+#: Step of the finite differences in time of Drake's frame positions (rows loop-vel-fd,
+#: loop-acc-fd, vel-fd, acc-fd), as a fraction of the case's time scale. Interior samples use
+#: the 5-point central stencil, the first and last sample a 6-point one-sided stencil inside
+#: the trajectory's time range (the presets are not smooth across their ends: the preload
+#: quintic is clipped, only C^2 there). Errors, relative to the case's peak speed V or
+#: acceleration A of the points, with |p| <~ 0.3 m the coordinates and eps_p ~ 1e-16 m the
+#: rounding of one FK position:
+#:   velocity:     truncation h^4 |p^(5)| / 30,  round-off ~1.5 eps_p / (h V);
+#:   acceleration: truncation h^4 |p^(6)| / 90,  round-off ~5.3 eps_p / (h^2 A).
+#: At h = 1e-3 of the duration the measured errors are <= 8e-11 (velocity, the truncation of
+#: the 0.5 s circles) and <= 3e-9 (acceleration, the paper's move: round-off on its 0.04 s).
+#: Ten times smaller h trades the acceleration's truncation for 100x more round-off.
+FD_STEP = 1.0e-3
+#: vel-fd, loop-vel-fd: 100x the measured worst (8e-11), well under any modelling error: a
+#: velocity map wrong in one passive rate by 1e-6 shows.
+FD_VELOCITY_TOL = 1.0e-8
+#: acc-fd, loop-acc-fd: 300x the measured worst (3e-9).
+FD_ACCELERATION_TOL = 1.0e-6
+#: Samples kept per case by ``--quick`` unless the case sets ``quick_samples``.
+QUICK_MAX_SAMPLES = 41
+#: A case with expect_singular and no expect_cond_min must reach at least this cond(J).
+DEFAULT_EXPECT_COND_MIN = 1.0e3
+
+TOLERANCES = {
+    "J": J_TOL,
+    "b": B_TOL,
+    "tau": TAU_TOL,
+    "loop-pos": LOOP_POSITION_TOL,
+    "loop-vel": LOOP_VELOCITY_TOL,
+    "loop-acc": LOOP_ACCELERATION_TOL,
+    "force-balance": FORCE_BALANCE_TOL,
+    "energy": ENERGY_TOL,
+    "energy_fd_step_fraction": ENERGY_FD_STEP,
+    "rel_floor_fraction": REL_FLOOR,
+    "cond_limit": DEFAULT_COND_LIMIT,
+    "loop-vel-fd": FD_VELOCITY_TOL,
+    "loop-acc-fd": FD_ACCELERATION_TOL,
+    "vel-fd": FD_VELOCITY_TOL,
+    "acc-fd": FD_ACCELERATION_TOL,
+    "fd_step_fraction": FD_STEP,
+    "working-mode": 0,
+}
+
+#: One line per tolerance, printed under the table.
+TOLERANCE_NOTES = (
+    f"J, b: {J_TOL:.0e} relative per sample (measured errors are a few eps; the project asks "
+    "for about 1e-9 or better)",
+    f"tau: {TAU_TOL:.0e} (min-norm torques amplify J and b errors by up to cond(J))",
+    f"loop-pos: {LOOP_POSITION_TOL:.0e} of the longest link; loop-vel, loop-acc (solver "
+    f"residuals): {LOOP_VELOCITY_TOL:.0e} of the peak speed / acceleration of the points C_i",
+    f"force-balance (solver residual): {FORCE_BALANCE_TOL:.0e} of the peak generalized force",
+    f"energy: {ENERGY_TOL:.0e} of the peak power term (5-point central difference of Drake's "
+    f"T, h = {ENERGY_FD_STEP:.0e} x duration: truncation ~1e-11, rounding ~1e-12)",
+    f"loop-vel-fd, vel-fd: {FD_VELOCITY_TOL:.0e}; loop-acc-fd, acc-fd: "
+    f"{FD_ACCELERATION_TOL:.0e} of the peak speed / acceleration (finite differences of Drake's "
+    f"frame positions, h = {FD_STEP:.0e} x duration: truncation ~h^4, round-off ~eps |p| / h, "
+    "/ h^2)",
+    "working-mode: no chain on any sample on the other side of O_i -> C_i than its elbow",
+    f"relative errors of J, b, tau are per sample, the scale floored at {REL_FLOOR:.0e} x the "
+    "case's peak",
+)
