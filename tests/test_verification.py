@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.machinery
+import importlib.util
 import json
 import sys
 import types
@@ -11,20 +13,26 @@ import numpy as np
 import pytest
 
 from rrr_drake import verification
-from rrr_drake.checks import CheckResult
+from rrr_drake.checks import KINDS, CheckResult
 from rrr_drake.cli import main
+from rrr_drake.drake_reference import DrakeReference
 from rrr_drake.errors import RRRError
-from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.mechanism import load_mechanism
+from rrr_drake.trajectory import Trajectory, preset, trajectory_to_csv
 from rrr_drake.verification import (
     B_TOL,
     DEFAULT_CASES_DIR,
+    FD_VELOCITY_TOL,
     J_TOL,
     TAU_TOL,
     CaseError,
     case_files,
+    fd_weights,
+    format_counts,
     load_case,
     run_case,
     run_verification,
+    working_mode_row,
 )
 
 #: The project's requirement on J and b (screw vs Drake), relative on every sample; the suite's
@@ -36,6 +44,22 @@ LONG = 450
 SUBSAMPLE = 121
 
 CASES = case_files()
+
+#: Rows of every case with an analytic trajectory whose two sides share no solve, and the rows
+#: that are residuals of the reference's own solves.
+INDEPENDENT = (
+    "J",
+    "b",
+    "tau",
+    "loop-pos",
+    "energy",
+    "loop-vel-fd",
+    "loop-acc-fd",
+    "vel-fd",
+    "acc-fd",
+    "working-mode",
+)
+RESIDUAL = ("loop-vel", "loop-acc", "force-balance")
 
 REQUIRED = {
     "4rrr-paper",
@@ -61,7 +85,7 @@ def no_sim_studies(monkeypatch):
             return None
         return real(name, *args)
 
-    monkeypatch.setattr(verification.importlib.util, "find_spec", find_spec)
+    monkeypatch.setattr(importlib.util, "find_spec", find_spec)
 
 
 @pytest.fixture(scope="module")
@@ -82,20 +106,13 @@ def test_case_passes(path, references):
     limit = SUBSAMPLE if case.trajectory.n_samples > LONG else None
     res = run_case(case, max_samples=limit, references=references)
     failed = [
-        f"{r.check}: {r.max_rel:.3g} > {r.tol:.3g} ({r.note})" for r in res.checks if not r.passed
+        f"{r.check}: {r.bounded:.3g} > {r.tol:.3g} ({r.note})" for r in res.checks if not r.passed
     ]
     assert not failed
-    checks = {r.check for r in res.checks}
-    assert {
-        "J",
-        "b",
-        "tau",
-        "loop-pos",
-        "loop-vel",
-        "loop-acc",
-        "force-balance",
-        "energy",
-    } <= checks
+    kinds = {r.check: r.kind for r in res.checks}
+    assert set(kinds) >= set(INDEPENDENT) | set(RESIDUAL)
+    assert {kinds[c] for c in INDEPENDENT} == {"independent"}
+    assert {kinds[c] for c in RESIDUAL} == {"residual"}
     for r in res.checks:
         if r.check in ("J", "b"):
             assert r.max_rel <= PROJECT_REL
@@ -150,14 +167,18 @@ def test_quick_mode_and_json_contract(tmp_path):
     report = run_verification(CASES[:2], quick=True, progress=False)
     assert all(c.n_samples <= verification.QUICK_MAX_SAMPLES for c in report.cases)
     d = json.loads(report.to_json())
-    assert set(d) == {"passed", "cases", "tolerances", "environment"}
+    assert set(d) == {"passed", "counts", "cases", "tolerances", "environment"}
     assert d["passed"] is True
+    kinds = [row["kind"] for c in d["cases"] for row in c["checks"]]
+    assert set(kinds) <= set(KINDS)
+    assert d["counts"] == {k: kinds.count(k) for k in KINDS}
     assert set(d["environment"]) == {"drake", "numpy", "scipy", "python", "date"}
     assert d["tolerances"]["J"] == J_TOL and d["tolerances"]["b"] == B_TOL
     for c in d["cases"]:
         assert set(c) == {"name", "mechanism", "trajectory", "n_samples", "description", "checks"}
         for row in c["checks"]:
             assert CheckResult.from_dict(row).case == c["name"]
+            assert {"kind", "unit", "tol_on"} <= set(row)
     # The in-memory report keeps the time series, the JSON does not.
     assert report.cases[0].b_drake is not None and "b_drake" not in d["cases"][0]
 
@@ -175,12 +196,23 @@ def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
     text = capsys.readouterr()
     assert text.err == ""  # no progress bar off a terminal
     lines = text.out.splitlines()
-    assert lines[0].split() == ["case", "check", "max", "abs", "max", "rel", "tol", "result"]
+    assert lines[0].split() == [
+        "case", "check", "kind", "max", "abs", "unit", "max", "rel", "tol", "on", "result"
+    ]  # fmt: skip
     rows = [ln for ln in lines if ln.startswith(("3rrr-paper ", "4rrr-wrench "))]
-    assert len(rows) == 16 and all(ln.endswith("PASS") for ln in rows)
+    n_rows = 2 * (len(INDEPENDENT) + len(RESIDUAL))
+    assert len(rows) == n_rows and all(ln.endswith("PASS") for ln in rows)
+    assert sum(" resid " in ln for ln in rows) == 2 * len(RESIDUAL)
     assert "about 1e-9 relative or better" in text.out
-    assert "verify: PASS" in lines[-2]
-    assert json.loads(out.read_text())["passed"] is True
+    assert "NOT met" not in text.out
+    d = json.loads(out.read_text())
+    assert d["passed"] is True
+    counts = d["counts"]
+    assert counts == {"independent": 2 * len(INDEPENDENT), "residual": 2 * len(RESIDUAL)}
+    assert lines[-2] == (
+        f"verify: PASS: {counts['independent']} independent checks, {counts['residual']} "
+        "solver residuals (2 cases)"
+    )
 
 
 def test_cli_verify_exits_1_on_a_failed_check(tmp_path, capsys):
@@ -283,3 +315,72 @@ def test_subsampling_keeps_the_ends():
     assert traj.n_samples <= SUBSAMPLE + 1
     assert traj.t[0] == case.trajectory.t[0] and traj.t[-1] == case.trajectory.t[-1]
     np.testing.assert_array_equal(case.sampled(None).t, case.trajectory.t)
+
+
+def test_counts_keep_the_kinds_apart(monkeypatch):
+    def checks(quick):
+        return [
+            CheckResult("sim-a", "gap", 1e-7, 1e-2, 5e-2, True, kind="independent", unit="m"),
+            CheckResult("sim-a", "solve", 1e-14, 1e-14, 1e-12, False, kind="residual"),
+        ]
+
+    _fake_sim_studies(monkeypatch, checks)
+    report = run_verification(CASES[:1], quick=True, progress=False)
+    n_suite = len(report.cases[0].checks)
+    assert report.counts == {"independent": n_suite - len(RESIDUAL) + 1, "residual": 4}
+    assert format_counts(report) == (
+        f"FAIL: 0 of {n_suite - len(RESIDUAL) + 1} independent checks and 1 of 4 solver "
+        "residuals failed"
+    )
+
+
+def test_fd_weights_differentiate_polynomials_exactly():
+    """The stencil weights against the derivatives of t^m, known in closed form."""
+    h = 0.125  # a power of two: the sums below are exact but for the weights' own rounding
+    for offsets in ((-2, -1, 0, 1, 2), (0, 1, 2, 3, 4, 5), (-5, -4, -3, -2, -1, 0)):
+        o = np.asarray(offsets, dtype=float)
+        for order in (1, 2):
+            w = fd_weights(offsets, order)
+            for m in range(len(offsets)):
+                exact = (m == order) * float(np.prod(range(1, order + 1)))  # d^k t^m at t = 0
+                assert abs(w @ (o * h) ** m / h**order - exact) <= 1e-12 * max(1, h ** (m - order))
+
+
+def test_a_flipped_working_mode_fails_the_working_mode_row():
+    """Drake's model at the IK of the mirrored description: the row counts every flipped chain."""
+    mech = load_mechanism("4rrr")
+    chains = list(mech.chains)
+    chains[1] = dataclasses.replace(chains[1], elbow=-chains[1].elbow)
+    flipped = dataclasses.replace(mech, chains=tuple(chains))
+    traj = preset("circle", period=0.5, n_samples=11)
+    ref = DrakeReference(flipped)  # same links, so the same Drake model
+    points = ref.chain_points(ref.positions(traj.x))
+    assert working_mode_row("t", flipped, points).passed
+    row = working_mode_row("t", mech, points)
+    assert not row.passed and row.max_abs == traj.n_samples and row.tol_on == "abs"
+    assert row.unit == "count" and row.max_rel == pytest.approx(1 / mech.n)
+
+
+def test_a_twist_inconsistent_with_the_poses_fails_the_fd_rows():
+    """xi 1e-6 too large: J, b, the solver residuals all pass, the FD of Drake's frames does not."""
+    good = preset("circle", period=0.5, n_samples=21)
+
+    def fn(t):
+        x, xi, xi_dot = good.evaluator(t)
+        return x, xi * (1 + 1e-6), xi_dot
+
+    x, xi, xi_dot = fn(good.t)
+    bad = Trajectory(t=good.t, x=x, xi=xi, xi_dot=xi_dot, name="bad", evaluator=fn)
+    case = dataclasses.replace(load_case(DEFAULT_CASES_DIR / "4rrr-circle.toml"), trajectory=bad)
+    rows = {r.check: r for r in run_case(case).checks}
+    assert not rows["vel-fd"].passed and rows["vel-fd"].max_rel > 10 * FD_VELOCITY_TOL
+    assert all(rows[c].passed for c in ("J", "b", "tau", "loop-vel", "loop-acc", "force-balance"))
+
+
+def test_rows_without_a_relative_error_bound_their_absolute_value():
+    res = run_case(load_case(DEFAULT_CASES_DIR / "3rrr-near-singular.toml"))
+    cond = next(r for r in res.checks if r.check == "cond")
+    assert cond.tol_on == "abs" and np.isnan(cond.max_rel) and cond.bounded == cond.max_abs
+    for r in res.checks:
+        if r.tol_on == "rel":
+            assert np.isfinite(r.max_rel) and r.bounded == r.max_rel

@@ -54,14 +54,15 @@ ENERGY_TOL = 1.0e-9
 #: rounding of one FK position:
 #:   velocity:     truncation h^4 |p^(5)| / 30,  round-off ~1.5 eps_p / (h V);
 #:   acceleration: truncation h^4 |p^(6)| / 90,  round-off ~5.3 eps_p / (h^2 A).
-#: At h = 1e-3 of the duration the measured errors are <= 8e-11 (velocity, the truncation of
-#: the 0.5 s circles) and <= 3e-9 (acceleration, the paper's move: round-off on its 0.04 s).
-#: Ten times smaller h trades the acceleration's truncation for 100x more round-off.
+#: At h = 1e-3 of the duration the measured errors are <= 5e-10 for velocities (truncation on
+#: the 0.5 s circles: 8e-12 at h / 3, 3e-8 at 3 h, as h^4) and <= 3e-8 for accelerations
+#: (truncation on the circles, 2e-6 at 3 h; round-off on the paper's 0.04 s move and the single
+#: pose, 6e-9 - 2e-8, 1.5e-7 at h / 3, as 1/h^2). 1e-3 balances the two for the accelerations.
 FD_STEP = 1.0e-3
-#: vel-fd, loop-vel-fd: 100x the measured worst (8e-11), well under any modelling error: a
-#: velocity map wrong in one passive rate by 1e-6 shows.
+#: vel-fd, loop-vel-fd: 20x the measured worst (5e-10); a velocity map wrong by 1e-7 of the
+#: peak speed in one passive rate shows.
 FD_VELOCITY_TOL = 1.0e-8
-#: acc-fd, loop-acc-fd: 300x the measured worst (3e-9).
+#: acc-fd, loop-acc-fd: 30x the measured worst (3e-8).
 FD_ACCELERATION_TOL = 1.0e-6
 #: Samples kept per case by ``--quick`` unless the case sets ``quick_samples``.
 QUICK_MAX_SAMPLES = 41
