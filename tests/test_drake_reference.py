@@ -199,8 +199,47 @@ def test_residuals_are_at_rounding_level(ref4):
     assert res.loop_acceleration_residual.max() < LOOP_ACCELERATION_TOL
     assert res.force_residual.max() < FORCE_RESIDUAL_RTOL * np.abs(res.tau_tree).max()
     assert res.loop_forces.shape == (N_RANDOM, 4, 2)
-    np.testing.assert_allclose(res.external_power, np.einsum("ni,ni->n", wrench, xi))
-    assert np.all(res.gravity_power == 0.0)
+    assert np.all(res.gravity_power == 0.0)  # the 4rrr preset's plane is horizontal
+
+
+def test_external_power_against_drake_generalized_forces(ref4):
+    """external_power (wrench . xi_p) against Drake's generalized forces of that wrench . v."""
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.tree import MultibodyForces
+
+    x, xi, xi_dot, wrench = _random_samples(_rng(), N_RANDOM)
+    res = ref4.solve(x, xi, xi_dot, wrench)
+    plant = ref4.plant
+    ctx = plant.CreateDefaultContext()
+    platform = plant.GetBodyByName("platform")
+    P = np.empty(N_RANDOM)
+    for k in range(N_RANDOM):
+        plant.SetPositionsAndVelocities(ctx, np.concatenate((res.q[k], res.v[k])))
+        forces = MultibodyForces(plant)
+        f = SpatialForce([0.0, 0.0, wrench[k, 2]], [wrench[k, 0], wrench[k, 1], 0.0])
+        platform.AddInForce(ctx, np.zeros(3), f, plant.world_frame(), forces)
+        P[k] = plant.CalcGeneralizedForces(ctx, forces) @ res.v[k]
+    np.testing.assert_allclose(res.external_power, P, rtol=EXACT_RTOL, atol=0)
+
+
+def test_gravity_power_against_the_rate_of_drake_potential_energy():
+    """gravity_power = -dU/dt with U Drake's CalcPotentialEnergy along the trajectory."""
+    ref = DrakeReference(_mech("verify/mechanisms/asym4.toml", gravity=(2.0, -9.6)))
+    traj = circle(period=0.5, n_samples=7)
+    res = ref.solve_trajectory(traj)
+    plant, ctx = ref.plant, ref.plant.CreateDefaultContext()
+
+    def U_at(t):
+        q = ref.positions(traj.at(t)[0], continuous=False)
+        out = np.empty(len(t))
+        for k in range(len(t)):
+            plant.SetPositions(ctx, q[k])
+            out[k] = plant.CalcPotentialEnergy(ctx)
+        return out
+
+    U = {k: U_at(traj.t + k * DT) for k in (-2, -1, 1, 2)}
+    dU = (8 * (U[1] - U[-1]) - (U[2] - U[-2])) / (12 * DT)
+    assert np.abs(res.gravity_power + dU).max() <= VDOT_RTOL * np.abs(dU).max()
 
 
 def test_theta1_is_unwrapped_along_the_samples(ref4):

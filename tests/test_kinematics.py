@@ -278,18 +278,23 @@ def test_reciprocity_and_j_theta(name):
     for joint in (p.p_WB, p.p_WC):  # both passive joints of every chain
         xi = _twist_at(joint, O)
         assert np.max(np.abs(np.sum(jac.zeta_a * xi, axis=-1))) <= IDENTITY_TOL
-    # zeta_ia o xi_i1 = J_theta = l1 sin(theta2 - theta1).
-    xi1 = _twist_at(mech.base + 0 * p.p_WB, O)
-    np.testing.assert_allclose(jac.xi_1, xi1, rtol=0, atol=IDENTITY_TOL)
-    np.testing.assert_allclose(np.sum(jac.zeta_a * xi1, -1), jac.J_theta, rtol=0, atol=IDENTITY_TOL)
+    # xi_i1 is the unit rotation about O_i seen at O': its velocity part is the velocity of O'
+    # turning about O_i at 1 rad/s, i.e. orthogonal to O' - O_i, as long, counter-clockwise.
+    r = O - mech.base
+    v = jac.xi_1[..., :2]
+    np.testing.assert_allclose(jac.xi_1[..., 2], 1.0, rtol=0, atol=0)
+    np.testing.assert_allclose(np.sum(v * r, -1), 0.0, rtol=0, atol=IDENTITY_TOL)
+    np.testing.assert_allclose(np.linalg.norm(v, axis=-1), np.linalg.norm(r, axis=-1), rtol=1e-14)
+    assert np.all(r[..., 0] * v[..., 1] - r[..., 1] * v[..., 0] > 0)
+    # J_theta = zeta_ia o xi_i1 against its closed form l1 sin(theta2 - theta1).
     np.testing.assert_allclose(
         jac.J_theta, mech.l1 * np.sin(p.theta2 - p.theta1), rtol=0, atol=IDENTITY_TOL
     )
-    # zeta_ia is the unit force along B -> C; J = J_theta^-1 J_x.
-    u = (p.p_WC - p.p_WB) / mech.l2[:, None]
-    np.testing.assert_allclose(jac.zeta_a[..., :2], u, rtol=0, atol=IDENTITY_TOL)
-    np.testing.assert_allclose(jac.J_x, jac.zeta_a, rtol=0, atol=0)
-    np.testing.assert_allclose(jac.J * jac.J_theta[..., None], jac.J_x, rtol=0, atol=IDENTITY_TOL)
+    # zeta_ia is a unit force (its line passes B_i and C_i by the reciprocity above), pointing
+    # from B_i to C_i. J = J_theta^-1 J_x is held to finite differences of the IK (above).
+    f = jac.zeta_a[..., :2]
+    np.testing.assert_allclose(np.linalg.norm(f, axis=-1), 1.0, rtol=0, atol=IDENTITY_TOL)
+    assert np.all(np.sum(f * (p.p_WC - p.p_WB), axis=-1) > 0)
 
 
 @pytest.mark.parametrize(

@@ -57,10 +57,6 @@ LINALG_RTOL = 1e-10
 #: scipy's SLSQP stops at ftol; 1e-12 on the objective gives tau to ~1e-6 relative.
 SLSQP_RTOL = 1e-5
 
-#: theta_dot from inverse_dynamics against J xi recomputed here: the same product, so equal to
-#: rounding of ~3 rad/s rates (0 measured on every case).
-RATE_ATOL = 1e-13
-
 #: Platform-only static load (link masses 1e-300 kg, their weights far below rounding): the
 #: force is -m_p g computed once more (0 measured), the moment a cross product of 0.1 m and
 #: ~10 N numbers (2.2e-16 relative measured).
@@ -259,9 +255,6 @@ def test_rates_match_finite_differences(name):
         (dyn.alpha2, al[:, n : 2 * n]),
     ):
         assert np.max(np.abs(got - ref)) <= B_RTOL * np.max(np.abs(ref))
-    np.testing.assert_allclose(
-        dyn.theta_dot, np.einsum("nij,nj->ni", dyn.J, xi), rtol=0, atol=RATE_ATOL
-    )
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
