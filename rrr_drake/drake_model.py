@@ -119,6 +119,28 @@ def _bar_visual(name: str, length: float, rgba: str) -> str:
     )
 
 
+def _link_xml(name: str, xy, link, rgba: str) -> str:
+    """A link at ``xy`` in the zero configuration, along +x, with its inertia and a bar."""
+    return (
+        f'    <link name="{name}">\n'
+        f"      <pose>{_f(xy[0])} {_f(xy[1])} 0 0 0 0</pose>\n"
+        + _inertial(link.mass, link.inertia, (link.com, 0.0))
+        + _bar_visual("bar", link.length, rgba)
+        + "    </link>\n"
+    )
+
+
+def _revolute_xml(name: str, parent: str, child: str, *, passive: bool = False) -> str:
+    """A revolute joint about z at the child's frame; a passive one gets no actuator."""
+    limit = "<limit><effort>0</effort></limit>" if passive else ""
+    return (
+        f'    <joint name="{name}" type="revolute">\n'
+        f"      <parent>{parent}</parent>\n      <child>{child}</child>\n"
+        f"      <axis><xyz>0 0 1</xyz>{limit}</axis>\n"
+        "    </joint>\n"
+    )
+
+
 def _comment_safe(text: str) -> str:
     """``text`` made safe inside an XML comment (escaped, no ``--``)."""
     out = escape(text)
@@ -212,26 +234,11 @@ def make_sdf(mech: Mechanism, *, spec: str | None = None) -> str:
             f"C_{i} = ({_f(c.attach[0])}, {_f(c.attach[1])}) in the platform frame, "
             f"elbow {c.elbow:+d} (the working mode is set by the initial state) -->\n"
         )
-        out.append(f'    <link name="{names.link(i, 1)}">\n')
-        out.append(f"      <pose>{_f(c.base[0])} {_f(c.base[1])} 0 0 0 0</pose>\n")
-        out.append(_inertial(l1.mass, l1.inertia, (l1.com, 0.0)))
-        out.append(_bar_visual("bar", l1.length, "0.2 0.4 0.8 1"))
-        out.append("    </link>\n")
+        out.append(_link_xml(names.link(i, 1), (c.base[0], c.base[1]), l1, "0.2 0.4 0.8 1"))
+        out.append(_revolute_xml(names.joint(i, 1), names.ground, names.link(i, 1)))
+        out.append(_link_xml(names.link(i, 2), (bx, c.base[1]), l2, "0.3 0.7 0.4 1"))
         out.append(
-            f'    <joint name="{names.joint(i, 1)}" type="revolute">\n'
-            f"      <parent>{names.ground}</parent>\n      <child>{names.link(i, 1)}</child>\n"
-            f"      <axis><xyz>0 0 1</xyz></axis>\n    </joint>\n"
-        )
-        out.append(f'    <link name="{names.link(i, 2)}">\n')
-        out.append(f"      <pose>{_f(bx)} {_f(c.base[1])} 0 0 0 0</pose>\n")
-        out.append(_inertial(l2.mass, l2.inertia, (l2.com, 0.0)))
-        out.append(_bar_visual("bar", l2.length, "0.3 0.7 0.4 1"))
-        out.append("    </link>\n")
-        out.append(
-            f'    <joint name="{names.joint(i, 2)}" type="revolute">\n'
-            f"      <parent>{names.link(i, 1)}</parent>\n      <child>{names.link(i, 2)}</child>\n"
-            f"      <axis><xyz>0 0 1</xyz><limit><effort>0</effort></limit></axis>\n"
-            f"    </joint>\n"
+            _revolute_xml(names.joint(i, 2), names.link(i, 1), names.link(i, 2), passive=True)
         )
         out.append(
             f"    <drake:ball_constraint>\n"
