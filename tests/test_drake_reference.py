@@ -38,7 +38,7 @@ FD_RTOL = 1e-9
 #: rad/s): truncation (60 h)^4 / 30 ~ 4e-10, rounding eps / h ~ 2e-12, relative to |vdot|.
 DT = 1e-4
 VDOT_RTOL = 1e-8
-#: Two exact formulations of the same quantity, relative per sample (see verification.py).
+#: Two exact formulations of the same quantity, relative per sample (as the verify J, b rows).
 EXACT_RTOL = 1e-12
 #: cond(J) from Drake's J against the screw module's: the same closed form on J's that agree to
 #: EXACT_RTOL, amplified by up to ~cond (<= ~30 here): 3.6e-14 relative measured.
@@ -240,6 +240,33 @@ def test_gravity_power_against_the_rate_of_drake_potential_energy():
     U = {k: U_at(traj.t + k * DT) for k in (-2, -1, 1, 2)}
     dU = (8 * (U[1] - U[-1]) - (U[2] - U[-2])) / (12 * DT)
     assert np.abs(res.gravity_power + dU).max() <= VDOT_RTOL * np.abs(dU).max()
+
+
+def test_chain_points_against_the_closed_form_ik():
+    """Drake's frame positions of O_i, B_i and both sides of C_i against the IK's own points,
+    and their velocities at the solved v against the platform twist (C_i on the platform)."""
+    from rrr_drake.kinematics import inverse_kinematics
+
+    mech = _mech("verify/mechanisms/asym4.toml")
+    ref = DrakeReference(mech)
+    x, xi, xi_dot, _ = _random_samples(_rng(), N_RANDOM)
+    res = ref.solve(x, xi, xi_dot)
+    pts = ref.chain_points(res.q, res.v, res.vdot)
+    ik = inverse_kinematics(mech, x, continuous=False)
+    np.testing.assert_allclose(
+        pts.p_WO[..., :2], np.broadcast_to(mech.base, ik.p_WB.shape), atol=1e-15
+    )
+    for got in (pts.p_WB, pts.p_Wtip, pts.p_WC):
+        assert np.all(got[..., 2] == 0.0)  # the plane of motion
+    np.testing.assert_allclose(pts.p_WB[..., :2], ik.p_WB, rtol=0, atol=LOOP_POSITION_TOL)
+    np.testing.assert_allclose(pts.p_Wtip[..., :2], ik.p_WC, rtol=0, atol=LOOP_POSITION_TOL)
+    np.testing.assert_allclose(pts.p_WC[..., :2], ik.p_WC, rtol=0, atol=LOOP_POSITION_TOL)
+    v_C = xi[:, None, :2] + xi[:, 2, None, None] * perp(ik.s_W)  # rigid platform
+    np.testing.assert_allclose(pts.v_WC[..., :2], v_C, rtol=0, atol=LOOP_VELOCITY_TOL)
+    np.testing.assert_allclose(pts.v_Wtip[..., :2], v_C, rtol=0, atol=LOOP_VELOCITY_TOL)
+    assert pts.a_WB.shape == (N_RANDOM, mech.n, 3)
+    with pytest.raises(ValueError, match="vdot needs v"):
+        ref.chain_points(res.q, vdot=res.vdot)
 
 
 def test_theta1_is_unwrapped_along_the_samples(ref4):
