@@ -33,7 +33,12 @@ import numpy as np
 
 from rrr_drake.drake_model import ModelNames, make_plant, make_sdf
 from rrr_drake.errors import DrakeModelError, SingularityError
-from rrr_drake.kinematics import as_batch, inverse_kinematics, sample_label
+from rrr_drake.kinematics import (
+    as_batch,
+    inverse_kinematics,
+    sample_label,
+    svd_condition_number,
+)
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.trajectory import Trajectory
 
@@ -513,9 +518,7 @@ class DrakeReference:
         tau = np.einsum(
             "nij,nj->ni", Q, np.linalg.solve(np.swapaxes(R, 1, 2), b[..., None])[..., 0]
         )
-        sv = np.linalg.svd(J, compute_uv=False)
-        with np.errstate(divide="ignore"):
-            cond = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+        cond = svd_condition_number(J)  # numpy's SVD, not the screw code's closed form
 
         # Loop forces from the chain rows, then the full generalized-force balance.
         Bu = np.einsum("ia,na->ni", self._B, tau)

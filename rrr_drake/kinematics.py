@@ -441,13 +441,19 @@ def _cond_from_normal(a00, a01, a02, a11, a12, a22) -> np.ndarray:
         return np.where(lmin > 0.0, np.sqrt(lmax / lmin), np.inf)
 
 
+def svd_condition_number(J: np.ndarray) -> np.ndarray:
+    """sigma_max / sigma_min of each matrix of a batch (N, r, c) by numpy's SVD (inf where the
+    matrix loses rank), (N,)."""
+    sv = np.linalg.svd(J, compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+
+
 def _cond_svd_fix(J: np.ndarray, cond: np.ndarray) -> np.ndarray:
     """Recompute by SVD the samples whose closed-form cond is large or not finite."""
     redo = ~(cond <= _COND_CLOSED_FORM_MAX)
     if redo.any():
-        sv = np.linalg.svd(J[redo], compute_uv=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cond[redo] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+        cond[redo] = svd_condition_number(J[redo])
     return cond
 
 
@@ -459,9 +465,7 @@ def condition_number(J: np.ndarray) -> np.ndarray:
     """
     J = np.asarray(J, dtype=float)
     if J.ndim != 3 or J.shape[2] != 3:
-        sv = np.linalg.svd(J, compute_uv=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+        return svd_condition_number(J)
     cond = np.empty(J.shape[0])
     for sl in _blocks(J.shape[0]):
         c = [J[sl, :, k].T for k in range(3)]  # (n, B) views
