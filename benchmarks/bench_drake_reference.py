@@ -43,7 +43,7 @@ def main() -> None:
             print(
                 f"{name:<10} {traj_name:<10} {n:>6} {1e6 * total / n:>10.1f} {1e6 * kin / n:>11.1f}"
             )
-    print("target: 200 us/sample (issue 7); 'kinematics' = positions, loop check and Jacobians")
+    print("target: 200 us/sample; 'kinematics' = positions, loop check and Jacobians")
 
 
 if __name__ == "__main__":

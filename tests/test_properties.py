@@ -109,7 +109,7 @@ def test_min_norm_solves_the_projection(data, mech):
 #: Screw b against the Drake reference: two exact formulations in floating point; measured
 #: agreement is a few 1e-15 relative on the presets and 4e-14 on awkward random geometry.
 DRAKE_TOL = 1.0e-11
-#: Allocation contract (issue 4): J^T tau = b and every bound to 1e-9.
+#: Allocation contract: J^T tau = b and every bound to 1e-9.
 ALLOCATION_TOL = 1.0e-9
 
 
