@@ -85,17 +85,13 @@ def fd_rows(
     offs, w1, w2 = _stencils(traj.t, h, t_range)
     x, _, _ = traj.at((traj.t[:, None] + offs * h).reshape(-1))
     P = ref.chain_points(ref.positions(x, continuous=False))
-
-    def d(p: np.ndarray, w: np.ndarray, order: int) -> np.ndarray:
-        p = p[..., :2].reshape(N, _WIDTH, *p.shape[1:-1], 2)
-        return np.einsum("nj,nj...->n...", w, p) / h**order
-
-    D1 = {k: d(getattr(P, k), w1, 1) for k in ("p_WB", "p_Wtip", "p_WC")}
-    D2 = {k: d(getattr(P, k), w2, 2) for k in ("p_WB", "p_Wtip", "p_WC")}
     S = ref.chain_points(dr.q, dr.v, dr.vdot)
-    vel = np.stack([getattr(S, "v" + k[1:])[..., :2] for k in D1], axis=1)
-    acc = np.stack([getattr(S, "a" + k[1:])[..., :2] for k in D2], axis=1)
-    vel_fd, acc_fd = np.stack(list(D1.values()), 1), np.stack(list(D2.values()), 1)
+    # The three points (B_i, tip of link i2, C_i) along axis 1, in-plane components only.
+    p = np.stack((P.p_WB, P.p_Wtip, P.p_WC), axis=1)[..., :2].reshape(N, _WIDTH, 3, -1, 2)
+    vel_fd = np.einsum("nj,nj...->n...", w1, p) / h
+    acc_fd = np.einsum("nj,nj...->n...", w2, p) / h**2
+    vel = np.stack((S.v_WB, S.v_Wtip, S.v_WC), axis=1)[..., :2]
+    acc = np.stack((S.a_WB, S.a_Wtip, S.a_WC), axis=1)[..., :2]
     stencil = f"h = {h:.3g} s ({FD_STEP:.0e} x {time_scale:.3g} s), 5-point central stencil" + (
         ", 6-point one-sided at the ends" if t_range is not None else ""
     )
@@ -104,7 +100,7 @@ def fd_rows(
         scaled_error(
             name,
             "loop-vel-fd",
-            _norm_max(D1["p_Wtip"] - D1["p_WC"]),
+            _norm_max(vel_fd[:, 1] - vel_fd[:, 2]),
             scale=v_scale,
             tol=FD_VELOCITY_TOL,
             unit="m/s",
@@ -115,7 +111,7 @@ def fd_rows(
         scaled_error(
             name,
             "loop-acc-fd",
-            _norm_max(D2["p_Wtip"] - D2["p_WC"]),
+            _norm_max(acc_fd[:, 1] - acc_fd[:, 2]),
             scale=a_scale,
             tol=FD_ACCELERATION_TOL,
             unit="m/s^2",
