@@ -49,17 +49,23 @@ def rotation(phi: np.ndarray) -> np.ndarray:
     return np.stack((np.stack((c, -s), -1), np.stack((s, c), -1)), -2)
 
 
-def as_batch(x: np.ndarray, name: str = "x") -> np.ndarray:
-    """Return ``x`` as a float array of shape (N, 3)."""
+def as_batch(x: np.ndarray, name: str = "x", n_samples: int | None = None) -> np.ndarray:
+    """Return ``x`` as a float array of shape (N, 3) (a single (3,) row becomes (1, 3)).
+
+    Args:
+        n_samples: if given, the N that ``x`` must have.
+    """
     x = np.asarray(x, dtype=float)
     if x.ndim == 1:
         x = x[None, :]
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"{name}: expected shape (N, 3), got {x.shape}")
+    if x.ndim != 2 or x.shape[1] != 3 or (n_samples is not None and x.shape[0] != n_samples):
+        want = "N" if n_samples is None else str(n_samples)
+        raise ValueError(f"{name}: expected shape ({want}, 3), got {x.shape}")
     return x
 
 
-def _where(k: int, t: np.ndarray | None) -> str:
+def sample_label(k: int, t: np.ndarray | None) -> str:
+    """``sample k`` (with its time if ``t`` is given), for error messages."""
     return f"sample {k}" if t is None else f"sample {k} (t = {t[k]:.6g} s)"
 
 
@@ -208,7 +214,7 @@ def _chain_parts(
         i = int(np.argmax(bad[:, j]))
         far = L[i, j] >= outer[i, 0]
         raise UnreachablePoseError(
-            f"chain {i + 1} cannot reach the pose at {_where(j + offset, t)}: "
+            f"chain {i + 1} cannot reach the pose at {sample_label(j + offset, t)}: "
             f"|O_i C_i| = {L[i, j]:.6g} m, {'reach' if far else 'inner reach'} "
             f"{(outer if far else inner)[i, 0]:.6g} m"
         )
@@ -435,13 +441,19 @@ def _cond_from_normal(a00, a01, a02, a11, a12, a22) -> np.ndarray:
         return np.where(lmin > 0.0, np.sqrt(lmax / lmin), np.inf)
 
 
+def svd_condition_number(J: np.ndarray) -> np.ndarray:
+    """sigma_max / sigma_min of each matrix of a batch (N, r, c) by numpy's SVD (inf where the
+    matrix loses rank), (N,)."""
+    sv = np.linalg.svd(J, compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+
+
 def _cond_svd_fix(J: np.ndarray, cond: np.ndarray) -> np.ndarray:
     """Recompute by SVD the samples whose closed-form cond is large or not finite."""
     redo = ~(cond <= _COND_CLOSED_FORM_MAX)
     if redo.any():
-        sv = np.linalg.svd(J[redo], compute_uv=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cond[redo] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+        cond[redo] = svd_condition_number(J[redo])
     return cond
 
 
@@ -453,9 +465,7 @@ def condition_number(J: np.ndarray) -> np.ndarray:
     """
     J = np.asarray(J, dtype=float)
     if J.ndim != 3 or J.shape[2] != 3:
-        sv = np.linalg.svd(J, compute_uv=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+        return svd_condition_number(J)
     cond = np.empty(J.shape[0])
     for sl in _blocks(J.shape[0]):
         c = [J[sl, :, k].T for k in range(3)]  # (n, B) views
@@ -478,7 +488,7 @@ def check_conditioning(
     if np.any(bad):
         k = int(np.argmax(bad))
         raise SingularityError(
-            f"pose at or near a singularity at {_where(k, t)}: cond(J) = {cond[k]:.3g} "
+            f"pose at or near a singularity at {sample_label(k, t)}: cond(J) = {cond[k]:.3g} "
             f"> limit {limit:.3g}"
         )
 
