@@ -9,8 +9,10 @@ tau_min = 0, tau_max = 20 N m) of the 4-RRR on the ``preload`` trajectory: 16 si
 per sample. ``mp`` solves every (sample, pattern) with one MathematicalProgram built once and
 updated in place, with Clarabel; ``closed-form`` does all samples and patterns at once in numpy
 (the trajectory tiled to N samples). Times are the whole :func:`allocate` call (choice of
-pattern, snapping, labels included) per sample; best and median of ``repeats`` runs. Other
-processes on the machine inflate the figures: the load average is printed with them.
+pattern, labels and, for ``mp``, the closed-form certificate included) per sample; best and
+median of ``repeats`` runs. Other processes on the machine inflate the figures: the load
+average is printed with them. The certificate's raw figures (torque and cost gaps between the
+solver's answer and the closed form, feasibility disagreements) are printed too.
 
 :func:`measure` returns the numbers as a dict (for ``rrr-drake bench``).
 """
@@ -30,7 +32,7 @@ from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import load_trajectory
 
-#: The issue's target for the 16-pattern MathematicalProgram allocation (issue 7, part 1).
+#: The target for the 16-pattern MathematicalProgram allocation, us per sample.
 MP_TARGET_US = 1000.0
 
 
@@ -70,8 +72,10 @@ def measure(*, n_mp: int = 601, n_cf: int = 100_000, repeats: int = 3) -> dict:
         )
 
     r_mp, r_cf = mp(), cf()
-    assert r_mp.n_infeasible == 0 and r_cf.n_infeasible == 0
+    if r_mp.n_infeasible or r_cf.n_infeasible:
+        raise RuntimeError("the benchmark case has infeasible samples")
     agree = float(np.abs(r_mp.tau - r_cf.tau[:n_mp]).max())
+    cert = r_mp.certificate
     t_mp = [x / n_mp * 1e6 for x in _time(mp, repeats)]
     t_cf = [x / n_cf * 1e6 for x in _time(cf, repeats)]
     return {
@@ -86,6 +90,11 @@ def measure(*, n_mp: int = 601, n_cf: int = 100_000, repeats: int = 3) -> dict:
         "closed_form_allocation_us_per_sample_median": statistics.median(t_cf),
         "ratio_mp_over_closed_form": min(t_mp) / min(t_cf),
         "max_abs_tau_difference_N_m": agree,
+        "certificate_max_tau_gap_N_m": cert.max_tau_gap,
+        "certificate_max_cost_gap": cert.max_cost_gap,
+        "certificate_cost_unit": cert.cost_unit,
+        "certificate_feasibility_disagreements": cert.n_disagreements,
+        "certificate_subproblems": cert.n_subproblems,
         "mp_target_us_per_sample": MP_TARGET_US,
     }
 
@@ -113,7 +122,13 @@ def main() -> None:
         f"{r['closed_form_allocation_us_per_sample_median']:.2f})"
     )
     print(f"ratio MP / closed form: {r['ratio_mp_over_closed_form']:.0f}")
-    print(f"max |tau_mp - tau_closed_form| = {r['max_abs_tau_difference_N_m']:.2g} N m")
+    print(f"max |tau_mp - tau_closed_form| = {r['max_abs_tau_difference_N_m']:.2g} N m (raw)")
+    print(
+        f"certificate over {r['certificate_subproblems']} sub-problems: torque gap "
+        f"{r['certificate_max_tau_gap_N_m']:.2g} N m, cost gap "
+        f"{r['certificate_max_cost_gap']:.2g} {r['certificate_cost_unit']}, "
+        f"{r['certificate_feasibility_disagreements']} feasibility disagreements"
+    )
 
 
 if __name__ == "__main__":

@@ -118,7 +118,8 @@ def bench_drake_reference(n: int = 200) -> float:
 def bench_allocation(n_mp: int = 601, n_cf: int = 100_000) -> dict:
     """The paper's allocation (power, preload >= 0.2 N m, motor limits, 16 sign patterns per
     sample) on the ``preload`` trajectory of the 4-RRR: MathematicalProgram on its first
-    ``n_mp`` samples, the closed form on the trajectory tiled to ``n_cf`` samples."""
+    ``n_mp`` samples, the closed form on the trajectory tiled to ``n_cf`` samples. Also the
+    closed-form certificate of the timed MathematicalProgram run (``certificate``)."""
     from rrr_drake.allocation import allocate
     from rrr_drake.trajectory import preset
 
@@ -126,15 +127,43 @@ def bench_allocation(n_mp: int = 601, n_cf: int = 100_000) -> dict:
     tr = preset("preload")
     dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, t=tr.t, with_cond=False)
     res = {}
+    last = {}
     for key, n, backend in (("mp", n_mp, "mp"), ("closed_form", n_cf, "closed-form")):
         idx = np.arange(n) % tr.n_samples
         J, b, thd = dyn.J[idx], dyn.b[idx], dyn.theta_dot[idx]
 
         def fn(J=J, b=b, thd=thd, backend=backend):
-            return allocate(mech, J, b, thd, method="power", backend=backend)
+            last[backend] = allocate(mech, J, b, thd, method="power", backend=backend)
 
         res[key] = 1e6 * _best_time(fn, repeats=3 if backend == "mp" else 5) / n
+    res["certificate"] = last["mp"].certificate
     return res
+
+
+#: The certificate cases quoted in docs/allocation.md: the 4-RRR's power allocation with the
+#: paper's preload (mu >= 0.2 N m), per sample and with one held pattern.
+CERTIFICATE_CASES = (
+    ("paper", {"method": "power"}),
+    ("paper", {"method": "power", "hold_pattern": True}),
+    ("preload", {"method": "power"}),
+    ("preload", {"method": "power", "hold_pattern": True}),
+)
+
+
+def allocation_certificates() -> dict:
+    """The closed form's certificate of the MathematicalProgram on the full preset cases."""
+    from rrr_drake.allocation import allocate
+    from rrr_drake.trajectory import preset
+
+    mech = load_mechanism("4rrr")
+    out = {}
+    for name, kw in CERTIFICATE_CASES:
+        tr = preset(name)
+        dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, tr.wrench, t=tr.t)
+        r = allocate(mech, dyn.J, dyn.b, dyn.theta_dot, t=tr.t, backend="mp", **kw)
+        label = f"{name}, power" + (", held pattern" if kw.get("hold_pattern") else "")
+        out[label] = r.certificate.as_dict(max_listed=20)
+    return out
 
 
 def bench_simulation(time_step: float, duration: float) -> float:
@@ -148,13 +177,15 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
     from rrr_drake.progress import Progress
 
     sizes = (1_000, 100_000) if quick else (1_000, 10_000, 100_000)  # the key is N = 1e5
-    steps = 5
+    steps = 6
     with Progress(steps, "bench", enabled=progress) as bar:
         screw = bench_screw(sizes)
         bar.update()
         drake_us = bench_drake_reference(20 if quick else 200)
         bar.update()
         alloc = bench_allocation(n_mp=20 if quick else 601, n_cf=1_000 if quick else 100_000)
+        bar.update()
+        certificates = allocation_certificates()
         bar.update()
         rtf3 = bench_simulation(1e-3, 0.04 if quick else 0.2)
         bar.update()
@@ -171,6 +202,12 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         "mp_allocation_us_per_sample": alloc["mp"],
         "closed_form_allocation_us_per_sample": alloc["closed_form"],
         "closed_form_over_mp_speedup": alloc["mp"] / alloc["closed_form"],
+        "mp_closed_form_max_tau_gap_N_m": alloc["certificate"].max_tau_gap,
+        "mp_closed_form_max_cost_gap": alloc["certificate"].max_cost_gap,
+        "mp_closed_form_cost_unit": alloc["certificate"].cost_unit,
+        "mp_closed_form_feasibility_disagreements": alloc["certificate"].n_disagreements,
+        "mp_closed_form_subproblems": alloc["certificate"].n_subproblems,
+        "allocation_certificates": certificates,
         "sim_realtime_factor_h1e-3": rtf3,
         "sim_realtime_factor_h1e-4": rtf4,
         "peak_memory_mb_n1e5": screw["peak_memory_mb_n1e5"],
@@ -209,6 +246,18 @@ def format_table(res: dict) -> str:
         ),
         ("closed_form_allocation_us_per_sample", res["closed_form_allocation_us_per_sample"], ""),
         ("closed form / MP speed-up", res["closed_form_over_mp_speedup"], ""),
+        ("MP vs closed form: max torque gap, N m", res["mp_closed_form_max_tau_gap_N_m"], ""),
+        (
+            f"MP vs closed form: max cost gap, {res['mp_closed_form_cost_unit']}",
+            res["mp_closed_form_max_cost_gap"],
+            "",
+        ),
+        (
+            f"MP vs closed form: feasibility disagreements "
+            f"(of {res['mp_closed_form_subproblems']})",
+            res["mp_closed_form_feasibility_disagreements"],
+            "",
+        ),
         ("sim_realtime_factor_h1e-3", res["sim_realtime_factor_h1e-3"], ""),
         ("sim_realtime_factor_h1e-4", res["sim_realtime_factor_h1e-4"], ""),
         ("peak_memory_mb_n1e5 (screw ID)", res["peak_memory_mb_n1e5"], ""),
@@ -216,6 +265,12 @@ def format_table(res: dict) -> str:
     w = max(len(r[0]) for r in rows)
     lines = [f"{'benchmark':<{w}}  {'measured':>12}  target"]
     lines += [f"{name:<{w}}  {val:12.4g}  {tgt}" for name, val, tgt in rows]
+    for label, c in res.get("allocation_certificates", {}).items():
+        lines.append(
+            f"certificate {label}: torque gap {c['max_tau_gap_N_m']:.3g} N m, cost gap "
+            f"{c['max_cost_gap']:.3g} {c['cost_unit']}, {c['n_disagreements']} of "
+            f"{c['n_subproblems']} feasibility verdicts differ"
+        )
     m = res["machine"]
     lines.append(
         f"machine: {m['cpu']}, {m['cores']} cores; drake {res['versions']['drake']}, "
