@@ -287,6 +287,20 @@ def test_every_tau_satisfies_balance_and_bounds(mech_name, traj_name, kw, backen
     assert set(r.status) <= {"ok", "infeasible"}
 
 
+def test_closed_form_blocks_do_not_change_the_answer():
+    """The closed form runs in blocks of al.CHUNK samples; samples are independent, so a batch
+    longer than two blocks (the trajectory tiled) gives every sample the answer it has alone."""
+    mech, traj, dyn = case("4rrr", "preload")
+    reps = 2 * al.CHUNK // traj.t.size + 1
+    J, b, thd = (np.concatenate([a] * reps) for a in (dyn.J, dyn.b, dyn.theta_dot))
+    kw = dict(method="power", tau_min=0.05, preload_sign="either", tiebreak=1.0)
+    one = al.allocate(mech, dyn.J, dyn.b, dyn.theta_dot, backend="closed-form", **kw)
+    many = al.allocate(mech, J, b, thd, backend="closed-form", **kw)
+    assert many.t.size > 2 * al.CHUNK
+    np.testing.assert_array_equal(many.tau, np.concatenate([one.tau] * reps))
+    np.testing.assert_array_equal(many.pattern, np.concatenate([one.pattern] * reps))
+
+
 # --------------------------------------------------------------------------- Eq. 19, n = 3
 
 

@@ -169,3 +169,34 @@ def test_cli_allocate_names_the_faster_backend_when_n_is_large(monkeypatch, caps
     lines = [x for x in capsys.readouterr().out.splitlines() if "--backend closed-form" in x]
     assert len(lines) == 1
     assert "gives the same answer about" in lines[0] and "us/sample" in lines[0]
+
+
+#: A torque limit this far (relative) below the min-max peak cuts the peak sample's pattern
+#: segment by ~1e-10 of the torque scale: the closed form (exact to ROUND_TOL = 1e-12) rules
+#: the pattern out, Clarabel (tol_feas 1e-10) may not. Either way the certificate must list
+#: exactly the sub-problems on which the two allocations' verdicts differ.
+BOUNDARY_REL = 1.0e-10
+
+
+def test_certificate_lists_the_verdicts_that_differ_at_a_feasibility_boundary():
+    mech = load_mechanism("4rrr")
+    traj = load_trajectory("paper")
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    args = (mech, dyn.J, dyn.b, dyn.theta_dot)
+    peak = np.abs(al.allocate(*args, method="min-max", backend="closed-form").tau).max()
+    kw = dict(method="min-max", tau_max=peak * (1 - BOUNDARY_REL), t=traj.t)
+    rm = al.allocate(*args, backend="mp", **kw)
+    rc = al.allocate(*args, backend="closed-form", **kw)
+    assert rc.n_infeasible >= 1  # the exact answer: the peak sample is just out of reach
+    differ = {(rm.patterns[p], int(k)) for k, p in zip(*np.nonzero(rm.feasible != rc.feasible))}
+    cert = rm.certificate
+    assert {(d.pattern, d.sample) for d in cert.disagreements} == differ
+    assert cert.n_disagreements == len(differ)
+    assert cert.n_status_differs == int(np.count_nonzero(rm.ok != rc.ok))
+    for d in cert.disagreements:
+        p = al.pattern_index(d.pattern)
+        assert d.t == traj.t[d.sample]
+        assert (d.mp == "feasible") == rm.feasible[d.sample, p]
+        assert (d.closed_form == "feasible") == rc.feasible[d.sample, p]
+    if differ:
+        assert not cert.agrees
