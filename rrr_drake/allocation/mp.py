@@ -31,8 +31,9 @@ SOLVER_TOL = 1.0e-10
 
 #: The MathematicalProgram's contract on every returned ``ok`` sample: |J^T tau - b| and every
 #: bound violation below MP_FEAS_REL times the sample's torque scale (N, N m). Clarabel stops at
-#: SOLVER_TOL in scaled units (measured below 3e-11 of s on the presets); 1e-8 leaves two
-#: orders of margin and still flags an answer that is not a solution of its sub-problem.
+#: SOLVER_TOL in scaled units (measured at most 3.6e-11 N m, ~3e-12 of s, on the presets away
+#: from feasibility boundaries, 1.5e-9 of s at one); 1e-8 keeps a margin over that and still
+#: flags an answer that is not a solution of its sub-problem.
 MP_FEAS_REL = 1.0e-8
 
 #: Clarabel settings besides the tolerances: the KKT systems are 4-8 dimensional and O(1)
