@@ -20,7 +20,7 @@ import numpy as np
 from rrr_drake.allocation import AllocationResult, allocate, sign_changes
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import load_trajectory
 
 FIGURES = (
@@ -70,7 +70,8 @@ class FigureData:
         t_paper: times of the ``paper`` trajectory, s.
         tau_4rrr: 4-RRR min-norm torques there (the allocation, method min-norm), (N, 4) N m.
         tau_3rrr: 3-RRR torques there, (N, 3) N m.
-        eq19_error: max |tau_4rrr - Eq. 19| (the allocation against min_norm_torques), N m.
+        eq19_error: max |tau_4rrr - (J^T)^+ b|, the allocation against numpy's SVD
+            pseudo-inverse (an independent evaluation of Eq. 19), N m.
         t_preload: times of the ``preload`` trajectory, s.
         theta_dot_preload: motor rates there, (N, 4) rad/s.
         power: the power-optimal allocation there (method power, preload >= 0.2 N m).
@@ -89,6 +90,11 @@ class FigureData:
     backend: str
 
 
+def _pinv_torques(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(J^T)^+ b per sample through numpy's SVD pseudo-inverse, (N, n)."""
+    return np.einsum("nij,nj->ni", np.linalg.pinv(np.swapaxes(J, 1, 2)), b)
+
+
 def figure_data(*, backend: str = "mp") -> FigureData:
     """Compute the figures' data with the preset mechanisms and trajectories."""
     m4, m3 = load_mechanism("4rrr"), load_mechanism("3rrr")
@@ -104,7 +110,7 @@ def figure_data(*, backend: str = "mp") -> FigureData:
         t_paper=paper.t,
         tau_4rrr=r4.tau,
         tau_3rrr=r3.tau,
-        eq19_error=float(np.nanmax(np.abs(r4.tau - min_norm_torques(d4.J, d4.b)))),
+        eq19_error=float(np.nanmax(np.abs(r4.tau - _pinv_torques(d4.J, d4.b)))),
         t_preload=pre.t,
         theta_dot_preload=dp.theta_dot,
         power=rp,
@@ -116,8 +122,18 @@ def figure_data(*, backend: str = "mp") -> FigureData:
 # --------------------------------------------------------------------------- plots
 
 
+def legend_outside(ax, **kwargs) -> None:
+    """The legend of ``ax`` to the right of its axes, where it covers no data.
+
+    Saved with ``bbox_inches="tight"`` the figure grows to hold it.
+    """
+    opts = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
+    opts["fontsize"] = "small"
+    ax.legend(**(opts | kwargs))
+
+
 def plot_torques(ax, t, tau, title: str, *, ylabel: str = "motor torque $\\tau_i$ [N m]") -> None:
-    """One curve per motor against time."""
+    """One curve per motor against time, the legend outside the axes."""
     tau = np.asarray(tau, dtype=float)
     for i in range(tau.shape[1]):
         ax.plot(t, tau[:, i], label=f"motor {i + 1}")
@@ -126,7 +142,7 @@ def plot_torques(ax, t, tau, title: str, *, ylabel: str = "motor torque $\\tau_i
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
 
 
 def plot_preload(
@@ -154,7 +170,7 @@ def plot_preload(
     ax.set_ylabel("internal force parameter $\\mu$ [N m]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
 
 
 def _save(fig, path: Path) -> None:
@@ -366,7 +382,7 @@ def summary_text(data: FigureData, findings: list[dict]) -> str:
         "Fig. 4-5: 'preload' trajectory (quintic 80 mm in 6 s), power-optimal allocation",
         f"(Eq. 21-33) with mu >= {data.power.preload[0]:g} N m, tau_min = 0, tau_max = the motor",
         f"limits, all 16 sign patterns per sample; solver {data.power.solver}.",
-        f"4-RRR min-norm allocation vs Eq. 19 (min_norm_torques): max difference "
+        f"4-RRR min-norm allocation vs Eq. 19 by an SVD pseudo-inverse: max difference "
         f"{data.eq19_error:.3g} N m.",
         f"Power allocation: {data.power.n_infeasible} infeasible samples, "
         f"{len(data.power.switches)} pattern switches, tie-break eps = {data.power.tiebreak:.3g} "

@@ -7,7 +7,10 @@ import argparse
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
 
-HELP = "run the suite and write the compare-formulations report (index.html, report.md, PNGs)"
+HELP = (
+    "run the suite and write the compare-formulations report (index.html, report.md, PNGs, "
+    "Meshcat replays)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rrr_drake.report import build_report
+    from rrr_drake.report import build_report, describe_counts
 
     res = build_report(
         args.out,
@@ -34,14 +37,12 @@ def run(args: argparse.Namespace) -> int:
         verify_json=args.from_json,
         animations=not args.no_html_runs,
     )
-    print(
-        f"wrote {res.out_dir / 'index.html'}, {res.out_dir / 'report.md'} and "
-        f"{sum(1 for f in res.files if f.suffix == '.png')} figures"
-    )
+    for f in res.files:
+        print(f"wrote {f}")
     if not res.passed:
         print(f"{len(res.failures)} check(s) failed:")
         for f in res.failures:
             print(f"  FAIL {f}")
         return 1
-    print("all checks passed")
+    print(f"all checks passed: {describe_counts(res.counts)}")
     return 0

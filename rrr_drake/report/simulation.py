@@ -1,0 +1,274 @@
+"""Report section: the simulated runs in Drake (tracking, loop gap, convergence in h, the
+disturbance response, the preload, the decay of an initial offset, and the replays)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rrr_drake.document import Figure, Link, Para, Section, Table, figure_png
+from rrr_drake.figures import legend_outside
+from rrr_drake.report.common import fmt, plain, pyplot
+
+#: Scale of the preload plot's axis: mu - mu_min is shown in nN m (1e-9 N m), the size of the
+#: SAP solve's round-off on the commanded torques.
+PRELOAD_AXIS_SCALE = 1.0e-9
+
+#: The decay of an initial offset is held to this fraction of e0 (the largest deviation of the
+#: simulated error from the critically damped closed form, at any step).
+DECAY_TARGET = 0.03
+
+
+@dataclass(frozen=True)
+class DecayRun:
+    """The error of one controller's run started off the plan.
+
+    Attributes:
+        controller: its name.
+        t: times, s.
+        error_x: x - x_ref, m.
+        error_phi: phi - phi_ref, rad.
+    """
+
+    controller: str
+    t: np.ndarray
+    error_x: np.ndarray
+    error_phi: np.ndarray
+
+
+def critically_damped(t: np.ndarray, e0: float, w: float) -> np.ndarray:
+    """e0 (1 + w t) exp(-w t): the error of critically damped second-order dynamics."""
+    t = np.asarray(t, dtype=float)
+    return e0 * (1.0 + w * t) * np.exp(-w * t)
+
+
+def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: float) -> list:
+    """Each run's error against the closed-form decay: a figure and a table of deviations.
+
+    Args:
+        runs: one per controller (e.g. computed-torque and feedforward-pd).
+        w: the closed loop's natural frequency, rad/s.
+        e0_x, e0_phi: the initial offset in x (m) and phi (rad).
+    """
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
+    rows = []
+    for ax, comp, e0 in ((axes[0], "x", e0_x), (axes[1], "phi", e0_phi)):
+        t_ref = max(runs, key=lambda r: r.t[-1]).t
+        ax.plot(t_ref * 1e3, critically_damped(t_ref, 1.0, w), "k--", lw=1.0,
+                label="(1 + w t) exp(-w t)")  # fmt: skip
+        for r in runs:
+            e = r.error_x if comp == "x" else r.error_phi
+            ax.plot(r.t * 1e3, e / e0, label=r.controller)
+        ax.set_xlabel("t (ms)")
+        ax.set_title(f"{comp} - {comp}_ref over e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("error / e0 (1)")
+    legend_outside(axes[1])
+    fig.tight_layout()
+    for r in runs:
+        dev_x = np.max(np.abs(r.error_x - critically_damped(r.t, e0_x, w))) / abs(e0_x)
+        dev_phi = np.max(np.abs(r.error_phi - critically_damped(r.t, e0_phi, w))) / abs(e0_phi)
+        rows.append(
+            [
+                r.controller,
+                f"{100 * dev_x:.3g} %",
+                f"{100 * dev_phi:.3g} %",
+                "yes" if max(dev_x, dev_phi) <= DECAY_TARGET else "no",
+            ]
+        )
+    return [
+        Figure(
+            "sim_decay.png",
+            figure_png(fig),
+            f"Runs started off the plan by e0: the error against the critically damped decay "
+            f"e0 (1 + w t) exp(-w t), w = {w:.4g} rad/s.",
+        ),
+        Table(
+            [
+                "controller",
+                "max |e_x - closed form| / e0",
+                "max |e_phi - closed form| / e0",
+                f"within {100 * DECAY_TARGET:g} %",
+            ],  # fmt: skip
+            rows,
+            caption="Largest deviation from the closed form over every step, relative to e0.",
+        ),
+    ]
+
+
+def _preload_figure(pl: dict) -> Figure:
+    plt = pyplot()
+    mu_min = float(np.nanmin(pl["mu_plan"]))
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    k = PRELOAD_AXIS_SCALE
+    ax.plot(pl["t"], (pl["mu_plan"] - mu_min) / k, label="planned mu")
+    ax.plot(pl["t"], (pl["mu"] - mu_min) / k, "--", label="commanded: B(x)^T u")
+    ax.plot(pl["t"], (pl["mu_reaction"] - mu_min) / k, ":",
+            label="rebuilt from Drake's joint reactions")  # fmt: skip
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"mu - {mu_min:.6g} N m (nN m)")
+    legend_outside(ax)
+    ax.grid(alpha=0.3)
+    return Figure(
+        "sim_preload.png",
+        figure_png(fig),
+        f"Preload trajectory, power allocation: the preload in the simulation against the "
+        f"plan, as mu - mu_min with mu_min = {mu_min:.6g} N m, in nN m. 'Commanded' is "
+        "B(x)^T u at the simulated pose. The measured one is rebuilt from Drake's joint "
+        "reactions: from the reaction force at each passive joint i2 and Drake's generalized "
+        "accelerations, the torque each motor must give link i1 "
+        "(tau_i = I_O1 alpha_i1 + l1 e_i1 x F - m1 c1 e_i1 x g), then mu = B^T tau (the "
+        f"joint-reaction consistency check). Motor sign changes {plain(pl['sign_changes'])} "
+        f"(planned {plain(pl['plan_sign_changes'])}).",
+    )
+
+
+def _replays(out_dir: Path) -> tuple[list, list[Path]]:
+    """One offline Meshcat replay per controller on the paper move: links and the files."""
+    from rrr_drake.io import atomic_write_text
+    from rrr_drake.mechanism import load_mechanism
+    from rrr_drake.simulation import CONTROLLERS, export_html, simulate
+    from rrr_drake.trajectory import preset as trajectory_preset
+
+    mech = load_mechanism("4rrr")
+    traj = trajectory_preset("paper")
+    blocks, files = [], []
+    for ctrl in CONTROLLERS:
+        res = simulate(mech, traj, controller=ctrl)
+        html_text, _ = export_html(mech, res)
+        path = out_dir / f"run_{ctrl}.html"
+        atomic_write_text(path, html_text)
+        files.append(path)
+        blocks.append(Link(path.name, f"Meshcat replay of the {ctrl} run (plays offline)"))
+    return blocks, files
+
+
+def section_simulation(
+    out_dir: Path, *, quick: bool, animations: bool, decay: list | None = None
+) -> tuple[Section, list[Path]]:
+    """Simulated runs; returns the section and the replay files it wrote.
+
+    Args:
+        decay: blocks made by :func:`decay_blocks`, inserted when given.
+    """
+    from rrr_drake.sim_studies import study_data
+
+    plt = pyplot()
+    s = Section("simulation", "Simulated runs in Drake")
+    d = study_data(quick=quick)
+    tr, cv, ds = d["tracking"], d["convergence"], d["disturbance"]
+    ctrl = tr.get("controller", "computed-torque")
+    s.blocks.append(
+        Para(
+            "The allocated torques drive Drake's discrete (SAP) simulation of the closed-chain "
+            "mechanism (the project's SDF, one ball constraint per loop), started from a "
+            "loop-consistent state. 4-RRR preset, paper trajectory (10 g for 0.04 s)."
+        )
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(13, 3.5))
+    axes[0].plot(tr["t"] * 1e3, tr["error"] * 1e3, label=f"{ctrl}, position error")
+    axes[0].plot(tr["t"] * 1e3, np.full_like(tr["t"], tr["predicted_error"]) * 1e3, "--",
+                 label="predicted a h / w")  # fmt: skip
+    axes[0].set_xlabel("t (ms)")
+    axes[0].set_ylabel("|p - p_ref| (mm)")
+    axes[0].set_title(f"tracking at h = {tr['h']:g} s")
+    axes[0].grid(alpha=0.3)
+    legend_outside(axes[0])
+    axes[1].plot(tr["t"] * 1e3, tr["loop_gap"] * 1e6, label="largest loop gap")
+    axes[1].plot(tr["t"] * 1e3, tr["predicted_gap"] * 1e6, "--", label="predicted h^2 |a_rel|")
+    axes[1].axhline(1.0, color="red", lw=0.8, label="1 um target")
+    axes[1].set_xlabel("t (ms)")
+    axes[1].set_ylabel("gap (um)")
+    axes[1].grid(alpha=0.3)
+    legend_outside(axes[1])
+    fig.tight_layout()
+    s.blocks.append(
+        Figure(
+            "sim_tracking.png",
+            figure_png(fig),
+            f"{ctrl} run: tracking error and loop-closure gap.",
+        )
+    )
+    gap = float(np.max(tr["loop_gap"]))
+    s.blocks.append(
+        Table(
+            ["measure", "value"],
+            [
+                ["max position error (mm)", fmt(float(np.max(tr["error"])) * 1e3)],
+                ["max orientation error (rad)", fmt(np.max(np.abs(tr["orientation_error"])))],
+                ["max loop gap (um)", fmt(gap * 1e6)],
+                ["real-time factor", fmt(tr["realtime_factor"], 3)],
+            ],
+            caption=f"{ctrl} at h = {tr['h']:g} s. The gap is SAP's constraint compliance, "
+            "h^2 times the relative tip acceleration (Drake 1.51 fixes the ball constraint's "
+            "relaxation time at one step)"
+            + ("; it exceeds the 1 um target." if gap > 1e-6 else "."),
+        )
+    )
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.loglog(cv["h"], np.asarray(cv["max_error"]) * 1e3, "o-", label="feedforward max error")
+    ax.loglog(cv["h"], np.asarray(cv["leading_term"]) * 1e3, "--", label="a h T / 2")
+    ax.loglog(cv["h"], np.asarray(cv["max_loop_gap"]) * 1e3, "s-",
+              label="max loop gap (second order)")  # fmt: skip
+    ax.set_xlabel("h (s)")
+    ax.set_ylabel("error, gap (mm)")
+    ax.set_title(
+        f"convergence: observed order {cv['order']:.3f} (predicted {cv['predicted_order']:g})"
+    )
+    legend_outside(ax)
+    ax.grid(alpha=0.3, which="both")
+    s.blocks.append(
+        Figure(
+            "sim_convergence.png",
+            figure_png(fig),
+            "Feedforward tracking error against the time step.",
+        )
+    )
+    s.blocks.append(
+        Table(
+            ["h (s)", "max error (mm)", "a h T / 2 (mm)", "max loop gap (um)"],
+            [
+                [fmt(h), fmt(e * 1e3), fmt(lt * 1e3), fmt(g * 1e6)]
+                for h, e, lt, g in zip(
+                    cv["h"], cv["max_error"], cv["leading_term"], cv["max_loop_gap"]
+                )
+            ],
+            caption="First order predicted: each torque is held over its step (zero-order hold) "
+            "and SAP's time stepping is first order.",
+        )
+    )
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(ds["t"] * 1e3, ds["deviation"] * 1e3, label=f"{ctrl}, simulated")
+    ax.plot(ds["t"] * 1e3, ds["predicted"] * 1e3, "--", label="linear error dynamics")
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("deviation (mm)")
+    p = ds["pulse"]
+    ax.set_title(
+        f"wrench pulse {plain(p['wrench'])} (N, N, N m) for {p['duration'] * 1e3:g} ms "
+        f"at {p['start'] * 1e3:g} ms",
+        fontsize=9,
+    )
+    legend_outside(ax)
+    ax.grid(alpha=0.3)
+    s.blocks.append(
+        Figure(
+            "sim_disturbance.png",
+            figure_png(fig),
+            f"Disturbance rejection: peak {ds['peak'] * 1e3:.4g} mm, back "
+            f"below 10 % of the peak {ds['recovery_time'] * 1e3:.3g} ms after "
+            "the pulse.",
+        )
+    )
+    s.blocks.extend(decay or [])
+    if "preload" in d:
+        s.blocks.append(_preload_figure(d["preload"]))
+    files: list[Path] = []
+    if animations:
+        links, files = _replays(out_dir)
+        s.blocks.extend(links)
+    return s, files
