@@ -102,40 +102,58 @@ def describe_counts(counts: dict[str, int]) -> str:
     return text
 
 
-def _b_figure(case: _Case) -> Figure:
-    """b of both formulations and their difference: curves, or bars for a single pose."""
-    plt = pyplot()
-    res = case.result
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 3.4))
-    if res.t.size == 1:
+#: Below this many samples the b curves also get a marker per sample.
+FEW_SAMPLES = 20
+
+
+def plot_b(ax1, ax2, t, b_screw, b_drake) -> str:
+    """b of both formulations (``ax1``) and their difference on a log scale (``ax2``).
+
+    One sample (a single pose) is drawn as bars, a few samples with a marker each; legends sit
+    outside the axes. Returns a phrase for the caption saying which it is.
+
+    Args:
+        t: times, (N,) s; b_screw, b_drake: (N, 3), N and N m.
+    """
+    t, b_screw, b_drake = np.asarray(t), np.asarray(b_screw), np.asarray(b_drake)
+    if t.size == 1:
         x = np.arange(3)
-        ax1.bar(x - 0.2, res.b_screw[0], 0.4, label="screw")
-        ax1.bar(x + 0.2, res.b_drake[0], 0.4, label="Drake", hatch="//", alpha=0.7)
+        ax1.bar(x - 0.2, b_screw[0], 0.4, label="screw")
+        ax1.bar(x + 0.2, b_drake[0], 0.4, label="Drake", hatch="//", alpha=0.7)
         ax1.set_xticks(x, _B_LABELS)
         ax1.axhline(0.0, color="0.5", lw=0.6)
-        diff = np.abs(res.b_screw[0] - res.b_drake[0])
+        diff = np.abs(b_screw[0] - b_drake[0])
         ax2.bar(x, np.maximum(diff, B_DIFF_FLOOR), 0.5, bottom=B_DIFF_FLOOR / 10)
         ax2.set_yscale("log")
         ax2.set_xticks(x, _B_LABELS)
-        where = f"the single pose, t = {fmt(res.t[0])} s"
+        where = f"the single pose, t = {fmt(t[0])} s"
     else:
+        mk = "o" if t.size < FEW_SAMPLES else None
         for k in range(3):
-            ax1.plot(res.t, res.b_screw[:, k], color=f"C{k}", label=f"{_B_LABELS[k]}, screw")
-            diff = np.abs(res.b_screw[:, k] - res.b_drake[:, k])
-            ax2.semilogy(res.t, np.maximum(diff, B_DIFF_FLOOR), color=f"C{k}", label=_B_LABELS[k])
+            ax1.plot(t, b_screw[:, k], color=f"C{k}", marker=mk, label=f"{_B_LABELS[k]}, screw")
+            diff = np.abs(b_screw[:, k] - b_drake[:, k])
+            ax2.semilogy(t, np.maximum(diff, B_DIFF_FLOOR), color=f"C{k}", marker=mk,
+                         label=_B_LABELS[k])  # fmt: skip
         for k in range(3):
-            ax1.plot(res.t, res.b_drake[:, k], "--", color="k", lw=0.8, alpha=0.6,
+            ax1.plot(t, b_drake[:, k], "--", color="k", lw=0.8, alpha=0.6,
                      label="Drake (each)" if k == 0 else None)  # fmt: skip
         ax1.set_xlabel("t (s)")
         ax2.set_xlabel("t (s)")
         legend_outside(ax2)
-        where = f"{res.t.size} samples"
+        where = f"{t.size} samples"
     ax1.set_ylabel(_B_AXIS)
     legend_outside(ax1)
     ax1.grid(alpha=0.3)
     ax2.set_ylabel("|b_screw - b_Drake| (N; N m)")
     ax2.set_ylim(B_DIFF_FLOOR / 10, 1e-8)
     ax2.grid(alpha=0.3, which="both")
+    return where
+
+
+def _b_figure(case: _Case) -> Figure:
+    res = case.result
+    fig, (ax1, ax2) = pyplot().subplots(1, 2, figsize=(12, 3.4))
+    where = plot_b(ax1, ax2, res.t, res.b_screw, res.b_drake)
     fig.suptitle(f"{case.name}: {case.description}", fontsize=9)
     fig.tight_layout()
     return Figure(

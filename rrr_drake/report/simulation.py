@@ -100,20 +100,30 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
     ]
 
 
-def _preload_figure(pl: dict) -> Figure:
-    plt = pyplot()
+def plot_preload_deviation(ax, pl: dict) -> float:
+    """Planned, commanded and reaction-rebuilt preload as mu - mu_min, in nN m; returns mu_min.
+
+    Args:
+        pl: the ``preload`` entry of :func:`rrr_drake.sim_studies.study_data` (t, mu_plan, mu,
+            mu_reaction).
+    """
     mu_min = float(np.nanmin(pl["mu_plan"]))
-    fig, ax = plt.subplots(figsize=(8, 3.5))
     k = PRELOAD_AXIS_SCALE
-    ax.plot(pl["t"], (pl["mu_plan"] - mu_min) / k, label="planned mu")
-    ax.plot(pl["t"], (pl["mu"] - mu_min) / k, "--", label="commanded: B(x)^T u")
-    ax.plot(pl["t"], (pl["mu_reaction"] - mu_min) / k, ":",
+    ax.plot(pl["t"], (np.asarray(pl["mu_plan"]) - mu_min) / k, label="planned mu")
+    ax.plot(pl["t"], (np.asarray(pl["mu"]) - mu_min) / k, "--", label="commanded: B(x)^T u")
+    ax.plot(pl["t"], (np.asarray(pl["mu_reaction"]) - mu_min) / k, ":",
             label="rebuilt from Drake's joint reactions")  # fmt: skip
     ax.ticklabel_format(axis="y", useOffset=False)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"mu - {mu_min:.6g} N m (nN m)")
     legend_outside(ax)
     ax.grid(alpha=0.3)
+    return mu_min
+
+
+def _preload_figure(pl: dict) -> Figure:
+    fig, ax = pyplot().subplots(figsize=(8, 3.5))
+    mu_min = plot_preload_deviation(ax, pl)
     return Figure(
         "sim_preload.png",
         figure_png(fig),

@@ -29,6 +29,23 @@ class MapGrid:
     values: np.ndarray
 
 
+def draw_maps(axes: list, maps: Mapping[str, MapGrid]) -> list:
+    """One map per axes, all on the colour scale of their common finite range; the meshes."""
+    finite = [m.values[np.isfinite(m.values)] for m in maps.values()]
+    finite = [v for v in finite if v.size]
+    vmin = min(float(v.min()) for v in finite) if finite else 0.0
+    vmax = max(float(v.max()) for v in finite) if finite else 1.0
+    meshes = []
+    for ax, (title, m) in zip(axes, maps.items()):
+        meshes.append(ax.pcolormesh(m.xs * 1e3, m.ys * 1e3, m.values, vmin=vmin, vmax=vmax,
+                                    cmap="viridis", shading="auto"))  # fmt: skip
+        ax.set_title(title)
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_aspect("equal")
+    return meshes
+
+
 def capability_figure(
     maps: Mapping[str, MapGrid], *, name: str, quantity: str, unit: str, caption: str
 ) -> Figure:
@@ -40,21 +57,9 @@ def capability_figure(
         quantity, unit: what the colour shows, for the colour bar's label.
         caption: the figure's caption.
     """
-    plt = pyplot()
-    finite = [m.values[np.isfinite(m.values)] for m in maps.values()]
-    finite = [v for v in finite if v.size]
-    vmin = min(float(v.min()) for v in finite) if finite else 0.0
-    vmax = max(float(v.max()) for v in finite) if finite else 1.0
-    fig, axes = plt.subplots(1, len(maps), figsize=(5.5 * len(maps), 4.8), squeeze=False)
-    im = None
-    for ax, (title, m) in zip(axes[0], maps.items()):
-        im = ax.pcolormesh(m.xs * 1e3, m.ys * 1e3, m.values, vmin=vmin, vmax=vmax,
-                           cmap="viridis", shading="auto")  # fmt: skip
-        ax.set_title(title)
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel("y (mm)")
-        ax.set_aspect("equal")
-    fig.colorbar(im, ax=list(axes[0]), shrink=0.8, label=f"{quantity} ({unit})")
+    fig, axes = pyplot().subplots(1, len(maps), figsize=(5.5 * len(maps), 4.8), squeeze=False)
+    meshes = draw_maps(list(axes[0]), maps)
+    fig.colorbar(meshes[0], ax=list(axes[0]), shrink=0.8, label=f"{quantity} ({unit})")
     return Figure(name, figure_png(fig), caption)
 
 
