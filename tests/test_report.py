@@ -10,6 +10,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import matplotlib
 import numpy as np
@@ -34,7 +35,7 @@ from rrr_drake.report.simulation import (  # noqa: E402
     decay_blocks,
     plot_preload_deviation,
 )
-from rrr_drake.report.workspace import MapGrid, draw_maps  # noqa: E402
+from rrr_drake.report.workspace import section_conditioning  # noqa: E402
 from rrr_drake.trajectory import preset as trajectory_preset  # noqa: E402
 
 SECTIONS = (
@@ -242,17 +243,20 @@ def test_decay_against_the_closed_form():
     rows = {r[0]: r for r in table.rows}
     assert rows["computed-torque"][1:] == ["0 %", "0 %", "yes"]
     assert rows["feedforward-pd"][1:] == ["10 %", "0 %", "no"]
+    # From a simulation result: x - x_ref, and the orientation error wrapped.
+    res = SimpleNamespace(
+        t=t[:2], x_ref=np.zeros((2, 3)), x=np.array([[e0x, 0, 2 * np.pi], [0, 0, 0.01]])
+    )
+    run = DecayRun.from_result("computed-torque", res)
+    assert run.error_x.tolist() == [e0x, 0.0] and run.error_phi == pytest.approx([0.0, 0.01])
     # The closed form itself: e0 at t = 0, zero slope there, e0 2 / e at t = 1 / w.
     assert critically_damped(0.0, e0x, w) == e0x
     assert critically_damped(1 / w, 1.0, w) == pytest.approx(2 / np.e, rel=1e-15)
 
 
-def test_capability_maps_share_one_colour_scale():
-    xs = ys = np.linspace(-0.1, 0.1, 5)
-    a = MapGrid(xs, ys, np.full((5, 5), 3.0))
-    b = MapGrid(xs, ys, np.where(np.eye(5, dtype=bool), np.nan, 40.0))
-    fig, axes = plt.subplots(1, 2)
-    meshes = draw_maps(list(axes), {"3rrr": a, "4rrr": b})
-    assert [m.get_clim() for m in meshes] == [(3.0, 40.0), (3.0, 40.0)]
-    assert axes[0].get_xlabel() == "x (mm)" and axes[1].get_ylabel() == "y (mm)"
-    plt.close(fig)
+def test_capability_maps_join_the_conditioning_section_when_available():
+    pytest.importorskip("rrr_drake.capability_plots")
+    mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
+    sec = section_conditioning(mechs, resolution=21)
+    names = [b.name for b in sec.blocks if isinstance(b, Figure)]
+    assert names == ["conditioning_map.png", "capability_3rrr_vs_4rrr.png"]

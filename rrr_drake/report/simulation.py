@@ -38,6 +38,13 @@ class DecayRun:
     error_x: np.ndarray
     error_phi: np.ndarray
 
+    @staticmethod
+    def from_result(controller: str, result) -> DecayRun:
+        """From a :class:`~rrr_drake.simulation.SimulationResult` (its t, x and x_ref)."""
+        e = np.asarray(result.x, dtype=float) - np.asarray(result.x_ref, dtype=float)
+        phi = (e[:, 2] + np.pi) % (2 * np.pi) - np.pi  # orientation error wrapped to [-pi, pi)
+        return DecayRun(controller, np.asarray(result.t, dtype=float), e[:, 0], phi)
+
 
 def critically_damped(t: np.ndarray, e0: float, w: float) -> np.ndarray:
     """e0 (1 + w t) exp(-w t): the error of critically damped second-order dynamics."""
@@ -164,7 +171,8 @@ def section_simulation(
     """Simulated runs; returns the section and the replay files it wrote.
 
     Args:
-        decay: blocks made by :func:`decay_blocks`, inserted when given.
+        decay: blocks made by :func:`decay_blocks` (runs started off the plan, e.g. from
+            :meth:`DecayRun.from_result`), inserted after the disturbance response when given.
     """
     from rrr_drake.sim_studies import study_data
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-
 import numpy as np
 
 from rrr_drake.document import Figure, Section, Table, figure_png
@@ -15,62 +12,40 @@ from rrr_drake.report.common import fmt, pyplot
 CONDITIONING_HALF_WIDTH = 0.2
 
 
-@dataclass(frozen=True)
-class MapGrid:
-    """One scalar map over a grid of platform positions (NaN where unreachable).
+def capability_figures(mechs: dict[str, Mechanism], *, resolution: int) -> list[Figure]:
+    """Acceleration-capability maps of the 3-RRR and the 4-RRR on one colour scale.
 
-    Attributes:
-        xs, ys: grid axes, m.
-        values: shape (len(ys), len(xs)), in the unit the figure states.
+    From :func:`rrr_drake.capability.capability_map` over the conditioning map's grid, drawn by
+    :func:`rrr_drake.capability_plots.compare_figure`; an empty list where that capability
+    module is not part of the installed package.
     """
-
-    xs: np.ndarray
-    ys: np.ndarray
-    values: np.ndarray
-
-
-def draw_maps(axes: list, maps: Mapping[str, MapGrid]) -> list:
-    """One map per axes, all on the colour scale of their common finite range; the meshes."""
-    finite = [m.values[np.isfinite(m.values)] for m in maps.values()]
-    finite = [v for v in finite if v.size]
-    vmin = min(float(v.min()) for v in finite) if finite else 0.0
-    vmax = max(float(v.max()) for v in finite) if finite else 1.0
-    meshes = []
-    for ax, (title, m) in zip(axes, maps.items()):
-        meshes.append(ax.pcolormesh(m.xs * 1e3, m.ys * 1e3, m.values, vmin=vmin, vmax=vmax,
-                                    cmap="viridis", shading="auto"))  # fmt: skip
-        ax.set_title(title)
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel("y (mm)")
-        ax.set_aspect("equal")
-    return meshes
-
-
-def capability_figure(
-    maps: Mapping[str, MapGrid], *, name: str, quantity: str, unit: str, caption: str
-) -> Figure:
-    """Maps side by side (e.g. 3-RRR and 4-RRR) on one colour scale, with a shared colour bar.
-
-    Args:
-        maps: panel title -> its map.
-        name: the PNG's file name.
-        quantity, unit: what the colour shows, for the colour bar's label.
-        caption: the figure's caption.
-    """
-    fig, axes = pyplot().subplots(1, len(maps), figsize=(5.5 * len(maps), 4.8), squeeze=False)
-    meshes = draw_maps(list(axes[0]), maps)
-    fig.colorbar(meshes[0], ax=list(axes[0]), shrink=0.8, label=f"{quantity} ({unit})")
-    return Figure(name, figure_png(fig), caption)
+    try:
+        from rrr_drake.capability import capability_map
+        from rrr_drake.capability_plots import compare_figure
+    except ImportError:
+        return []
+    maps = [
+        capability_map(mechs[k], half_width=CONDITIONING_HALF_WIDTH, resolution=resolution)
+        for k in ("3rrr", "4rrr")
+    ]
+    mu_min = maps[-1].mu_min
+    return [
+        Figure(
+            "capability_3rrr_vs_4rrr.png",
+            figure_png(compare_figure(maps)),
+            "Acceleration capability at rest, phi = 0: the largest a such that every platform "
+            "acceleration of magnitude a in the plane can be produced within the motors' torque "
+            f"limits (left column), and with the preload mu >= {mu_min:g} N m required as well "
+            "(right column; the 3-RRR has no actuation redundancy), both mechanisms on one colour "
+            "scale "
+            f"(m/s^2). Blank where unreachable or cond(J) > {maps[0].cond_limit:g}.",
+        )
+    ]
 
 
-def section_conditioning(
-    mechs: dict[str, Mechanism], *, resolution: int, capability: list[Figure] | None = None
-) -> Section:
-    """log10 cond(J) maps of both presets, with the 3-RRR's singular curve, and a table.
-
-    Args:
-        capability: figures made by :func:`capability_figure`, appended when given.
-    """
+def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Section:
+    """log10 cond(J) maps of both presets, with the 3-RRR's singular curve, a table, and the
+    capability maps (:func:`capability_figures`)."""
     from rrr_drake.workspace import conditioning_map
 
     plt = pyplot()
@@ -121,5 +96,5 @@ def section_conditioning(
             "its smallest singular value stays away from zero.",
         )
     )
-    s.blocks.extend(capability or [])
+    s.blocks.extend(capability_figures(mechs, resolution=resolution))
     return s
