@@ -227,8 +227,10 @@ def test_preload_axis_has_no_offset_and_states_its_unit():
 def test_mp_certificate_cells_read_what_the_summary_has():
     assert mp_certificate_cells({}) == ["-"] * len(MP_CERTIFICATE)
     keys = [k for _, k in MP_CERTIFICATE]
-    cells = mp_certificate_cells({keys[0]: 3.2e-7, keys[2]: 4})
-    assert cells == ["3.2e-07", "-", "4"]
+    cert = {keys[0]: 3.2e-7, keys[2]: 4, "cost_unit": "W"}
+    assert mp_certificate_cells({"certificate": cert}) == ["3.2e-07", "-", "4", "-"]
+    cert[keys[1]] = 1.5e-9
+    assert mp_certificate_cells({"certificate": cert})[1] == "1.5e-09 W"
 
 
 def test_decay_against_the_closed_form():

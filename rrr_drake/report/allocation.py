@@ -22,14 +22,16 @@ REPORT_WEIGHTS = (1.0, 2.0, 1.0, 2.0)
 LOADED_GRAVITY = (0.0, -9.81)
 LOADED_TAU_MIN = 0.2
 
-#: The MathematicalProgram backend's own answers against the closed form, as an allocation
-#: summary (:func:`rrr_drake.allocation.summarize` of an ``mp`` result) carries them:
-#: (column header, summary key). The columns are shown when a summary has any of the keys.
+#: The MathematicalProgram backend's own answers against the closed form, as the ``certificate``
+#: of an allocation summary (:func:`rrr_drake.allocation.summarize` of an ``mp`` result)
+#: carries them: (column header, certificate key). Shown when a summary has a certificate.
 MP_CERTIFICATE = (
-    ("MP - closed form: max |tau gap| (N m)", "mp_tau_gap_max"),
-    ("worst cost gap", "mp_cost_gap_max"),
-    ("feasibility disagreements (pattern x sample)", "mp_feasibility_disagreements"),
+    ("max |tau_mp - tau_cf| (N m)", "max_tau_gap_N_m"),
+    ("worst cost gap", "max_cost_gap"),
+    ("feasibility disagreements", "n_disagreements"),
+    ("sub-problems compared", "n_subproblems"),
 )
+
 
 _STRATEGIES = (
     ("min-norm", {"method": "min-norm"}),
@@ -41,12 +43,30 @@ _STRATEGIES = (
 
 
 def mp_certificate_cells(summary: dict) -> list[str]:
-    """The :data:`MP_CERTIFICATE` figures of one summary, ``"-"`` where a key is absent."""
+    """The :data:`MP_CERTIFICATE` figures of one summary, ``"-"`` where one is absent."""
+    cert = summary.get("certificate") or {}
     cells = []
     for _, key in MP_CERTIFICATE:
-        v = summary.get(key)
+        v = cert.get(key)
         cells.append("-" if v is None else str(v) if isinstance(v, int) else fmt(v, 3))
+    if cert.get("cost_unit") and cells[1] != "-":
+        cells[1] += f" {cert['cost_unit']}"
     return cells
+
+
+def _disagreements(label: str, summary: dict) -> list[list[str]]:
+    """One row per listed feasibility disagreement of a summary's certificate."""
+    cert = summary.get("certificate") or {}
+    return [
+        [
+            label,
+            str(d.get("pattern", "")),
+            fmt(d.get("t", float("nan"))),
+            str(d.get("mp", "")),
+            str(d.get("closed_form", "")),
+        ]  # fmt: skip
+        for d in cert.get("disagreements") or []
+    ]
 
 
 def _loaded_preload_figure(mech: Mechanism, traj: Trajectory) -> Figure:
@@ -99,7 +119,7 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
 
     plt = pyplot()
     s = Section("allocation", "Allocation strategies")
-    rows, certs, solver = [], [], ""
+    rows, certs, listed, solver = [], [], [], ""
     for tname in ("paper", "preload"):
         tr = trajs[tname]
         dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, tr.wrench, t=tr.t)
@@ -123,9 +143,8 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
                     str(sm["n_switches"]),
                 ]
             )
-            certs.append(
-                (rows[-1][:2], mp_certificate_cells(sm), any(k in sm for _, k in MP_CERTIFICATE))
-            )
+            certs.append((rows[-1][:2], mp_certificate_cells(sm), "certificate" in sm))
+            listed += _disagreements(f"{tname} / {label}", sm)
             for i in range(mech.n):
                 ax.plot(tr.t, res.tau[:, i], label=f"motor {i + 1}")
             ax.set_title(label, fontsize=8)
@@ -175,8 +194,17 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
                 [head + cells for head, cells, _ in certs],
                 caption="The MathematicalProgram's own answers (its status decides feasibility, "
                 "its torques are used as returned) against the closed form, a separate "
-                "certificate: raw torque gap, worst cost gap, and the number of pattern x sample "
-                "feasibility verdicts on which the two disagree.",
+                "certificate over every sample x sign pattern sub-problem: the raw torque gap "
+                "and the worst cost gap where both call it feasible, and the number of "
+                "sub-problems on which their feasibility verdicts disagree.",
+            )
+        )
+    if listed:
+        s.blocks.append(
+            Table(
+                ["trajectory / strategy", "pattern", "t (s)", "MathematicalProgram", "closed form"],
+                listed,
+                caption="Every listed feasibility disagreement between the two backends",
             )
         )
     s.blocks.append(_loaded_preload_figure(mech, trajs["preload"]))
