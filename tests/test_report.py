@@ -10,7 +10,6 @@ import re
 import subprocess
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import matplotlib
 import numpy as np
@@ -33,6 +32,7 @@ from rrr_drake.report.simulation import (  # noqa: E402
     DecayRun,
     critically_damped,
     decay_blocks,
+    decay_runs,
     plot_preload_deviation,
 )
 from rrr_drake.report.workspace import section_conditioning  # noqa: E402
@@ -245,12 +245,12 @@ def test_decay_against_the_closed_form():
     rows = {r[0]: r for r in table.rows}
     assert rows["computed-torque"][1:] == ["0 %", "0 %", "yes"]
     assert rows["feedforward-pd"][1:] == ["10 %", "0 %", "no"]
-    # From a simulation result: x - x_ref, and the orientation error wrapped.
-    res = SimpleNamespace(
-        t=t[:2], x_ref=np.zeros((2, 3)), x=np.array([[e0x, 0, 2 * np.pi], [0, 0, 0.01]])
-    )
-    run = DecayRun.from_result("computed-torque", res)
-    assert run.error_x.tolist() == [e0x, 0.0] and run.error_phi == pytest.approx([0.0, 0.01])
+    # From a study's histories: x and phi columns of each controller's error.
+    err = np.stack([exact.error_x, 0 * t, exact.error_phi], -1)
+    runs = decay_runs({"t": t, "e0": (e0x, 0, e0p), "computed-torque": {"error": err}})
+    assert [r.controller for r in runs] == ["computed-torque"]
+    assert np.array_equal(runs[0].error_x, exact.error_x)
+    assert np.array_equal(runs[0].error_phi, exact.error_phi)
     # The closed form itself: e0 at t = 0, zero slope there, e0 2 / e at t = 1 / w.
     assert critically_damped(0.0, e0x, w) == e0x
     assert critically_damped(1 / w, 1.0, w) == pytest.approx(2 / np.e, rel=1e-15)

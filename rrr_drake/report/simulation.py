@@ -3,7 +3,7 @@ disturbance response, the preload, the decay of an initial offset, and the repla
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,12 +38,16 @@ class DecayRun:
     error_x: np.ndarray
     error_phi: np.ndarray
 
-    @staticmethod
-    def from_result(controller: str, result) -> DecayRun:
-        """From a :class:`~rrr_drake.simulation.SimulationResult` (its t, x and x_ref)."""
-        e = np.asarray(result.x, dtype=float) - np.asarray(result.x_ref, dtype=float)
-        phi = (e[:, 2] + np.pi) % (2 * np.pi) - np.pi  # orientation error wrapped to [-pi, pi)
-        return DecayRun(controller, np.asarray(result.t, dtype=float), e[:, 0], phi)
+
+def decay_runs(histories: Mapping) -> list[DecayRun]:
+    """The runs of an offset-decay study: ``histories`` has ``t`` (s from the start) and, per
+    controller, a dict whose ``error`` is x - x_ref, y - y_ref, phi - phi_ref, (K, 3)."""
+    t = np.asarray(histories["t"], dtype=float)
+    return [
+        DecayRun(name, t, np.asarray(v["error"])[:, 0], np.asarray(v["error"])[:, 2])
+        for name, v in histories.items()
+        if isinstance(v, Mapping) and "error" in v
+    ]
 
 
 def critically_damped(t: np.ndarray, e0: float, w: float) -> np.ndarray:
@@ -166,13 +170,13 @@ def _replays(out_dir: Path) -> tuple[list, list[Path]]:
 
 
 def section_simulation(
-    out_dir: Path, *, quick: bool, animations: bool, decay: list | None = None
+    out_dir: Path, *, quick: bool, animations: bool
 ) -> tuple[Section, list[Path]]:
     """Simulated runs; returns the section and the replay files it wrote.
 
-    Args:
-        decay: blocks made by :func:`decay_blocks` (runs started off the plan, e.g. from
-            :meth:`DecayRun.from_result`), inserted after the disturbance response when given.
+    The studies come from :func:`rrr_drake.sim_studies.study_data`; where it has a ``decay``
+    entry (t, e0 (m, m, rad), w (rad/s) and per controller ``error``, see :func:`decay_runs`),
+    the decay of that offset start is drawn against the closed form after the disturbance.
     """
     from rrr_drake.sim_studies import study_data
 
@@ -282,7 +286,10 @@ def section_simulation(
             "the pulse.",
         )
     )
-    s.blocks.extend(decay or [])
+    if "decay" in d:
+        dc = d["decay"]
+        e0 = np.asarray(dc["e0"], dtype=float)
+        s.blocks.extend(decay_blocks(decay_runs(dc), w=dc["w"], e0_x=e0[0], e0_phi=e0[2]))
     if "preload" in d:
         s.blocks.append(_preload_figure(d["preload"]))
     files: list[Path] = []
