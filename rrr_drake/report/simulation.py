@@ -65,21 +65,30 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
         e0_x, e0_phi: the initial offset in x (m) and phi (rad).
     """
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
-    rows = []
-    for ax, comp, e0 in ((axes[0], "x", e0_x), (axes[1], "phi", e0_phi)):
-        t_ref = max(runs, key=lambda r: r.t[-1]).t
-        ax.plot(t_ref * 1e3, critically_damped(t_ref, 1.0, w), "k--", lw=1.0,
-                label="(1 + w t) exp(-w t)")  # fmt: skip
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6), sharex=True, sharey="row")
+    t_ref = max(runs, key=lambda r: r.t[-1]).t
+    for col, comp, e0 in ((0, "x", e0_x), (1, "phi", e0_phi)):
+        top, bottom = axes[0, col], axes[1, col]
+        top.plot(t_ref * 1e3, critically_damped(t_ref, 1.0, w), "k--", lw=1.0,
+                 label="(1 + w t) exp(-w t)")  # fmt: skip
         for r in runs:
             e = r.error_x if comp == "x" else r.error_phi
-            ax.plot(r.t * 1e3, e / e0, label=r.controller)
-        ax.set_xlabel("t (ms)")
-        ax.set_title(f"{comp} - {comp}_ref over e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("error / e0 (1)")
-    legend_outside(axes[1])
+            top.plot(r.t * 1e3, e / e0, label=r.controller)
+            bottom.plot(r.t * 1e3, 100 * (e - critically_damped(r.t, e0, w)) / e0,
+                        label=r.controller)  # fmt: skip
+        for lim in (-DECAY_TARGET, DECAY_TARGET):
+            bottom.axhline(100 * lim, color="C3", ls=":", lw=0.8,
+                           label=f"+-{100 * DECAY_TARGET:g} %" if lim > 0 else None)  # fmt: skip
+        top.set_title(f"{comp} - {comp}_ref, e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
+        bottom.set_xlabel("t (ms)")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("error / e0 (1)")
+    axes[1, 0].set_ylabel("(error - closed form) / e0 (%)")
+    legend_outside(axes[0, 1])
+    legend_outside(axes[1, 1])
     fig.tight_layout()
+    rows = []
     for r in runs:
         dev_x = np.max(np.abs(r.error_x - critically_damped(r.t, e0_x, w))) / abs(e0_x)
         dev_phi = np.max(np.abs(r.error_phi - critically_damped(r.t, e0_phi, w))) / abs(e0_phi)
