@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.allocation import AllocationResult, allocate, sign_changes
+from rrr_drake.document import figure_png
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
@@ -30,6 +31,8 @@ FIGURES = (
     "fig5_power_torques.png",
 )
 SUMMARY = "summary.txt"
+#: Resolution of the PNGs that :func:`write_figures` writes.
+FIGURE_DPI = 120
 
 #: A local extremum of mu counts as a peak or trough when its prominence exceeds this fraction
 #: of the range of mu (so that rounding wiggles on a flat curve are not counted).
@@ -50,7 +53,8 @@ PAPER = {
 }
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -173,17 +177,9 @@ def plot_preload(
     legend_outside(ax)
 
 
-def _save(fig, path: Path) -> None:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
-
-
 def render_figures(data: FigureData) -> dict:
     """The four figures as matplotlib Figures, by file name."""
-    plt = _pyplot()
+    plt = pyplot()
     figs = {}
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_torques(ax, data.t_paper, data.tau_4rrr, "Fig. 2: 4-RRR, min-norm torques (Eq. 19)")
@@ -410,11 +406,9 @@ def write_figures(out_dir: str | Path, data: FigureData | None = None, *, backen
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = figure_data(backend=backend) if data is None else data
-    plt = _pyplot()
     paths = []
     for name, fig in render_figures(data).items():
-        _save(fig, out / name)
-        plt.close(fig)
+        atomic_write_bytes(out / name, figure_png(fig, dpi=FIGURE_DPI))
         paths.append(out / name)
     findings = paper_findings(
         tau_4rrr=data.tau_4rrr, tau_3rrr=data.tau_3rrr, power=data.power, unbounded=data.unbounded

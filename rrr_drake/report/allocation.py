@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 
 from rrr_drake.document import Figure, Para, Section, Table, figure_png
-from rrr_drake.figures import legend_outside
+from rrr_drake.figures import legend_outside, pyplot
 from rrr_drake.mechanism import Mechanism
-from rrr_drake.report.common import fmt, pyplot
+from rrr_drake.report.common import fmt
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import Trajectory
 

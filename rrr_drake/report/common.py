@@ -1,4 +1,4 @@
-"""Number formatting and plotting helpers shared by the report's sections."""
+"""Number formatting shared by the report's sections."""
 
 from __future__ import annotations
 
@@ -31,13 +31,3 @@ def plain(values: Iterable) -> str:
         v = v.item() if isinstance(v, np.generic) else v
         out.append(str(v) if isinstance(v, int) else fmt(v))
     return "[" + ", ".join(out) + "]"
-
-
-def pyplot():
-    """matplotlib.pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.document import Figure, Link, Para, Section, Table, figure_png
-from rrr_drake.figures import legend_outside
-from rrr_drake.report.common import fmt, plain, pyplot
+from rrr_drake.figures import legend_outside, pyplot
+from rrr_drake.report.common import fmt, plain
 
 #: Scale of the preload plot's axis: mu - mu_min is shown in nN m (1e-9 N m), the size of the
 #: SAP solve's round-off on the commanded torques.

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from rrr_drake.document import Figure, Section, Table, figure_png
+from rrr_drake.figures import pyplot
 from rrr_drake.mechanism import Mechanism
-from rrr_drake.report.common import fmt, pyplot
+from rrr_drake.report.common import fmt
 
 #: Half width of the conditioning map, m: the presets reach about 0.2 m from the centre.
 CONDITIONING_HALF_WIDTH = 0.2
