@@ -55,7 +55,7 @@ def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Sec
         k: conditioning_map(m, half_width=CONDITIONING_HALF_WIDTH, resolution=resolution)
         for k, m in mechs.items()
     }
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     sing = maps["3rrr"]
     rows = []
     for ax, key in zip(axes, ("3rrr", "4rrr")):
@@ -81,6 +81,7 @@ def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Sec
                 f"{100 * finite.mean():.1f} %",
             ]
         )
+    fig.tight_layout()
     s.blocks.append(
         Figure(
             "conditioning_map.png",
