@@ -141,7 +141,7 @@ def test_independent_checks_and_residuals_are_counted_apart():
     rows = [_row("J", "independent"), _row("b", "independent"), _row("force-balance", "residual")]
     ver = {"cases": [{"name": "x", "n_samples": 3, "checks": rows}]}
     assert check_counts(ver) == {"independent": 2, "residual": 1}
-    assert describe_counts(check_counts(ver)) == "2 independent checks, 1 solver residuals"
+    assert describe_counts(check_counts(ver)) == "2 independent checks, 1 solver residual"
     sec, _ = section_agreement(ver)
     tables = [b for b in sec.blocks if isinstance(b, Table)]
     per_case = next(t for t in tables if "independent" in t.header)

@@ -91,14 +91,18 @@ def check_counts(ver) -> dict[str, int]:
     return out
 
 
+def _n(count: int, noun: str) -> str:
+    return f"{count} {noun}" + ("" if count == 1 else "s")
+
+
 def describe_counts(counts: dict[str, int]) -> str:
     """``"64 independent checks, 33 solver residuals"`` (and any unclassified rows)."""
     text = (
-        f"{counts.get('independent', 0)} independent checks, "
-        f"{counts.get('residual', 0)} solver residuals"
+        f"{_n(counts.get('independent', 0), 'independent check')}, "
+        f"{_n(counts.get('residual', 0), 'solver residual')}"
     )
     if counts.get(UNCLASSIFIED):
-        text += f", {counts[UNCLASSIFIED]} rows without a kind"
+        text += f", {_n(counts[UNCLASSIFIED], 'row')} without a kind"
     return text
 
 
