@@ -13,8 +13,8 @@ from rrr_drake.document import Figure, Link, Para, Section, Table, figure_png
 from rrr_drake.figures import legend_outside, pyplot
 from rrr_drake.report.common import fmt, plain
 
-#: Scale of the preload plot's axis: mu - mu_min is shown in nN m (1e-9 N m), the size of the
-#: SAP solve's round-off on the commanded torques.
+#: Scale of the preload plot's axis: mu - mu_min is shown in nN m (1e-9 N m). On the preload
+#: move the plan holds mu on its floor and the simulated preload stays within ~1 nN m of it.
 PRELOAD_AXIS_SCALE = 1.0e-9
 
 #: The decay of an initial offset is held to this fraction of e0 (the largest deviation of the
@@ -113,7 +113,7 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
                 "max |e_x - closed form| / e0",
                 "max |e_phi - closed form| / e0",
                 f"within {100 * DECAY_TARGET:g} %",
-            ],  # fmt: skip
+            ],
             rows,
             caption="Largest deviation from the closed form over every step, relative to e0.",
         ),
@@ -151,8 +151,7 @@ def _preload_figure(pl: dict) -> Figure:
         f"plan, as mu - mu_min with mu_min = {mu_min:.6g} N m, in nN m. 'Commanded' is "
         "B(x)^T u at the simulated pose. The measured one is rebuilt from Drake's joint "
         "reactions: from the reaction force at each passive joint i2 and Drake's generalized "
-        "accelerations, the torque each motor must give link i1 "
-        "(tau_i = I_O1 alpha_i1 + l1 e_i1 x F - m1 c1 e_i1 x g), then mu = B^T tau (the "
+        "accelerations, the torque each motor must give link i1, then mu = B^T tau (the "
         f"joint-reaction consistency check). Motor sign changes {plain(pl['sign_changes'])} "
         f"(planned {plain(pl['plan_sign_changes'])}).",
     )
