@@ -41,7 +41,7 @@ PEAK_PROMINENCE = 0.05
 #: mu is "flat" when its range is below this (N m): the floor binds everywhere.
 FLAT_MU = 1.0e-9
 
-#: The paper's statements (Gao & Zhang 2014, Sec. 3, Fig. 2-5; see ../shared/paper/NOTES.md).
+#: The paper's statements (Gao & Zhang 2014, Sec. 3, Fig. 2-5).
 PAPER = {
     "peak_reduction": "the peak single-motor torque of the optimised 4-RRR is lower than that of "
     "the 3-RRR on the same trajectory (Fig. 2 vs Fig. 3)",
