@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.allocation import AllocationResult, allocate, sign_changes
+from rrr_drake.document import figure_png
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import load_trajectory
 
 FIGURES = (
@@ -30,6 +31,8 @@ FIGURES = (
     "fig5_power_torques.png",
 )
 SUMMARY = "summary.txt"
+#: Resolution of the PNGs that :func:`write_figures` writes.
+FIGURE_DPI = 120
 
 #: A local extremum of mu counts as a peak or trough when its prominence exceeds this fraction
 #: of the range of mu (so that rounding wiggles on a flat curve are not counted).
@@ -38,7 +41,7 @@ PEAK_PROMINENCE = 0.05
 #: mu is "flat" when its range is below this (N m): the floor binds everywhere.
 FLAT_MU = 1.0e-9
 
-#: The paper's statements (Gao & Zhang 2014, Sec. 3, Fig. 2-5; see ../shared/paper/NOTES.md).
+#: The paper's statements (Gao & Zhang 2014, Sec. 3, Fig. 2-5).
 PAPER = {
     "peak_reduction": "the peak single-motor torque of the optimised 4-RRR is lower than that of "
     "the 3-RRR on the same trajectory (Fig. 2 vs Fig. 3)",
@@ -50,7 +53,8 @@ PAPER = {
 }
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -70,7 +74,8 @@ class FigureData:
         t_paper: times of the ``paper`` trajectory, s.
         tau_4rrr: 4-RRR min-norm torques there (the allocation, method min-norm), (N, 4) N m.
         tau_3rrr: 3-RRR torques there, (N, 3) N m.
-        eq19_error: max |tau_4rrr - Eq. 19| (the allocation against min_norm_torques), N m.
+        eq19_error: max |tau_4rrr - (J^T)^+ b|, the allocation against numpy's SVD
+            pseudo-inverse (an independent evaluation of Eq. 19), N m.
         t_preload: times of the ``preload`` trajectory, s.
         theta_dot_preload: motor rates there, (N, 4) rad/s.
         power: the power-optimal allocation there (method power, preload >= 0.2 N m).
@@ -89,6 +94,11 @@ class FigureData:
     backend: str
 
 
+def _pinv_torques(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(J^T)^+ b per sample through numpy's SVD pseudo-inverse, (N, n)."""
+    return np.einsum("nij,nj->ni", np.linalg.pinv(np.swapaxes(J, 1, 2)), b)
+
+
 def figure_data(*, backend: str = "mp") -> FigureData:
     """Compute the figures' data with the preset mechanisms and trajectories."""
     m4, m3 = load_mechanism("4rrr"), load_mechanism("3rrr")
@@ -104,7 +114,7 @@ def figure_data(*, backend: str = "mp") -> FigureData:
         t_paper=paper.t,
         tau_4rrr=r4.tau,
         tau_3rrr=r3.tau,
-        eq19_error=float(np.nanmax(np.abs(r4.tau - min_norm_torques(d4.J, d4.b)))),
+        eq19_error=float(np.nanmax(np.abs(r4.tau - _pinv_torques(d4.J, d4.b)))),
         t_preload=pre.t,
         theta_dot_preload=dp.theta_dot,
         power=rp,
@@ -116,8 +126,18 @@ def figure_data(*, backend: str = "mp") -> FigureData:
 # --------------------------------------------------------------------------- plots
 
 
+def legend_outside(ax, **kwargs) -> None:
+    """The legend of ``ax`` to the right of its axes, where it covers no data.
+
+    Saved with ``bbox_inches="tight"`` the figure grows to hold it.
+    """
+    opts = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
+    opts["fontsize"] = "small"
+    ax.legend(**(opts | kwargs))
+
+
 def plot_torques(ax, t, tau, title: str, *, ylabel: str = "motor torque $\\tau_i$ [N m]") -> None:
-    """One curve per motor against time."""
+    """One curve per motor against time, the legend outside the axes."""
     tau = np.asarray(tau, dtype=float)
     for i in range(tau.shape[1]):
         ax.plot(t, tau[:, i], label=f"motor {i + 1}")
@@ -126,7 +146,7 @@ def plot_torques(ax, t, tau, title: str, *, ylabel: str = "motor torque $\\tau_i
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    legend_outside(ax)
 
 
 def plot_preload(
@@ -154,20 +174,12 @@ def plot_preload(
     ax.set_ylabel("internal force parameter $\\mu$ [N m]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-
-
-def _save(fig, path: Path) -> None:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    atomic_write_bytes(path, buf.getvalue())
+    legend_outside(ax)
 
 
 def render_figures(data: FigureData) -> dict:
     """The four figures as matplotlib Figures, by file name."""
-    plt = _pyplot()
+    plt = pyplot()
     figs = {}
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_torques(ax, data.t_paper, data.tau_4rrr, "Fig. 2: 4-RRR, min-norm torques (Eq. 19)")
@@ -366,7 +378,7 @@ def summary_text(data: FigureData, findings: list[dict]) -> str:
         "Fig. 4-5: 'preload' trajectory (quintic 80 mm in 6 s), power-optimal allocation",
         f"(Eq. 21-33) with mu >= {data.power.preload[0]:g} N m, tau_min = 0, tau_max = the motor",
         f"limits, all 16 sign patterns per sample; solver {data.power.solver}.",
-        f"4-RRR min-norm allocation vs Eq. 19 (min_norm_torques): max difference "
+        f"4-RRR min-norm allocation vs Eq. 19 by an SVD pseudo-inverse: max difference "
         f"{data.eq19_error:.3g} N m.",
         f"Power allocation: {data.power.n_infeasible} infeasible samples, "
         f"{len(data.power.switches)} pattern switches, tie-break eps = {data.power.tiebreak:.3g} "
@@ -394,11 +406,9 @@ def write_figures(out_dir: str | Path, data: FigureData | None = None, *, backen
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = figure_data(backend=backend) if data is None else data
-    plt = _pyplot()
     paths = []
     for name, fig in render_figures(data).items():
-        _save(fig, out / name)
-        plt.close(fig)
+        atomic_write_bytes(out / name, figure_png(fig, dpi=FIGURE_DPI))
         paths.append(out / name)
     findings = paper_findings(
         tau_4rrr=data.tau_4rrr, tau_3rrr=data.tau_3rrr, power=data.power, unbounded=data.unbounded
