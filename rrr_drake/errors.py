@@ -44,3 +44,7 @@ class SimulationError(RRRError):
 
 class InputError(RRRError):
     """Bad command-line input not covered by a more specific error."""
+
+
+class SweepError(RRRError):
+    """A design-sweep spec or results directory is malformed or inconsistent."""

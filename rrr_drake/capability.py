@@ -1,0 +1,201 @@
+"""Acceleration capability: the largest platform acceleration every direction of the plane can get.
+
+At a pose ``x`` at rest (twist 0) with no angular acceleration, the platform wrench the motors
+must supply is affine in the in-plane acceleration ``a = (a_x, a_y)``:
+
+.. math:: b(a) = g + A a, \\quad A = \\partial b / \\partial (a_x, a_y) \\ (3 \\times 2),
+
+with ``g = b(x, 0, 0)`` the wrench that holds the platform against gravity (and the external
+load, none here). The motors reach every wrench of the zonotope
+
+.. math:: Z = \\{ J^T \\tau : |\\tau_i| \\le l_i \\} = \\sum_i l_i [-1, 1] j_i,
+
+``j_i`` the rows of ``J`` (the generators). A zonotope in R^3 with generators in general
+position has its facets parallel to pairs of generators, so with ``c_ij = j_i x j_j``
+
+.. math:: Z = \\{ b : |c_{ij}^T b| \\le h(c_{ij}) = \\sum_k l_k |c_{ij}^T j_k| \\ \\forall i<j \\}.
+
+The capability is the radius of the largest disk ``|a| <= r`` whose image ``g + A a`` stays in
+the polytope ``{b : C b <= h}``; over a disk ``max c^T (g + A a) = c^T g + r |A^T c|``, so
+
+.. math:: r = \\min_k (h_k - c_k^T g) / |A^T c_k|
+
+exactly (0 where ``g`` itself is outside: the motors cannot even hold the platform at rest).
+
+With a required preload (n = 4, ``mu = B^T tau >= mu_min``, ``B`` the unit null direction of
+``J^T`` of :func:`rrr_drake.allocation.null_direction`), ``tau = tau_p(b) + mu B`` with
+``tau_p = J (J^T J)^-1 b``; the motor box leaves ``mu`` an interval, nonempty iff ``b`` is in
+Z, and it reaches ``mu_min`` iff for every motor with ``B_i != 0``
+
+.. math:: \\operatorname{sign}(B_i)\\, \\tau_{p,i}(b) \\le l_i - \\mu_{min} |B_i|,
+
+``n`` more half-spaces, linear in ``b``. The same disk formula gives the capability with
+preload. Everything is batched over poses. Units: a in m/s^2, tau in N m, b in (N, N, N m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+
+from rrr_drake.allocation import null_direction
+from rrr_drake.errors import RRRError
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.screw import inverse_dynamics
+
+#: A generator pair whose cross product is shorter than this fraction of |j_i| |j_j| is taken as
+#: parallel: it spans no facet (its normal is round-off), so it bounds nothing.
+PARALLEL_REL = 1.0e-12
+
+
+@dataclass(frozen=True)
+class RestDynamics:
+    """The affine map a -> b at rest, per pose.
+
+    Attributes:
+        J: Jacobians, (N, n, 3), rad/m and rad/rad.
+        A: d b / d (a_x, a_y), (N, 3, 2), kg and kg m.
+        g: b at rest with a = 0 (gravity load), (N, 3), N and N m.
+    """
+
+    J: np.ndarray
+    A: np.ndarray
+    g: np.ndarray
+
+
+def rest_dynamics(mech: Mechanism, x: np.ndarray) -> RestDynamics:
+    """J, A and g at the poses ``x`` (N, 3) from the screw inverse dynamics (b is affine in a).
+
+    Raises:
+        UnreachablePoseError: a pose that some chain cannot reach.
+    """
+    x = np.asarray(x, dtype=float).reshape(-1, 3)
+    N = x.shape[0]
+    acc = np.zeros((3 * N, 3))
+    acc[N : 2 * N, 0] = 1.0
+    acc[2 * N :, 1] = 1.0
+    dyn = inverse_dynamics(
+        mech, np.tile(x, (3, 1)), np.zeros((3 * N, 3)), acc, continuous=False, with_cond=False
+    )
+    b = dyn.b.reshape(3, N, 3)
+    A = np.stack((b[1] - b[0], b[2] - b[0]), axis=-1)
+    return RestDynamics(J=np.ascontiguousarray(dyn.J[:N]), A=A, g=b[0].copy())
+
+
+def _limits(limits, n: int) -> np.ndarray:
+    lim = np.broadcast_to(np.asarray(limits, dtype=float), (n,))
+    if not np.all(lim > 0):
+        raise RRRError(f"torque limits must be positive, got {lim.tolist()}")
+    return lim
+
+
+def zonotope_halfspaces(J: np.ndarray, limits) -> tuple[np.ndarray, np.ndarray]:
+    """Half-space form ``C b <= h`` of the zonotope {J^T tau : |tau_i| <= l_i}.
+
+    Args:
+        J: (N, n, 3); limits: (n,) or scalar, N m (inf allowed: no bound from that motor).
+
+    Returns:
+        C (N, m, 3), h (N, m), m = n (n - 1): both signs of every pair normal j_i x j_j; a
+        parallel pair has h = inf.
+    """
+    J = np.asarray(J, dtype=float)
+    n = J.shape[1]
+    lim = _limits(limits, n)
+    pairs = list(combinations(range(n), 2))
+    c = np.stack([np.cross(J[:, i], J[:, j]) for i, j in pairs], axis=1)  # (N, P, 3)
+    size = np.stack(
+        [np.linalg.norm(J[:, i], axis=-1) * np.linalg.norm(J[:, j], axis=-1) for i, j in pairs],
+        axis=1,
+    )
+    with np.errstate(invalid="ignore"):  # inf * 0 for a motor with no limit and c^T j_k = 0
+        h = np.nansum(lim * np.abs(np.einsum("npk,nik->npi", c, J)), axis=-1)
+    h = np.where(np.linalg.norm(c, axis=-1) > PARALLEL_REL * size, h, np.inf)
+    return np.concatenate((c, -c), axis=1), np.concatenate((h, h), axis=1)
+
+
+def preload_halfspaces(J: np.ndarray, limits, mu_min: float) -> tuple[np.ndarray, np.ndarray]:
+    """Half-spaces of {J^T tau : |tau_i| <= l_i, B^T tau >= mu_min} for n = 4 (see the module).
+
+    Raises:
+        AllocationError: J not 4-chain or rank deficient (from ``null_direction``).
+    """
+    J = np.asarray(J, dtype=float)
+    n = J.shape[1]
+    lim = _limits(limits, n)
+    C, h = zonotope_halfspaces(J, lim)
+    B = null_direction(J)  # (N, 4)
+    JtJ = np.einsum("nik,nil->nkl", J, J)
+    P = np.einsum("nik,nkl->nil", J, np.linalg.inv(JtJ))  # tau_p = P b, (N, n, 3)
+    s = np.sign(B)
+    C_mu = s[..., None] * P
+    with np.errstate(invalid="ignore"):
+        h_mu = np.where(s != 0, lim - float(mu_min) * np.abs(B), np.inf)
+    return np.concatenate((C, C_mu), axis=1), np.concatenate((h, h_mu), axis=1)
+
+
+def disk_radius(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Largest r >= 0 with ``g + A a`` in {C b <= h} for every |a| <= r, (N,).
+
+    0 where ``g`` itself violates a half-space; inf where nothing bounds the disk.
+    """
+    slack = h - np.einsum("nmk,nk->nm", C, g)
+    grow = np.linalg.norm(np.einsum("nmk,nkj->nmj", C, A), axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(grow > 0, slack / grow, np.where(slack >= 0, np.inf, -np.inf))
+    r = np.where(np.isnan(r), np.inf, r)  # inf slack over zero growth
+    return np.maximum(r.min(axis=1), 0.0)
+
+
+def ray_length(
+    C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """Largest s >= 0 with ``g + s A u`` in {C b <= h}, per pose; u (2,) or (N, 2).
+
+    0 where ``g`` is outside; inf along a direction nothing bounds.
+    """
+    u = np.broadcast_to(np.asarray(u, dtype=float), (C.shape[0], 2))
+    slack = h - np.einsum("nmk,nk->nm", C, g)
+    rate = np.einsum("nmk,nkj,nj->nm", C, A, u)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(rate > 0, slack / rate, np.inf)
+    s = np.where(np.isnan(s), np.inf, s)
+    out = np.maximum(s.min(axis=1), 0.0)
+    return np.where(np.all(slack >= 0, axis=1), out, 0.0)
+
+
+def worst_direction(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The unit in-plane acceleration direction along which the disk of :func:`disk_radius`
+    first touches the boundary, (N, 2) (NaN where nothing bounds it)."""
+    slack = h - np.einsum("nmk,nk->nm", C, g)
+    w = np.einsum("nmk,nkj->nmj", C, A)
+    grow = np.linalg.norm(w, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(grow > 0, slack / grow, np.inf)
+    r = np.where(np.isnan(r), np.inf, r)
+    k = np.argmin(r, axis=1)
+    rows = np.arange(C.shape[0])
+    d = w[rows, k] / grow[rows, k, None]
+    return np.where(np.isfinite(r[rows, k])[:, None], d, np.nan)
+
+
+def acceleration_capability(
+    mech: Mechanism, x: np.ndarray, *, limits=None, mu_min: float | None = None
+) -> np.ndarray:
+    """Capability (m/s^2) at the poses ``x`` (N, 3), at rest with alpha = 0, (N,).
+
+    Args:
+        mech: the mechanism.
+        x: poses; each must be reachable with J of full rank.
+        limits: torque limits, N m; default ``mech.torque_limits``.
+        mu_min: require the preload mu >= mu_min (4 chains only); None: no preload.
+    """
+    rd = rest_dynamics(mech, x)
+    lim = mech.torque_limits if limits is None else limits
+    if mu_min is None:
+        C, h = zonotope_halfspaces(rd.J, lim)
+    else:
+        C, h = preload_halfspaces(rd.J, lim, mu_min)
+    return disk_radius(C, h, rd.A, rd.g)

@@ -1,0 +1,113 @@
+"""Acceleration capability (exact zonotope half-spaces) against LPs solved by MathematicalProgram.
+
+Independent checks: the LP maximises the acceleration along a direction over the motor box
+(and the preload bound) with J^T tau = b(a) taken from the screw inverse dynamics directly; the
+half-space formulas never enter it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.solvers import MathematicalProgram, Solve
+from sample_mechanisms import asymmetric
+
+from rrr_drake.allocation import null_direction
+from rrr_drake.capability import (
+    acceleration_capability,
+    disk_radius,
+    preload_halfspaces,
+    ray_length,
+    rest_dynamics,
+    worst_direction,
+    zonotope_halfspaces,
+)
+from rrr_drake.mechanism import load_mechanism
+from rrr_drake.screw import inverse_dynamics
+
+#: The issue's bar; the LP (interior point, gap ~1e-8 relative) and the closed form (round-off
+#: ~1e-14) agree far below it.
+CAPABILITY_RTOL = 1.0e-6
+LIMIT = 20.0  # N m, the presets' torque limit
+MU_MIN = 0.2  # N m, the paper's preload bound
+
+POSES = np.array([[0.0, 0.0, 0.0], [0.04, -0.03, 0.1], [-0.06, 0.05, -0.2]])
+
+
+def _lp_along(mech, x, u, *, mu_min=None):
+    """max s with J^T tau = b(x, 0, s u), |tau_i| <= LIMIT (and B^T tau >= mu_min)."""
+    zero = np.zeros((1, 3))
+    b0 = inverse_dynamics(mech, x[None], zero, zero, continuous=False).b[0]
+    dyn = inverse_dynamics(mech, x[None], zero, np.array([[u[0], u[1], 0.0]]), continuous=False)
+    J, slope = dyn.J[0], dyn.b[0] - b0
+    prog = MathematicalProgram()
+    tau = prog.NewContinuousVariables(mech.n, "tau")
+    s = prog.NewContinuousVariables(1, "s")[0]
+    prog.AddLinearEqualityConstraint(np.hstack((J.T, -slope[:, None])), b0, np.append(tau, s))
+    prog.AddBoundingBoxConstraint(-LIMIT, LIMIT, tau)
+    prog.AddBoundingBoxConstraint(0.0, 1.0e6, s)
+    if mu_min is not None:
+        B = null_direction(J[None])[0]
+        prog.AddLinearConstraint(B[None, :], [mu_min], [np.inf], tau)
+    prog.AddLinearCost(-s)
+    result = Solve(prog)
+    if not result.is_success():
+        return None
+    return result.GetSolution(s)
+
+
+def _halfspaces(J, mu_min):
+    return zonotope_halfspaces(J, LIMIT) if mu_min is None else preload_halfspaces(J, LIMIT, mu_min)
+
+
+@pytest.mark.parametrize("mu_min", [None, MU_MIN])
+@pytest.mark.parametrize("name", ["4rrr", "asym4", "asym3"])
+def test_capability_matches_lp(name, mu_min):
+    # the asymmetric mechanisms are under gravity: their rest load g is not zero
+    mech = load_mechanism("4rrr") if name == "4rrr" else asymmetric(int(name[-1]))
+    if mu_min is not None and mech.n == 3:
+        pytest.skip("a 3-chain mechanism has no preload")
+    rd = rest_dynamics(mech, POSES)
+    C, h = _halfspaces(rd.J, mu_min)
+    r = disk_radius(C, h, rd.A, rd.g)
+    u_worst = worst_direction(C, h, rd.A, rd.g)
+    angles = np.linspace(0.0, 2 * np.pi, 13)[:-1]
+    for k, x in enumerate(POSES):
+        assert 0.0 < r[k] < np.inf
+        # along the worst direction the LP optimum is the disk radius itself
+        s = _lp_along(mech, x, u_worst[k], mu_min=mu_min)
+        assert s is not None
+        assert s == pytest.approx(r[k], rel=CAPABILITY_RTOL)
+        # along any direction the half-space ray length is the LP optimum, and not below r
+        for a in angles:
+            u = np.array([np.cos(a), np.sin(a)])
+            s = _lp_along(mech, x, u, mu_min=mu_min)
+            ray = ray_length(C[k : k + 1], h[k : k + 1], rd.A[k : k + 1], rd.g[k : k + 1], u)[0]
+            assert ray == pytest.approx(s, rel=CAPABILITY_RTOL)
+            assert s >= r[k] * (1 - CAPABILITY_RTOL)
+    full = acceleration_capability(mech, POSES, limits=LIMIT, mu_min=mu_min)
+    np.testing.assert_array_equal(full, r)
+
+
+def test_preload_shrinks_capability_and_zero_when_load_cannot_be_held():
+    mech = load_mechanism("4rrr")
+    free = acceleration_capability(mech, POSES)
+    pre = acceleration_capability(mech, POSES, mu_min=MU_MIN)
+    assert np.all(pre < free)
+    # a preload the motors cannot produce at all leaves no acceleration: 4 motors of 20 N m
+    # give |mu| = |B^T tau| <= 20 |B|_1 <= 40 N m
+    assert np.all(acceleration_capability(mech, POSES, mu_min=100.0) == 0.0)
+
+
+def test_zero_capability_where_the_rest_load_cannot_be_held():
+    # a 3 kg platform under gravity: at the home pose of the asymmetric 4-chain mechanism the
+    # motors cannot hold it within 20 N m (the LP has no solution even at a = 0)
+    base = asymmetric(4)
+    mech = dataclasses.replace(base, platform=dataclasses.replace(base.platform, mass=3.0))
+    cap = acceleration_capability(mech, POSES, limits=LIMIT)
+    for k, x in enumerate(POSES):
+        s = _lp_along(mech, x, np.array([1.0, 0.0]))
+        assert (cap[k] == 0.0) == (s is None)
+    assert np.any(cap == 0.0) and np.any(cap > 0.0)
