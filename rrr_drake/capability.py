@@ -199,3 +199,75 @@ def acceleration_capability(
     else:
         C, h = preload_halfspaces(rd.J, lim, mu_min)
     return disk_radius(C, h, rd.A, rd.g)
+
+
+# --------------------------------------------------------------------------- maps
+
+
+@dataclass(frozen=True)
+class CapabilityMap:
+    """Workspace maps over a square grid of positions at one orientation (NaN off the map).
+
+    Attributes:
+        mechanism: its name.
+        xs, ys: grid axes, m.
+        phi: platform orientation, rad.
+        cond: cond(J), (len(ys), len(xs)); NaN where unreachable.
+        sigma_min_Jx: smallest singular value of J_x (rows: the unit actuation wrenches at O',
+            force parts dimensionless, moment part in m), same shape.
+        capability: acceleration capability, m/s^2, where reachable with cond(J) <= cond_limit.
+        capability_preload: the same with mu >= mu_min required; NaN for 3 chains.
+        cond_limit: the cond(J) above which no capability is computed.
+        mu_min: the preload bound, N m.
+    """
+
+    mechanism: str
+    xs: np.ndarray
+    ys: np.ndarray
+    phi: float
+    cond: np.ndarray
+    sigma_min_Jx: np.ndarray
+    capability: np.ndarray
+    capability_preload: np.ndarray
+    cond_limit: float
+    mu_min: float
+
+
+def capability_map(
+    mech: Mechanism,
+    *,
+    half_width: float = 0.15,
+    resolution: int = 61,
+    phi: float = 0.0,
+    mu_min: float = 0.2,
+    cond_limit: float = 1.0e4,
+    limits=None,
+) -> CapabilityMap:
+    """cond(J), sigma_min(J_x) (from :func:`rrr_drake.workspace.conditioning_map`) and the
+    capability with and without preload over the same grid, batched over the grid."""
+    from rrr_drake.workspace import conditioning_map
+
+    cm = conditioning_map(mech, half_width=half_width, resolution=resolution, phi=phi)
+    X, Y = np.meshgrid(cm.xs, cm.ys)
+    ok = (cm.cond <= cond_limit).ravel()
+    cap = np.full(X.size, np.nan)
+    cap_mu = np.full(X.size, np.nan)
+    if np.any(ok):
+        poses = np.stack((X.ravel()[ok], Y.ravel()[ok], np.full(int(ok.sum()), phi)), -1)
+        rd = rest_dynamics(mech, poses)
+        lim = mech.torque_limits if limits is None else limits
+        cap[ok] = disk_radius(*zonotope_halfspaces(rd.J, lim), rd.A, rd.g)
+        if mech.n == 4:
+            cap_mu[ok] = disk_radius(*preload_halfspaces(rd.J, lim, mu_min), rd.A, rd.g)
+    return CapabilityMap(
+        mechanism=mech.name,
+        xs=cm.xs,
+        ys=cm.ys,
+        phi=float(phi),
+        cond=cm.cond,
+        sigma_min_Jx=cm.sigma_min_Jx,
+        capability=cap.reshape(X.shape),
+        capability_preload=cap_mu.reshape(X.shape),
+        cond_limit=float(cond_limit),
+        mu_min=float(mu_min),
+    )

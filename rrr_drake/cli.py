@@ -14,6 +14,7 @@ from rrr_drake.errors import RRRError
 
 #: Sub-commands in help order; each module has ``HELP``, ``add_arguments(p)`` and ``run(args)``.
 COMMANDS = ("id", "sdf", "verify", "allocate", "figures", "simulate", "report", "bench")
+COMMANDS += ("sweep", "workspace")
 
 
 def _available():

@@ -1,0 +1,89 @@
+"""``rrr-drake sweep``: a design study on Dask (local cluster or an existing scheduler)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+#: ``--out`` names a directory.
+OUTPUT_DIRS = ("out",)
+
+HELP = (
+    "run a design sweep (SPEC.toml) on Dask: results.parquet/csv, summary.txt and pareto.png "
+    "in DIR; --resume continues a stopped sweep"
+)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", metavar="SPEC.toml", help="the sweep spec (see docs/sweeps.md)")
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="results directory")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="tcp://host:port of a running Dask scheduler (default: a local cluster)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="processes of the local cluster (default: the number of cores)",
+    )
+    p.add_argument("--resume", action="store_true", help="skip the designs already in DIR")
+    p.add_argument(
+        "--chunk",
+        type=_positive_int,
+        default=None,
+        metavar="K",
+        help="designs per Dask task (default: about 4 tasks per worker, at most 50)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from rrr_drake.errors import InputError
+    from rrr_drake.io import atomic_write_text
+    from rrr_drake.sweep import load_spec, run_sweep
+    from rrr_drake.sweep.summary import summary_text, write_pareto
+
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError("--workers sets the local cluster; it cannot go with --scheduler")
+    spec = load_spec(args.spec)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    try:
+        res = run_sweep(
+            spec, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+            chunk=args.chunk,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(
+            f"rrr-drake sweep: finished rows are kept in {out}; --resume continues", file=sys.stderr
+        )
+        raise
+    wall = time.perf_counter() - t0
+    text = summary_text(res.table, spec.parameter_names)
+    atomic_write_text(out / "summary.txt", text)
+    pareto = write_pareto(res.table, out / "pareto.png", title=f"{Path(args.spec).name}")
+    rate = res.computed / wall if wall > 0 else float("inf")
+    print(
+        f"{res.n_designs} designs x {len(spec.trajectories)} trajectories: computed "
+        f"{res.computed}, skipped {res.skipped} (already in {out}), {wall:.1f} s "
+        f"({rate:.1f} designs/s)"
+    )
+    print(text, end="")
+    for p in (out / "results.parquet", out / "results.csv", out / "summary.txt", pareto):
+        print(f"wrote {p}")
+    return 0

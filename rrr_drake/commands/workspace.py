@@ -1,0 +1,135 @@
+"""``rrr-drake workspace``: cond(J), sigma_min(J_x) and acceleration-capability maps."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from rrr_drake.commands._common import add_mechanism, finite_float
+from rrr_drake.errors import InputError
+
+#: ``--out`` names a directory.
+OUTPUT_DIRS = ("out",)
+
+HELP = (
+    "workspace maps over a grid of positions: cond(J), sigma_min(J_x) and the acceleration "
+    "capability with and without preload (PNG, CSV, JSON)"
+)
+
+CSV_HEADER = ("x", "y", "cond", "sigma_min_jx", "accel_capability", "accel_capability_preload")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_mechanism(p)
+    p.add_argument(
+        "--compare",
+        metavar="M2",
+        default=None,
+        help="a second mechanism (preset or TOML) drawn on the same colour scale",
+    )
+    p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--phi", type=finite_float, default=0.0, help="platform angle, rad (0)")
+    p.add_argument(
+        "--half-width", type=finite_float, default=0.15, metavar="M",
+        help="grid from -M to +M in x and y, m (default 0.15)",
+    )  # fmt: skip
+    p.add_argument("--resolution", type=int, default=61, help="grid points per axis (61)")
+    p.add_argument(
+        "--mu-min", type=finite_float, default=0.2, metavar="N_M",
+        help="preload bound of the preload capability map, N m (default 0.2)",
+    )  # fmt: skip
+    p.add_argument(
+        "--cond-limit", type=finite_float, default=1.0e4,
+        help="no capability where cond(J) exceeds this (default 1e4)",
+    )  # fmt: skip
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "mechanism"
+
+
+def run(args: argparse.Namespace) -> int:
+    from rrr_drake.capability import capability_map
+    from rrr_drake.capability_plots import write_workspace_figures
+    from rrr_drake.io import atomic_write_text, csv_text
+    from rrr_drake.mechanism import load_mechanism
+
+    if not args.half_width > 0:
+        raise InputError(f"--half-width {args.half_width:g}: must be positive")
+    if args.resolution < 2:
+        raise InputError(f"--resolution {args.resolution}: need at least 2 points per axis")
+    if args.mu_min < 0:
+        raise InputError(f"--mu-min {args.mu_min:g}: must be >= 0")
+    if not args.cond_limit > 1:
+        raise InputError(f"--cond-limit {args.cond_limit:g}: must exceed 1")
+    mechs = [load_mechanism(args.mechanism)]
+    if args.compare:
+        mechs.append(load_mechanism(args.compare))
+    names = [_slug(m.name) for m in mechs]
+    if len(names) == 2 and names[0] == names[1]:
+        names = [f"{names[0]}_1", f"{names[1]}_2"]
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create directory: {exc.strerror}") from None
+    maps, summary = [], {}
+    for mech, name in zip(mechs, names):
+        m = capability_map(
+            mech, half_width=args.half_width, resolution=args.resolution, phi=args.phi,
+            mu_min=args.mu_min, cond_limit=args.cond_limit,
+        )  # fmt: skip
+        m = dataclasses.replace(m, mechanism=name)
+        maps.append(m)
+        X, Y = np.meshgrid(m.xs, m.ys)
+        cols = [X, Y, m.cond, m.sigma_min_Jx, m.capability, m.capability_preload]
+        atomic_write_text(
+            out / f"{name}_workspace.csv", csv_text(CSV_HEADER, [c.ravel() for c in cols])
+        )
+        summary[name] = _summary(m)
+    paths = write_workspace_figures(maps, out)
+    clean = {k: {kk: _nan_to_none(v) for kk, v in s.items()} for k, s in summary.items()}
+    atomic_write_text(out / "workspace.json", json.dumps(clean, indent=2) + "\n")
+    for name, s in summary.items():
+        print(
+            f"{name}: reachable {s['reachable_fraction']:.3f} of the grid, "
+            f"min sigma_min(J_x) {s['min_sigma_min_jx']:.4g}, capability at the centre "
+            f"{s['capability_centre']:.4g} m/s^2 "
+            f"(with preload {s['capability_preload_centre']:.4g})"
+        )
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def _nan_to_none(v):
+    return None if isinstance(v, float) and not np.isfinite(v) else v
+
+
+def _summary(m) -> dict:
+    def centre(a):
+        j = int(np.argmin(np.abs(m.xs)))
+        i = int(np.argmin(np.abs(m.ys)))
+        return float(a[i, j])
+
+    def stat(fn, a):
+        return float(fn(a)) if np.any(np.isfinite(a)) else float("nan")
+
+    return {
+        "phi_rad": m.phi,
+        "half_width_m": float(m.xs[-1]),
+        "resolution": int(m.xs.size),
+        "cond_limit": m.cond_limit,
+        "mu_min_Nm": m.mu_min,
+        "reachable_fraction": float(np.mean(np.isfinite(m.cond))),
+        "min_sigma_min_jx": stat(np.nanmin, m.sigma_min_Jx),
+        "capability_centre": centre(m.capability),
+        "capability_preload_centre": centre(m.capability_preload),
+        "capability_max": stat(np.nanmax, m.capability),
+        "capability_preload_max": stat(np.nanmax, m.capability_preload),
+    }
