@@ -30,6 +30,8 @@ from rrr_drake.screw import inverse_dynamics
 #: The issue's bar; the LP (interior point, gap ~1e-8 relative) and the closed form (round-off
 #: ~1e-14) agree far below it.
 CAPABILITY_RTOL = 1.0e-6
+#: The workspace CSV writes 12 significant digits.
+CSV_RTOL = 1.0e-11
 LIMIT = 20.0  # N m, the presets' torque limit
 MU_MIN = 0.2  # N m, the paper's preload bound
 
@@ -111,3 +113,30 @@ def test_zero_capability_where_the_rest_load_cannot_be_held():
         s = _lp_along(mech, x, np.array([1.0, 0.0]))
         assert (cap[k] == 0.0) == (s is None)
     assert np.any(cap == 0.0) and np.any(cap > 0.0)
+
+
+def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
+    from rrr_drake.cli import main
+
+    out = tmp_path / "ws"
+    args = ["workspace", "-m", "4rrr", "--compare", "3rrr", "--out", str(out)]
+    assert main([*args, "--resolution", "9"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {
+        "4rrr_maps.png", "3rrr_maps.png", "capability_compare.png", "4rrr_workspace.csv",
+        "3rrr_workspace.csv", "workspace.json",
+    }  # fmt: skip
+    lines = (out / "4rrr_workspace.csv").read_text().splitlines()
+    assert lines[0] == "x,y,cond,sigma_min_jx,accel_capability,accel_capability_preload"
+    assert len(lines) == 1 + 81
+    centre = [float(v) for v in lines[1 + 40].split(",")]  # (0, 0): the middle of the 9 x 9
+    assert centre[:2] == [0.0, 0.0]
+    mech = load_mechanism("4rrr")
+    want = acceleration_capability(mech, np.zeros((1, 3)))[0]
+    assert centre[4] == pytest.approx(want, rel=CSV_RTOL)
+    # bad input: one line, exit 2, nothing written
+    bad = tmp_path / "bad"
+    capsys.readouterr()
+    assert main(["workspace", "--out", str(bad), "--resolution", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--resolution" in err and not bad.exists()

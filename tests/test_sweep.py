@@ -1,0 +1,195 @@
+"""Sweep specs and metrics: validation before any work, and the rows of a Dask run against the
+same metrics computed directly (hand-built mechanisms, the MathematicalProgram allocation, the
+report's conditioning map), without Dask."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from sweep_rows import assert_same_rows
+
+from rrr_drake.allocation import allocate
+from rrr_drake.capability import acceleration_capability
+from rrr_drake.cli import main
+from rrr_drake.errors import SweepError
+from rrr_drake.mechanism import load_mechanism
+from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.sweep import designs, parse_spec, read_results, run_sweep
+from rrr_drake.trajectory import load_trajectory
+from rrr_drake.workspace import conditioning_map
+
+#: Closed-form against MathematicalProgram allocation: both meet the constraints to 1e-9 and
+#: the solver's optimum is within its tolerance (~1e-8 relative) of the exact one.
+ALLOC_RTOL = 1.0e-6
+#: The same numpy computation in two processes (or one): only the evaluation order of sums
+#: could differ, so a few ulps.
+SAME_RTOL = 1.0e-12
+
+SPEC = """
+base = ["3rrr", "4rrr"]
+trajectories = ["paper"]
+samples = 3
+seed = 1
+[workspace]
+resolution = 9
+[[parameters]]
+name = "l1"
+path = "chains.*.link1.length"
+range = [0.18, 0.22]
+[[parameters]]
+name = "mp"
+path = "platform.mass"
+values = [0.4, 0.7]
+[[parameters]]
+name = "rb"
+path = "base_radius"
+range = [0.23, 0.27]
+"""
+
+
+def _by_hand(base: str, l1: float, mp: float, rb: float):
+    """The design built from the preset with dataclasses, not through the spec's dict paths."""
+    mech = load_mechanism(base)
+    chains = []
+    for c in mech.chains:
+        ang = math.atan2(c.base[1], c.base[0])
+        chains.append(
+            dataclasses.replace(
+                c,
+                base=(rb * math.cos(ang), rb * math.sin(ang)),
+                link1=dataclasses.replace(c.link1, length=l1),
+            )
+        )
+    return dataclasses.replace(
+        mech, chains=tuple(chains), platform=dataclasses.replace(mech.platform, mass=mp)
+    )
+
+
+def test_dask_rows_equal_a_direct_computation(tmp_path):
+    spec = parse_spec(SPEC, source="spec")
+    res = run_sweep(spec, tmp_path / "out", workers=1)
+    rows = res.table.to_pylist()
+    assert res.n_designs == 6 and len(rows) == 6
+    assert [r["base"] for r in rows] == ["3rrr"] * 3 + ["4rrr"] * 3
+    traj = load_trajectory("paper")
+    ws = spec.workspace
+    for r in rows:
+        mech = _by_hand(r["base"], r["l1"], r["mp"], r["rb"])
+        dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot)
+        tau = min_norm_torques(dyn.J, dyn.b)
+        assert r["status"] == "ok"
+        assert r["chains"] == mech.n
+        assert r["peak_tau_min_norm"] == pytest.approx(np.abs(tau).max(), rel=SAME_RTOL)
+        power = allocate(
+            mech, dyn.J, dyn.b, dyn.theta_dot, method="power", backend="mp", t=traj.t,
+            preload_min=None if mech.n == 4 else 0.0,
+        )  # fmt: skip
+        if np.all(power.ok):
+            assert r["peak_tau_power"] == pytest.approx(np.abs(power.tau).max(), rel=ALLOC_RTOL)
+        else:
+            assert math.isnan(r["peak_tau_power"])
+        assert r["preload_feasible"] == (bool(np.all(power.ok)) if mech.n == 4 else None)
+        cm = conditioning_map(mech, half_width=ws.half_width, resolution=ws.resolution)
+        usable = cm.cond <= ws.cond_limit
+        assert r["usable_workspace_fraction"] == usable.mean()
+        assert r["min_sigma_jx"] == pytest.approx(np.nanmin(cm.sigma_min_Jx), rel=SAME_RTOL)
+        X, Y = np.meshgrid(cm.xs, cm.ys)
+        poses = np.stack((X[usable], Y[usable], np.zeros(usable.sum())), -1)
+        cap = acceleration_capability(mech, poses).min()
+        assert r["accel_capability"] == pytest.approx(cap, rel=SAME_RTOL)
+        if mech.n == 4:
+            cap_mu = acceleration_capability(mech, poses, mu_min=ws.preload_min).min()
+            assert r["accel_capability_preload"] == pytest.approx(cap_mu, rel=SAME_RTOL)
+    # the files hold the same table; the parts are gone after the merge
+    assert_same_rows(read_results(tmp_path / "out").to_pylist(), rows)
+    assert (tmp_path / "out" / "results.csv").read_text().count("\n") == 7
+    assert not list((tmp_path / "out" / "parts").iterdir())
+
+
+def test_unreachable_design_is_a_row_not_a_crash(tmp_path):
+    # links of 0.1 m cannot reach from a base radius of 0.3 m to the platform at 0.05 m
+    spec = parse_spec(
+        """
+base = "4rrr"
+trajectories = ["paper"]
+grid = true
+[workspace]
+resolution = 5
+[[parameters]]
+name = "l1"
+path = "chains.*.link1.length"
+values = [0.1, 0.2]
+[[parameters]]
+name = "l2"
+path = "chains.*.link2.length"
+values = [0.1]
+""",
+        source="spec",
+    )
+    rows = run_sweep(spec, tmp_path / "o", workers=1).table.to_pylist()
+    assert [r["status"] for r in rows] == ["unreachable", "ok"]
+    assert "chain" in rows[0]["reason"]
+    assert math.isnan(rows[0]["peak_tau_min_norm"]) and rows[1]["peak_tau_min_norm"] > 0
+
+
+BAD = [
+    ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\ncolour = 1\n", "unknown key 'colour'"),
+    ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\n"
+     "[[parameters]]\nname = 'x'\npath = 'chains.*.link3.length'\nrange = [0, 1]\n",
+     "does not exist"),
+    ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\n"
+     "[[parameters]]\nname = 'x'\npath = 'chains.5.link1.length'\nrange = [0.1, 0.2]\n",
+     "chain 5 does not exist"),
+    ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\n"
+     "[[parameters]]\nname = 'x'\npath = 'platform.mass'\nrange = [-1.0, 0.5]\n",
+     "must be positive"),
+    ("samples = 4\nbase = '4rrr'\ntrajectories = ['nowhere.csv']\n", "nowhere.csv"),
+    ("grid = true\nsamples = 4\nbase = '4rrr'\ntrajectories = ['paper']\n", "samples"),
+    ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\n"
+     "[[parameters]]\nname = 'x'\npath = 'chains.*.elbow'\nvalues = [1, -1]\n",
+     "not a number of the mechanism"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("text,needle", BAD)
+def test_bad_spec_is_one_line_before_any_work(tmp_path, capsys, text, needle):
+    with pytest.raises(SweepError, match=needle):
+        parse_spec(text, source="spec.toml", base_dir=tmp_path)
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err
+    assert not out.exists()
+
+
+def test_out_holding_a_sweep_needs_resume_and_the_same_spec(tmp_path):
+    spec = parse_spec(SPEC.replace("samples = 3", "samples = 1"), source="spec")
+    out = tmp_path / "out"
+    first = run_sweep(spec, out, workers=1)
+    with pytest.raises(SweepError, match="--resume"):
+        run_sweep(spec, out, workers=1)
+    again = run_sweep(spec, out, workers=1, resume=True)  # nothing left: no cluster started
+    assert again.computed == 0
+    assert_same_rows(again.table.to_pylist(), first.table.to_pylist())
+    other = parse_spec(SPEC.replace("samples = 3", "samples = 2"), source="spec")
+    with pytest.raises(SweepError, match="another spec"):
+        run_sweep(other, out, workers=1, resume=True)
+
+
+def test_designs_are_stable_and_distinct():
+    spec = parse_spec(SPEC, source="spec")
+    a, b = designs(spec), designs(parse_spec(SPEC, source="elsewhere"))
+    assert [d.key for d in a] == [d.key for d in b]
+    assert len({d.key for d in a}) == len(a)
+    # a grid of repeated values gives each distinct mechanism once
+    grid = parse_spec(
+        "base = '4rrr'\ntrajectories = ['paper']\ngrid = true\n"
+        "[[parameters]]\nname = 'mp'\npath = 'platform.mass'\nvalues = [0.5, 0.5, 0.6]\n",
+        source="spec",
+    )
+    assert len(designs(grid)) == 2
