@@ -25,7 +25,7 @@ from rrr_drake.capability import (
     zonotope_halfspaces,
 )
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
+from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
 #: The issue's bar; the LP (interior point, gap ~1e-8 relative) and the closed form (round-off
 #: ~1e-14) agree far below it.
@@ -140,3 +140,36 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     assert main(["workspace", "--out", str(bad), "--resolution", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--resolution" in err and not bad.exists()
+
+
+#: Direction scan with 3601 directions: the largest |tau_i| is smooth at its maximum over the
+#: direction (a linear form of u), so the scan misses the minimum by (step/2)^2 / 2 ~ 2e-6
+#: relative.
+SCAN_RTOL = 1.0e-5
+
+
+@pytest.mark.parametrize("name", ["3rrr", "asym3"])
+def test_three_chain_capability_is_the_worst_direction_of_the_unique_torques(name):
+    # A 3-chain mechanism has one torque vector per wrench (J^-T b, Eq. 19): along each unit
+    # direction u the largest acceleration is the one that brings the largest |tau_i| to the
+    # limit (b is affine in a). The minimum over directions is the capability.
+    mech = load_mechanism("3rrr") if name == "3rrr" else asymmetric(3)
+    x = POSES[1]
+    angles = np.linspace(0.0, 2 * np.pi, 3601)
+    u = np.stack((np.cos(angles), np.sin(angles), np.zeros_like(angles)), -1)
+    zero = np.zeros_like(u)
+    xs = np.broadcast_to(x, u.shape)
+    tau0 = min_norm_torques(*_jb(inverse_dynamics(mech, xs, zero, zero, continuous=False)))
+    tau1 = min_norm_torques(*_jb(inverse_dynamics(mech, xs, zero, u, continuous=False)))
+    slope = tau1 - tau0  # torque per m/s^2 along u
+    with np.errstate(divide="ignore"):
+        s = np.where(
+            slope > 0, (LIMIT - tau0) / slope, np.where(slope < 0, (-LIMIT - tau0) / slope, np.inf)
+        ).min(axis=1)
+    r = acceleration_capability(mech, x[None], limits=LIMIT)[0]
+    assert s.min() >= r * (1 - CAPABILITY_RTOL)
+    assert s.min() == pytest.approx(r, rel=SCAN_RTOL)
+
+
+def _jb(dyn):
+    return dyn.J, dyn.b

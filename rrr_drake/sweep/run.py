@@ -11,6 +11,8 @@ from __future__ import annotations
 import logging
 import math
 import os
+import signal
+import threading
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -72,17 +74,18 @@ def dask_client(*, scheduler: str | None = None, workers: int | None = None) -> 
     n = (os.cpu_count() or 1) if workers is None else workers
     if n < 1:
         raise SweepError(f"--workers {n}: need at least 1")
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        scheduler_port=0,
-        dashboard_address="127.0.0.1:0",  # loopback only; and no dashboard pages on it
-        scheduler_kwargs={"dashboard": False},
-        worker_dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    with _workers_ignore_sigint():
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            scheduler_port=0,
+            dashboard_address="127.0.0.1:0",  # loopback only; and no dashboard pages on it
+            scheduler_kwargs={"dashboard": False},
+            worker_dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
     try:
         client = Client(cluster, timeout=CONNECT_TIMEOUT)
         try:
@@ -91,6 +94,22 @@ def dask_client(*, scheduler: str | None = None, workers: int | None = None) -> 
             client.close()
     finally:
         cluster.close()
+
+
+@contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """Start worker processes with SIGINT ignored (an ignored signal stays ignored across exec
+    and Python then installs no KeyboardInterrupt handler), so that Ctrl-C on the terminal,
+    which reaches the whole process group, stops the command and not its workers (they would
+    print tracebacks). The command's own handler is back once they run."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _identity(x):
