@@ -193,3 +193,36 @@ def test_designs_are_stable_and_distinct():
         source="spec",
     )
     assert len(designs(grid)) == 2
+
+
+#: The same Drake run in a worker and here: SAP is deterministic, so only round-off differs.
+SIM_RTOL = 1.0e-9
+
+
+def test_simulate_columns_are_the_drake_run(tmp_path):
+    from rrr_drake.simulation import simulate
+
+    spec = parse_spec(
+        """
+base = "4rrr"
+trajectories = ["paper"]
+samples = 1
+simulate = true
+[simulation]
+time_step = 1.0e-3
+[workspace]
+resolution = 5
+[[parameters]]
+name = "mp"
+path = "platform.mass"
+range = [0.4, 0.6]
+""",
+        source="spec",
+    )
+    (row,) = run_sweep(spec, tmp_path / "o", workers=1).table.to_pylist()
+    base = load_mechanism("4rrr")
+    mech = dataclasses.replace(base, platform=dataclasses.replace(base.platform, mass=row["mp"]))
+    run = simulate(mech, load_trajectory("paper"), controller="computed-torque", time_step=1e-3)
+    assert row["status"] == "ok"
+    assert row["sim_max_error"] == pytest.approx(run.max_position_error, rel=SIM_RTOL)
+    assert row["sim_max_loop_gap"] == pytest.approx(run.max_loop_gap, rel=SIM_RTOL)

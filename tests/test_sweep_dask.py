@@ -103,7 +103,8 @@ def test_killed_sweep_process_resumes_to_the_same_rows(tmp_path, reference):
 def test_killed_worker_loses_nothing(tmp_path, reference):
     spec, want = reference
     store = ResultStore(tmp_path / "out", spec)
-    store.open(resume=False)
+    store.check(resume=False)
+    store.create()
     todo = designs(spec)
     with dask_client(workers=2) as client:
         client.wait_for_workers(2, timeout=WAIT_S)

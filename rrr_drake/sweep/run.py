@@ -27,7 +27,7 @@ from rrr_drake.sweep.spec import Design, SweepSpec, designs
 from rrr_drake.sweep.store import ResultStore
 
 #: Seconds to wait for a scheduler to answer, and for a local cluster to start.
-CONNECT_TIMEOUT = 30.0
+CONNECT_TIMEOUT = 15.0
 #: Tasks per worker the designs are cut into (enough for balance, few for small overhead).
 TASKS_PER_WORKER = 4
 #: Largest chunk, designs per task (keeps a lost task cheap and the progress bar moving).
@@ -198,13 +198,16 @@ def run_sweep(
             unreachable; some tasks failed (every other row is kept: fix and resume).
     """
     store = ResultStore(out, spec)
-    store.open(resume=resume)
+    store.check(resume=resume)
     all_designs = designs(spec)
     todo = pending(spec, store if resume else None, all_designs)
     failures: list[str] = []
     if todo:
         with dask_client(scheduler=scheduler, workers=workers) as client:
+            store.create()  # only once the cluster answers: a failed start writes nothing
             failures = run_tasks(client, Study.from_spec(spec), todo, store, chunk=chunk)
+    else:
+        store.create()
     table = store.merge(all_designs)
     if failures:
         raise SweepError(

@@ -88,13 +88,15 @@ class ResultStore:
     def parts_dir(self) -> Path:
         return self.out / PARTS
 
-    def open(self, *, resume: bool) -> None:
-        """Create the directory, or check that it holds a sweep of this spec to resume.
+    def check(self, *, resume: bool) -> None:
+        """Check, writing nothing, that DIR is new or holds a sweep of this spec to resume.
 
         Raises:
             SweepError: DIR holds a sweep and ``resume`` is false, or of another spec.
         """
         meta = self.out / SPEC_JSON
+        if self.out.exists() and not self.out.is_dir():
+            raise SweepError(f"--out {self.out}: exists and is not a directory")
         held = meta.exists() or (self.out / RESULTS).exists() or any(self._parts())
         if held and not resume:
             raise SweepError(
@@ -112,11 +114,15 @@ class ResultStore:
                     f"--out {self.out}: holds a sweep of another spec (fingerprint {old}, "
                     f"this spec {fp}); choose another directory"
                 )
+
+    def create(self) -> None:
+        """Create DIR and its parts directory and record the spec (after :meth:`check`)."""
         try:
             self.parts_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise SweepError(f"--out {self.out}: cannot create: {exc.strerror}") from None
-        doc = {"fingerprint": fp, "spec": self.spec.canonical()}
+        meta = self.out / SPEC_JSON
+        doc = {"fingerprint": self.spec.fingerprint(), "spec": self.spec.canonical()}
         atomic_write_text(meta, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
     def _parts(self) -> list[Path]:
