@@ -226,3 +226,14 @@ range = [0.4, 0.6]
     assert row["status"] == "ok"
     assert row["sim_max_error"] == pytest.approx(run.max_position_error, rel=SIM_RTOL)
     assert row["sim_max_loop_gap"] == pytest.approx(run.max_loop_gap, rel=SIM_RTOL)
+
+
+def test_a_five_chain_base_is_refused_before_any_work(tmp_path):
+    from sample_mechanisms import asymmetric
+
+    from rrr_drake.mechanism import mechanism_to_toml
+
+    (tmp_path / "five.toml").write_text(mechanism_to_toml(asymmetric(5)))
+    text = "base = 'five.toml'\ntrajectories = ['paper']\nsamples = 2\n"
+    with pytest.raises(SweepError, match="5 chains"):
+        parse_spec(text, source="spec.toml", base_dir=tmp_path)
