@@ -136,17 +136,34 @@ def preload_halfspaces(J: np.ndarray, limits, mu_min: float) -> tuple[np.ndarray
     return np.concatenate((C, C_mu), axis=1), np.concatenate((h, h_mu), axis=1)
 
 
+def _disk_terms(C, h, A, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per half-space: the radius at which the disk reaches it, (N, m), its growth direction
+    A^T c (N, m, 2) and |A^T c| (N, m). -inf where g violates a half-space nothing moves."""
+    slack = h - np.einsum("nmk,nk->nm", C, g)
+    w = np.einsum("nmk,nkj->nmj", C, A)
+    grow = np.linalg.norm(w, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(grow > 0, slack / grow, np.where(slack >= 0, np.inf, -np.inf))
+    return np.where(np.isnan(r), np.inf, r), w, grow  # NaN: inf slack over zero growth
+
+
 def disk_radius(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Largest r >= 0 with ``g + A a`` in {C b <= h} for every |a| <= r, (N,).
 
     0 where ``g`` itself violates a half-space; inf where nothing bounds the disk.
     """
-    slack = h - np.einsum("nmk,nk->nm", C, g)
-    grow = np.linalg.norm(np.einsum("nmk,nkj->nmj", C, A), axis=-1)
+    return np.maximum(_disk_terms(C, h, A, g)[0].min(axis=1), 0.0)
+
+
+def worst_direction(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The unit in-plane acceleration direction along which the disk of :func:`disk_radius`
+    first touches the boundary, (N, 2) (NaN where nothing bounds it)."""
+    r, w, grow = _disk_terms(C, h, A, g)
+    k = np.argmin(r, axis=1)
+    rows = np.arange(C.shape[0])
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(grow > 0, slack / grow, np.where(slack >= 0, np.inf, -np.inf))
-    r = np.where(np.isnan(r), np.inf, r)  # inf slack over zero growth
-    return np.maximum(r.min(axis=1), 0.0)
+        d = w[rows, k] / grow[rows, k, None]
+    return np.where(np.isfinite(r[rows, k])[:, None], d, np.nan)
 
 
 def ray_length(
@@ -164,21 +181,6 @@ def ray_length(
     s = np.where(np.isnan(s), np.inf, s)
     out = np.maximum(s.min(axis=1), 0.0)
     return np.where(np.all(slack >= 0, axis=1), out, 0.0)
-
-
-def worst_direction(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """The unit in-plane acceleration direction along which the disk of :func:`disk_radius`
-    first touches the boundary, (N, 2) (NaN where nothing bounds it)."""
-    slack = h - np.einsum("nmk,nk->nm", C, g)
-    w = np.einsum("nmk,nkj->nmj", C, A)
-    grow = np.linalg.norm(w, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(grow > 0, slack / grow, np.inf)
-    r = np.where(np.isnan(r), np.inf, r)
-    k = np.argmin(r, axis=1)
-    rows = np.arange(C.shape[0])
-    d = w[rows, k] / grow[rows, k, None]
-    return np.where(np.isfinite(r[rows, k])[:, None], d, np.nan)
 
 
 def acceleration_capability(

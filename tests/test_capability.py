@@ -64,13 +64,13 @@ def _halfspaces(J, mu_min):
     return zonotope_halfspaces(J, LIMIT) if mu_min is None else preload_halfspaces(J, LIMIT, mu_min)
 
 
-@pytest.mark.parametrize("mu_min", [None, MU_MIN])
-@pytest.mark.parametrize("name", ["4rrr", "asym4", "asym3"])
+@pytest.mark.parametrize(
+    "name,mu_min",
+    [("4rrr", None), ("4rrr", MU_MIN), ("asym4", None), ("asym4", MU_MIN), ("asym3", None)],
+)
 def test_capability_matches_lp(name, mu_min):
     # the asymmetric mechanisms are under gravity: their rest load g is not zero
     mech = load_mechanism("4rrr") if name == "4rrr" else asymmetric(int(name[-1]))
-    if mu_min is not None and mech.n == 3:
-        pytest.skip("a 3-chain mechanism has no preload")
     rd = rest_dynamics(mech, POSES)
     C, h = _halfspaces(rd.J, mu_min)
     r = disk_radius(C, h, rd.A, rd.g)
