@@ -273,3 +273,70 @@ def capability_map(
         cond_limit=float(cond_limit),
         mu_min=float(mu_min),
     )
+
+
+# --------------------------------------------------------------------------- LP certificate
+
+
+def lp_ray_length(
+    rd: RestDynamics, k: int, u: np.ndarray, limits, *, mu_min: float | None = None
+) -> float | None:
+    """max s with J^T tau = g + s A u, |tau_i| <= l_i (and B^T tau >= mu_min) at pose k of
+    ``rd``, solved as an LP by Drake's MathematicalProgram; None if infeasible (even at s = 0).
+
+    An independent computation of :func:`ray_length` (no half-spaces), for certificates.
+    """
+    from pydrake.solvers import MathematicalProgram, Solve
+
+    J, A, g = rd.J[k], rd.A[k], rd.g[k]
+    n = J.shape[0]
+    lim = _limits(limits, n)
+    prog = MathematicalProgram()
+    tau = prog.NewContinuousVariables(n, "tau")
+    s = prog.NewContinuousVariables(1, "s")[0]
+    slope = A @ np.asarray(u, dtype=float)
+    prog.AddLinearEqualityConstraint(np.hstack((J.T, -slope[:, None])), g, np.append(tau, s))
+    prog.AddBoundingBoxConstraint(-lim, lim, tau)
+    prog.AddBoundingBoxConstraint(0.0, LP_S_MAX, s)
+    if mu_min is not None:
+        B = null_direction(J[None])[0]
+        prog.AddLinearConstraint(B[None, :], [float(mu_min)], [np.inf], tau)
+    prog.AddLinearCost(-s)
+    result = Solve(prog)
+    return float(result.GetSolution(s)) if result.is_success() else None
+
+
+#: Upper bound on the LP's s, m/s^2 (a box keeps the LP bounded where nothing limits a).
+LP_S_MAX = 1.0e6
+
+
+def lp_check(
+    mech: Mechanism, m: CapabilityMap, *, points: int = 5, seed: int = 0, limits=None
+) -> dict:
+    """Certificate of a map: at ``points`` random mapped grid points, the LP along the worst
+    direction of the disk against the exact radius, with and without preload.
+
+    Returns:
+        ``{"points": k, "max_rel_diff": ..., "max_rel_diff_preload": ... or None}``.
+    """
+    X, Y = np.meshgrid(m.xs, m.ys)
+    mapped = np.isfinite(m.capability) & (m.capability > 0)
+    if mech.n == 4:
+        mapped &= np.isfinite(m.capability_preload) & (m.capability_preload > 0)
+    ok = np.flatnonzero(mapped.ravel())
+    pick = np.random.default_rng(seed).choice(ok, size=min(points, ok.size), replace=False)
+    poses = np.stack((X.ravel()[pick], Y.ravel()[pick], np.full(pick.size, m.phi)), -1)
+    rd = rest_dynamics(mech, poses)
+    lim = mech.torque_limits if limits is None else limits
+    out = {"points": int(pick.size), "max_rel_diff": None, "max_rel_diff_preload": None}
+    cases = [("max_rel_diff", None)] + ([("max_rel_diff_preload", m.mu_min)] if mech.n == 4 else [])
+    for key, mu in cases:
+        C, h = zonotope_halfspaces(rd.J, lim) if mu is None else preload_halfspaces(rd.J, lim, mu)
+        r = disk_radius(C, h, rd.A, rd.g)
+        u = worst_direction(C, h, rd.A, rd.g)
+        diffs = []
+        for k in range(pick.size):
+            s = lp_ray_length(rd, k, u[k], lim, mu_min=mu)
+            diffs.append(np.inf if s is None else abs(s - r[k]) / r[k])
+        out[key] = float(max(diffs)) if diffs else None
+    return out

@@ -8,6 +8,7 @@ half-space formulas never enter it.
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -134,6 +135,12 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     mech = load_mechanism("4rrr")
     want = acceleration_capability(mech, np.zeros((1, 3)))[0]
     assert centre[4] == pytest.approx(want, rel=CSV_RTOL)
+    # the command's own certificate: LPs at grid points against the exact radius
+    doc = json.loads((out / "workspace.json").read_text())
+    assert doc["4rrr"]["lp_check"]["points"] == 5
+    assert doc["4rrr"]["lp_check"]["max_rel_diff"] <= CAPABILITY_RTOL
+    assert doc["4rrr"]["lp_check"]["max_rel_diff_preload"] <= CAPABILITY_RTOL
+    assert doc["3rrr"]["lp_check"]["max_rel_diff_preload"] is None
     # bad input: one line, exit 2, nothing written
     bad = tmp_path / "bad"
     capsys.readouterr()

@@ -44,6 +44,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="preload bound of the preload capability map, N m (default 0.2)",
     )  # fmt: skip
     p.add_argument(
+        "--lp-check", type=int, default=5, metavar="K",
+        help="check the capability at K random grid points against a MathematicalProgram LP "
+        "(default 5; 0: none)",
+    )  # fmt: skip
+    p.add_argument(
         "--cond-limit", type=finite_float, default=1.0e4,
         help="no capability where cond(J) exceeds this (default 1e4)",
     )  # fmt: skip
@@ -54,7 +59,7 @@ def _slug(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rrr_drake.capability import capability_map
+    from rrr_drake.capability import capability_map, lp_check
     from rrr_drake.capability_plots import write_workspace_figures
     from rrr_drake.io import atomic_write_text, csv_text
     from rrr_drake.mechanism import load_mechanism
@@ -65,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--resolution {args.resolution}: need at least 2 points per axis")
     if args.mu_min < 0:
         raise InputError(f"--mu-min {args.mu_min:g}: must be >= 0")
+    if args.lp_check < 0:
+        raise InputError(f"--lp-check {args.lp_check}: must be >= 0")
     if not args.cond_limit > 1:
         raise InputError(f"--cond-limit {args.cond_limit:g}: must exceed 1")
     mechs = [load_mechanism(args.mechanism)]
@@ -92,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
             out / f"{name}_workspace.csv", csv_text(CSV_HEADER, [c.ravel() for c in cols])
         )
         summary[name] = _summary(m)
+        if args.lp_check:
+            summary[name]["lp_check"] = lp_check(mech, m, points=args.lp_check)
     paths = write_workspace_figures(maps, out)
     clean = {k: {kk: _nan_to_none(v) for kk, v in s.items()} for k, s in summary.items()}
     atomic_write_text(out / "workspace.json", json.dumps(clean, indent=2) + "\n")
@@ -102,6 +111,14 @@ def run(args: argparse.Namespace) -> int:
             f"{s['capability_centre']:.4g} m/s^2 "
             f"(with preload {s['capability_preload_centre']:.4g})"
         )
+        if "lp_check" in s:
+            c = s["lp_check"]
+            pre = c["max_rel_diff_preload"]
+            print(
+                f"{name}: LP check (MathematicalProgram) at {c['points']} grid points, worst "
+                f"direction: max relative difference {c['max_rel_diff']:.2g}"
+                + ("" if pre is None else f" (with preload {pre:.2g})")
+            )
     for p in paths:
         print(f"wrote {p}")
     return 0
