@@ -7,7 +7,6 @@ matplotlib Figure (Agg backend, no display needed), so that the report can embed
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -100,11 +99,9 @@ def compare_figure(maps: Sequence[CapabilityMap]):
 
 def save_png(fig, path: str | Path) -> Path:
     """Write a figure as PNG atomically and close it."""
-    plt = _pyplot()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    from rrr_drake.document import figure_png
+
+    atomic_write_bytes(path, figure_png(fig))
     return Path(path)
 
 

@@ -7,14 +7,12 @@ chain count, and the non-dominated designs (least torque for their workspace) jo
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 
-from rrr_drake.io import atomic_write_bytes
 from rrr_drake.sweep.store import UNITS
 
 #: Each metric and whether smaller ("min") or larger ("max") is better.
@@ -160,11 +158,7 @@ def pareto_figure(table: pa.Table, *, title: str = ""):
 
 
 def write_pareto(table: pa.Table, path: str | Path, *, title: str = "") -> Path:
-    import matplotlib.pyplot as plt
+    """``pareto.png`` (atomically)."""
+    from rrr_drake.capability_plots import save_png
 
-    fig = pareto_figure(table, title=title)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return Path(path)
+    return save_png(pareto_figure(table, title=title), path)
