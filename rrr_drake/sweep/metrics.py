@@ -11,19 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rrr_drake.errors import (
-    AllocationError,
-    SimulationError,
-    SingularityError,
-    UnreachablePoseError,
-)
+from rrr_drake.errors import RRRError, SingularityError, UnreachablePoseError
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.sweep.spec import Design, SweepSpec, WorkspaceGrid
 from rrr_drake.trajectory import Trajectory
 
 #: Status of a row: every metric computed; a chain cannot reach a pose of the trajectory; the
 #: trajectory passes a singular pose (cond(J) above the inverse-dynamics limit); the Drake run
-#: failed or stopped (its metrics NaN, the screw metrics kept).
+#: stopped or could not start (no plan within the limits, a bad time step; its metrics NaN,
+#: the screw metrics kept).
 STATUSES = ("ok", "unreachable", "singular", "sim_failed")
 
 
@@ -157,7 +153,7 @@ def evaluate_design(study: Study, design: Design) -> list[dict]:
 
             try:
                 row.update(simulate_design(mech, traj, time_step=study.sim_time_step))
-            except (SimulationError, AllocationError, SingularityError) as exc:
+            except RRRError as exc:  # any typed failure of the run is this row's result
                 row.update(status="sim_failed", reason=str(exc))
         rows.append(row)
     return rows
