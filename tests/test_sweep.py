@@ -21,9 +21,10 @@ from rrr_drake.sweep import designs, parse_spec, read_results, run_sweep
 from rrr_drake.trajectory import load_trajectory
 from rrr_drake.workspace import conditioning_map
 
-#: Closed-form against MathematicalProgram allocation: both meet the constraints to 1e-9 and
-#: the solver's optimum is within its tolerance (~1e-8 relative) of the exact one.
-ALLOC_RTOL = 1.0e-6
+#: Closed-form against MathematicalProgram allocation: the interior-point torques agree with
+#: the exact ones to sqrt(solver tolerance) = 1e-5 of the sample's torque scale at worst (a
+#: degenerate optimum); at the peak sample that scale is the peak itself.
+ALLOC_RTOL = 1.0e-5
 #: The same numpy computation in two processes (or one): only the evaluation order of sums
 #: could differ, so a few ulps.
 SAME_RTOL = 1.0e-12
