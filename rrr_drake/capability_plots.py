@@ -112,3 +112,22 @@ def write_workspace_figures(maps: Sequence[CapabilityMap], out: str | Path) -> l
     if len(maps) > 1:
         paths.append(save_png(compare_figure(maps), out / "capability_compare.png"))
     return paths
+
+
+def capability_comparison(
+    mechs: Sequence, *, half_width: float = 0.15, resolution: int = 61, phi: float = 0.0,
+    mu_min: float = 0.2,
+):  # fmt: skip
+    """One call for a report: the capability maps of ``mechs`` (e.g. the 3-RRR and the 4-RRR
+    presets) and their :func:`compare_figure` on one colour scale.
+
+    Returns:
+        (figure, maps).
+    """
+    from rrr_drake.capability import capability_map
+
+    maps = [
+        capability_map(m, half_width=half_width, resolution=resolution, phi=phi, mu_min=mu_min)
+        for m in mechs
+    ]
+    return compare_figure(maps), maps

@@ -180,3 +180,24 @@ def test_three_chain_capability_is_the_worst_direction_of_the_unique_torques(nam
 
 def _jb(dyn):
     return dyn.J, dyn.b
+
+
+def test_comparison_figure_shares_one_scale_and_labels_units():
+    from rrr_drake.capability_plots import capability_comparison
+
+    fig, maps = capability_comparison(
+        [load_mechanism("3rrr"), load_mechanism("4rrr")], resolution=7
+    )
+    images = [im for ax in fig.axes for im in ax.get_images()]
+    assert len(images) == 3  # 3-RRR without preload, 4-RRR without and with
+    assert len({im.get_clim() for im in images}) == 1
+    top = max(np.nanmax(m.capability) for m in maps)
+    assert images[0].get_clim() == (0.0, top)
+    for ax in fig.axes:
+        if ax.get_images():
+            assert ax.get_xlabel() == "x, mm" and ax.get_ylabel() == "y, mm"
+        elif ax.axison:  # a colour bar
+            assert "m/s^2" in ax.get_ylabel()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
