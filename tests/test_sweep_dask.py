@@ -167,6 +167,8 @@ def test_external_scheduler_and_worker_give_the_same_rows(tmp_path, reference):
         assert address.startswith("tcp://127.0.0.1:")
         worker = [sys.executable, "-m", "distributed.cli.dask_worker", address]
         procs.append(_start([*worker, "--nworkers", "1", "--nthreads", "1", *loopback]))
+        with dask_client(scheduler=address) as client:  # a sweep waits for workers: bound it
+            client.wait_for_workers(1, timeout=WAIT_S)
         res = run_sweep(spec, tmp_path / "out", scheduler=address)
         assert_same_rows(res.table.to_pylist(), want)
     finally:
