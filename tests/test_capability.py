@@ -28,8 +28,9 @@ from rrr_drake.capability import (
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
-#: The issue's bar; the LP (interior point, gap ~1e-8 relative) and the closed form (round-off
-#: ~1e-14) agree far below it.
+#: The agreement required of the capability against an LP. The LP that MathematicalProgram
+#: picks ends on a vertex here and agrees with the closed form to ~1e-15 (an interior-point
+#: solver would stop ~1e-8 short), far below it.
 CAPABILITY_RTOL = 1.0e-6
 #: The workspace CSV writes 12 significant digits.
 CSV_RTOL = 1.0e-11
