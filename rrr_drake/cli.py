@@ -7,7 +7,9 @@ a failed check (``verify``, infeasible allocation, ...) exits with 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import re
 import sys
 
 from rrr_drake.errors import RRRError
@@ -25,7 +27,17 @@ def _available():
                 raise
 
 
+#: What argparse must read as a (negative) number, not as an option: a minus sign followed
+#: by a digit or a decimal point (-1, -1e-4, -.5, -0.002,0,0.01) or inf/nan, so that a
+#: command can reject the value with the real reason instead of "expected one argument".
+NEGATIVE_NUMBER = re.compile(r"^-(?:\.?\d|inf|nan)", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER  # no option of ours looks like one
+
     def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
         self.exit(2, f"{self.prog}: error: {message}\n")
 
@@ -50,10 +62,13 @@ def build_parser() -> argparse.ArgumentParser:
 OUTPUT_FILE_OPTIONS = ("out", "json", "html")
 
 
-def _check_outputs(args: argparse.Namespace) -> None:
-    from rrr_drake.io import check_output_dir, check_output_file
+def _check_outputs(args: argparse.Namespace) -> bool:
+    """Check the output options; True when one of them is ``-`` (standard output)."""
+    from rrr_drake.errors import InputError
+    from rrr_drake.io import check_output_dir, check_output_file, is_stdout
 
     mod_dirs = getattr(args, "_output_dirs", ())
+    to_stdout = []
     for key in OUTPUT_FILE_OPTIONS:
         value = getattr(args, key, None)
         if value:
@@ -62,13 +77,23 @@ def _check_outputs(args: argparse.Namespace) -> None:
                 check_output_dir(value, flag)
             else:
                 check_output_file(value, flag)
+            if is_stdout(value):
+                to_stdout.append(flag)
+    if len(to_stdout) > 1:
+        raise InputError(f"{' and '.join(to_stdout)}: only one output can go to standard output")
+    return bool(to_stdout)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        _check_outputs(args)
-        return int(args._run(args) or 0)
+        if not _check_outputs(args):
+            return int(args._run(args) or 0)
+        # "-o -": the output goes to stdout, so every summary line goes to stderr.
+        from rrr_drake.io import stdout_stream
+
+        with stdout_stream(sys.stdout), contextlib.redirect_stdout(sys.stderr):
+            return int(args._run(args) or 0)
     except RRRError as exc:
         print(f"rrr-drake {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,16 +1,54 @@
-"""Output helpers: atomic file writes (no half-written output) and CSV formatting."""
+"""Output helpers: safe file writes (no half-written output) and CSV formatting.
+
+Every file the package writes goes through :func:`atomic_write_text` or
+:func:`atomic_write_bytes`:
+
+* a regular file (or a new one) is written to a temporary file beside it and renamed over
+  it, so a failed or interrupted write leaves the old content (or nothing) behind;
+* a symbolic link is followed: its target is replaced, the link stays;
+* anything that is not a regular file (a device such as ``/dev/null``, a FIFO) is written in
+  place, never replaced;
+* ``-`` is standard output (see :func:`stdout_stream`);
+* a failed write (``/dev/full``: "No space left on device") raises :class:`InputError`.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
+import stat
+import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextvars import ContextVar
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
 from rrr_drake.errors import InputError
+
+#: The path that means standard output.
+STDOUT = "-"
+
+_stdout: ContextVar[TextIO | None] = ContextVar("rrr_drake_stdout", default=None)
+
+
+def is_stdout(path: str | Path | None) -> bool:
+    """True when ``path`` is ``-`` (standard output)."""
+    return path is not None and str(path) == STDOUT
+
+
+@contextlib.contextmanager
+def stdout_stream(stream: TextIO) -> Iterator[None]:
+    """Within the block, writes to ``-`` go to ``stream`` (the CLI passes the real stdout
+    while it sends the summary lines to stderr)."""
+    token = _stdout.set(stream)
+    try:
+        yield
+    finally:
+        _stdout.reset(token)
 
 
 def _umask_mode() -> int:
@@ -20,16 +58,29 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
+def _parent(path: Path) -> Path:
+    return path.parent if str(path.parent) else Path(".")
+
+
 def check_output_file(path: str | Path, flag: str) -> None:
     """Fail early (before any long computation) on an output file that cannot be written.
+
+    ``-`` (standard output) and existing non-regular files (devices, FIFOs) pass; a symbolic
+    link is judged by its target.
 
     Raises:
         InputError: the directory does not exist, or ``path`` is a directory.
     """
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
+    if is_stdout(path):
+        return
+    path = Path(os.path.realpath(path)) if Path(path).is_symlink() else Path(path)
     if path.is_dir():
         raise InputError(f"{flag} {path}: is a directory, expected a file")
+    if path.exists() and not path.is_file():
+        if not os.access(path, os.W_OK):
+            raise InputError(f"{flag} {path}: is not writable")
+        return
+    parent = _parent(path)
     if not parent.is_dir():
         raise InputError(f"{flag} {path}: directory {parent} does not exist")
     if not os.access(parent, os.W_OK):
@@ -38,10 +89,12 @@ def check_output_file(path: str | Path, flag: str) -> None:
 
 def check_output_dir(path: str | Path, flag: str) -> None:
     """Fail early on an output directory that exists as a file or whose parent is missing."""
+    if is_stdout(path):
+        raise InputError(f"{flag} -: standard output is a stream, expected a directory")
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise InputError(f"{flag} {path}: exists and is not a directory")
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = _parent(path)
     if not path.exists() and not parent.is_dir():
         raise InputError(f"{flag} {path}: parent directory {parent} does not exist")
     target = path if path.exists() else parent
@@ -49,45 +102,78 @@ def check_output_dir(path: str | Path, flag: str) -> None:
         raise InputError(f"{flag} {path}: directory {target} is not writable")
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename.
-
-    Raises:
-        InputError: the target directory does not exist or is not writable.
-    """
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"{path}: directory {parent} does not exist")
+def _write_stdout(data: bytes) -> None:
+    stream = _stdout.get() or sys.stdout
     try:
-        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
+        stream.flush()
+        buffer = getattr(stream, "buffer", None)
+        if buffer is not None:
+            buffer.write(data)
+            buffer.flush()
+        else:
+            stream.write(data.decode("utf-8"))
+            stream.flush()
     except OSError as exc:
-        raise InputError(f"{path}: cannot write: {exc.strerror}") from None
+        raise InputError(f"standard output: cannot write: {exc.strerror or exc}") from None
+
+
+def _write(path: str | Path, data: bytes) -> None:
+    if is_stdout(path):
+        _write_stdout(data)
+        return
+    shown = Path(path)
+    # Follow a symbolic link (a chain of them too): replace the target, keep the link.
+    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
     try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.chmod(tmp, _umask_mode())  # mkstemp creates 0600
-        os.replace(tmp, path)
+        st = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        if stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{shown}: is a directory, expected a file")
+        # A device or a FIFO is not ours to replace: write into it.
+        try:
+            with open(target, "wb") as f:
+                f.write(data)
+        except OSError as exc:
+            raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+        return
+    parent = _parent(target)
+    if not parent.is_dir():
+        raise InputError(f"{shown}: directory {parent} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        # mkstemp creates 0600: keep the mode of the file replaced, else what open() gives.
+        os.chmod(tmp, stat.S_IMODE(st.st_mode) if st is not None else _umask_mode())
+        os.replace(tmp, target)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise InputError(f"{shown}: cannot write: {exc.strerror or exc}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8, newlines as given) to ``path`` safely; ``-`` is standard output.
+
+    Raises:
+        InputError: the directory does not exist, is not writable, or the write failed
+            (e.g. no space left on the device); nothing is left half-written.
+    """
+    _write(path, text.encode("utf-8"))
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Binary twin of :func:`atomic_write_text`."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"{path}: directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, _umask_mode())  # mkstemp creates 0600
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _write(path, bytes(data))
 
 
 def csv_text(header: Sequence[str], columns: Sequence[np.ndarray], fmt: str = "%.12g") -> str:

@@ -35,29 +35,60 @@ else:  # pragma: no cover
 
 PRESETS = ("4rrr", "3rrr")
 
+#: Why a description whose chains all attach at one platform point is refused (the same words
+#: wherever it is caught: every command loads its mechanism through this module).
+SINGULAR_ATTACH_REASON = (
+    "every chain attaches to the platform at the same point: each chain pushes along a line "
+    "through that point, so no torque about it can be applied and the platform rotation is "
+    "not controllable (J^T has rank 2 at every pose); attach the chains at distinct points"
+)
 
-def _number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
+
+def _pt(p) -> str:
+    return f"({float(p[0]):g}, {float(p[1]):g}) m"
+
+
+class _FieldError(MechanismError):
+    """A field of a description is invalid; the loader adds where the field is."""
+
+    def __init__(self, owner: str, key: str, reason: str) -> None:
+        super().__init__(f"{owner}.{key}: {reason}")
+        self.key = key
+        self.reason = reason
+
+
+def _number(
+    value: Any, owner: str, key: str, *, positive: bool = False, nonneg: bool = False
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise MechanismError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+        raise _FieldError(owner, key, f"expected a number, got {type(value).__name__} {value!r}")
     v = float(value)
     if not math.isfinite(v):
-        raise MechanismError(f"{where}: expected a finite number, got {value!r}")
+        raise _FieldError(owner, key, f"expected a finite number, got {value!r}")
     if positive and v <= 0.0:
-        raise MechanismError(f"{where}: must be positive, got {v:g}")
+        raise _FieldError(owner, key, f"must be positive, got {v:g}")
     if nonneg and v < 0.0:
-        raise MechanismError(f"{where}: must be non-negative, got {v:g}")
+        raise _FieldError(owner, key, f"must be non-negative, got {v:g}")
     return v
 
 
-def _vec2(value: Any, where: str) -> tuple[float, float]:
+def _vec2(value: Any, owner: str, key: str) -> tuple[float, float]:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise MechanismError(f"{where}: expected an array of 2 numbers, got {value!r}")
-    return (_number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]"))
+        raise _FieldError(owner, key, f"expected an array of 2 numbers, got {value!r}")
+    return (_number(value[0], owner, f"{key}[0]"), _number(value[1], owner, f"{key}[1]"))
+
+
+def _set(obj: Any, **values: Any) -> None:
+    """Store validated (converted) values on a frozen dataclass."""
+    for k, v in values.items():
+        object.__setattr__(obj, k, v)
 
 
 @dataclass(frozen=True)
 class Link:
-    """A rigid link of a chain.
+    """A rigid link of a chain (validated on construction; values stored as floats).
 
     Attributes:
         length: joint-to-joint length, m.
@@ -72,14 +103,21 @@ class Link:
     com: float
 
     def __post_init__(self) -> None:
-        _number(self.length, "link.length", positive=True)
-        _number(self.mass, "link.mass", positive=True)
-        _number(self.inertia, "link.inertia", nonneg=True)
-        _number(self.com, "link.com")
+        _set(
+            self,
+            length=_number(self.length, "link", "length", positive=True),
+            mass=_number(self.mass, "link", "mass", positive=True),
+            inertia=_number(self.inertia, "link", "inertia", nonneg=True),
+            com=_number(self.com, "link", "com"),
+        )
 
     @property
     def inertia_proximal(self) -> float:
-        """Inertia about the proximal joint, kg m^2 (parallel-axis theorem)."""
+        """Inertia about the proximal joint, kg m^2 (parallel-axis theorem).
+
+        The one place the package applies the parallel-axis theorem to a link; batched per
+        chain as :attr:`Mechanism.I1_proximal` and :attr:`Mechanism.I2_proximal`.
+        """
         return self.inertia + self.mass * self.com**2
 
 
@@ -95,10 +133,22 @@ class Chain:
     torque_limit: float | None = None
 
     def __post_init__(self) -> None:
-        if self.elbow not in (1, -1):
-            raise MechanismError(f"chain.elbow: expected +1 or -1, got {self.elbow!r}")
-        if self.torque_limit is not None:
-            _number(self.torque_limit, "chain.torque_limit", positive=True)
+        elbow = self.elbow
+        if isinstance(elbow, bool) or elbow not in (1, -1):
+            raise _FieldError("chain", "elbow", f"expected +1 or -1, got {elbow!r}")
+        for key in ("link1", "link2"):
+            if not isinstance(getattr(self, key), Link):
+                raise _FieldError("chain", key, "expected a Link")
+        limit = self.torque_limit
+        _set(
+            self,
+            base=_vec2(self.base, "chain", "base"),
+            attach=_vec2(self.attach, "chain", "attach"),
+            elbow=int(elbow),
+            torque_limit=None
+            if limit is None
+            else _number(limit, "chain", "torque_limit", positive=True),
+        )
 
 
 @dataclass(frozen=True)
@@ -110,8 +160,17 @@ class Platform:
     com: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        _number(self.mass, "platform.mass", positive=True)
-        _number(self.inertia, "platform.inertia", nonneg=True)
+        _set(
+            self,
+            mass=_number(self.mass, "platform", "mass", positive=True),
+            inertia=_number(self.inertia, "platform", "inertia", nonneg=True),
+            com=_vec2(self.com, "platform", "com"),
+        )
+
+
+#: Two points of a description closer than this (m) are one point: far below any
+#: manufacturing meaning, and above the round-off of a coordinate typed in metres.
+SAME_POINT = 1e-12
 
 
 @dataclass(frozen=True)
@@ -128,10 +187,39 @@ class Mechanism:
     source: str = field(default="<memory>", compare=False)
 
     def __post_init__(self) -> None:
+        where = self.source
+        if not isinstance(self.name, str):
+            raise MechanismError(
+                f"{where}: name: expected a string, got {type(self.name).__name__}"
+            )
+        try:
+            gravity = _vec2(self.gravity, "mechanism", "gravity")
+        except _FieldError as exc:
+            raise MechanismError(f"{where}: {exc.key}: {exc.reason}") from None
+        _set(self, chains=tuple(self.chains), gravity=gravity)
         if len(self.chains) < 3:
             raise MechanismError(
-                f"{self.source}: a planar parallel mechanism needs at least 3 chains, "
+                f"{where}: chains: a planar parallel mechanism needs at least 3 chains, "
                 f"got {len(self.chains)}"
+            )
+        for i, c in enumerate(self.chains, start=1):
+            if not isinstance(c, Chain):
+                raise MechanismError(f"{where}: chains[{i}]: expected a Chain")
+        if not isinstance(self.platform, Platform):
+            raise MechanismError(f"{where}: platform: expected a Platform")
+        base, attach = self.base, self.attach
+        for i in range(self.n):
+            for j in range(i + 1, self.n):
+                if np.all(np.abs(base[i] - base[j]) <= SAME_POINT) and np.all(
+                    np.abs(attach[i] - attach[j]) <= SAME_POINT
+                ):
+                    raise MechanismError(
+                        f"{where}: chains[{i + 1}] and chains[{j + 1}] have the same base "
+                        f"{_pt(base[i])} and attach {_pt(attach[i])}: one chain listed twice"
+                    )
+        if np.all(np.abs(attach - attach[0]) <= SAME_POINT):
+            raise MechanismError(
+                f"{where}: {SINGULAR_ATTACH_REASON} (every chain attaches at {_pt(attach[0])} in P)"
             )
 
     @property
@@ -188,6 +276,16 @@ class Mechanism:
         return self._links("link2", "inertia")
 
     @cached_property
+    def I1_proximal(self) -> np.ndarray:
+        """Inertia of link i1 about O_i (parallel axes, :attr:`Link.inertia_proximal`), (n,)."""
+        return self._links("link1", "inertia_proximal")
+
+    @cached_property
+    def I2_proximal(self) -> np.ndarray:
+        """Inertia of link i2 about B_i (parallel axes, :attr:`Link.inertia_proximal`), (n,)."""
+        return self._links("link2", "inertia_proximal")
+
+    @cached_property
     def c1(self) -> np.ndarray:
         """Centre-of-mass distance of link i1 from O_i, (n,)."""
         return self._links("link1", "com")
@@ -235,75 +333,72 @@ def _table(value: Any, where: str) -> Mapping[str, Any]:
     return value
 
 
+def _build(cls: type, where: str, **fields: Any) -> Any:
+    """``cls(**fields)``, with a field error reported at ``where`` (the dataclass validates)."""
+    try:
+        return cls(**fields)
+    except _FieldError as exc:
+        raise MechanismError(f"{where}.{exc.key}: {exc.reason}") from None
+
+
 def _link(data: Any, where: str) -> Link:
     t = _table(data, where)
     _check_keys(t, _LINK_KEYS, where)
-    length = _number(_require(t, "length", where, "a number, m"), f"{where}.length", positive=True)
-    mass = _number(_require(t, "mass", where, "a number, kg"), f"{where}.mass", positive=True)
-    inertia = _number(
-        _require(t, "inertia", where, "a number, kg m^2"), f"{where}.inertia", nonneg=True
+    return _build(
+        Link,
+        where,
+        length=_require(t, "length", where, "a number, m"),
+        mass=_require(t, "mass", where, "a number, kg"),
+        inertia=_require(t, "inertia", where, "a number, kg m^2"),
+        com=_require(t, "com", where, "a number, m"),
     )
-    com = _number(_require(t, "com", where, "a number, m"), f"{where}.com")
-    return Link(length=length, mass=mass, inertia=inertia, com=com)
 
 
 def mechanism_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> Mechanism:
     """Build a validated :class:`Mechanism` from a parsed TOML document.
 
+    This function checks the document's structure (tables, known and required keys); the
+    values are validated by the dataclasses themselves, and reported here by their key.
+
     Raises:
         MechanismError: naming the source, the key and the expected type.
     """
     _check_keys(data, _TOP_KEYS, source)
-    name = data.get("name", Path(source).stem)
-    if not isinstance(name, str):
-        raise MechanismError(f"{source}: name: expected a string, got {type(name).__name__}")
-    gravity = _vec2(data.get("gravity", [0.0, 0.0]), f"{source}: gravity")
     p = _table(_require(data, "platform", source, "a [platform] table"), f"{source}: platform")
     _check_keys(p, _PLATFORM_KEYS, f"{source}: platform")
-    platform = Platform(
-        mass=_number(
-            _require(p, "mass", f"{source}: platform", "a number, kg"),
-            f"{source}: platform.mass",
-            positive=True,
-        ),
-        inertia=_number(
-            _require(p, "inertia", f"{source}: platform", "a number, kg m^2"),
-            f"{source}: platform.inertia",
-            nonneg=True,
-        ),
-        com=_vec2(p.get("com", [0.0, 0.0]), f"{source}: platform.com"),
+    platform = _build(
+        Platform,
+        f"{source}: platform",
+        mass=_require(p, "mass", f"{source}: platform", "a number, kg"),
+        inertia=_require(p, "inertia", f"{source}: platform", "a number, kg m^2"),
+        com=p.get("com", (0.0, 0.0)),
     )
     raw_chains = _require(data, "chains", source, "an array of [[chains]] tables")
     if not isinstance(raw_chains, list):
         raise MechanismError(f"{source}: chains: expected an array of tables")
-    if len(raw_chains) < 3:
-        raise MechanismError(
-            f"{source}: chains: a planar parallel mechanism needs at least 3 chains, "
-            f"got {len(raw_chains)}"
-        )
     chains = []
     for i, raw in enumerate(raw_chains, start=1):
         where = f"{source}: chains[{i}]"
         c = _table(raw, where)
         _check_keys(c, _CHAIN_KEYS, where)
-        elbow = _require(c, "elbow", where, "+1 or -1")
-        if isinstance(elbow, bool) or elbow not in (1, -1):
-            raise MechanismError(f"{where}.elbow: expected +1 or -1, got {elbow!r}")
-        limit = c.get("torque_limit")
-        if limit is not None:
-            limit = _number(limit, f"{where}.torque_limit", positive=True)
         chains.append(
-            Chain(
-                base=_vec2(_require(c, "base", where, "[x, y], m"), f"{where}.base"),
-                attach=_vec2(_require(c, "attach", where, "[x, y], m"), f"{where}.attach"),
-                elbow=int(elbow),
+            _build(
+                Chain,
+                where,
+                base=_require(c, "base", where, "[x, y], m"),
+                attach=_require(c, "attach", where, "[x, y], m"),
+                elbow=_require(c, "elbow", where, "+1 or -1"),
                 link1=_link(_require(c, "link1", where, "an inline table"), f"{where}.link1"),
                 link2=_link(_require(c, "link2", where, "an inline table"), f"{where}.link2"),
-                torque_limit=limit,
+                torque_limit=c.get("torque_limit"),
             )
         )
     return Mechanism(
-        chains=tuple(chains), platform=platform, gravity=gravity, name=name, source=source
+        chains=tuple(chains),
+        platform=platform,
+        gravity=data.get("gravity", (0.0, 0.0)),
+        name=data.get("name", Path(source).stem),
+        source=source,
     )
 
 

@@ -1,37 +1,90 @@
-"""A minimal progress bar on stderr, shown only when stderr is a terminal."""
+"""One progress bar per command on a terminal (tqdm), silent otherwise.
+
+A :class:`Progress` opened while another one is open does not draw a second bar: it shows as
+the outer bar's sub-description (``label k/total``), so nested work (a report running
+allocations, a verification running simulations) shows a single bar.
+"""
 
 from __future__ import annotations
 
 import sys
-import time
+from typing import TextIO
+
+from tqdm import tqdm
+
+#: The open Progress objects, outermost first.
+_open: list[Progress] = []
 
 
 class Progress:
-    """Progress over ``total`` steps; ``update(k)`` advances. Silent when not on a terminal."""
+    """Progress over ``total`` steps; ``update(k)`` advances; use it as a context manager.
 
-    def __init__(self, total: int, label: str = "", *, enabled: bool | None = None) -> None:
+    Args:
+        total: number of steps (at least 1 is shown).
+        label: what is being done.
+        enabled: draw a bar; default: when ``file`` is a terminal.
+        file: the stream of the bar, default stderr.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        label: str = "",
+        *,
+        enabled: bool | None = None,
+        file: TextIO | None = None,
+    ) -> None:
         self.total = max(int(total), 1)
         self.label = label
         self.done = 0
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self._t0 = time.perf_counter()
-        self._last = 0.0
+        stream = sys.stderr if file is None else file
+        isatty = getattr(stream, "isatty", None)
+        self.enabled = bool(isatty and isatty()) if enabled is None else bool(enabled)
+        self._outer = _open[0] if _open else None
+        self._bar: tqdm | None = None
+        if self._outer is None and self.enabled:
+            self._bar = tqdm(
+                total=self.total,
+                desc=label,
+                file=stream,
+                leave=False,
+                dynamic_ncols=True,
+                mininterval=0.1,
+                unit="step",
+            )
+        _open.append(self)
+        self._closed = False
+        self._show_in_outer(refresh=True)
+
+    def _show_in_outer(self, *, refresh: bool) -> None:
+        outer = self._outer
+        if outer is None or outer._bar is None:
+            return
+        outer._bar.set_postfix_str(f"{self.label} {self.done}/{self.total}", refresh=refresh)
+        if not refresh:
+            outer._bar.update(0)  # redraws at most every mininterval
 
     def update(self, k: int = 1) -> None:
-        self.done = min(self.done + k, self.total)
-        now = time.perf_counter()
-        if self.enabled and (now - self._last > 0.1 or self.done == self.total):
-            self._last = now
-            frac = self.done / self.total
-            bar = "#" * int(30 * frac)
-            eta = (now - self._t0) * (1 - frac) / frac if frac > 0 else 0.0
-            sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% eta {eta:5.1f}s")
-            sys.stderr.flush()
+        """Advance by ``k`` steps (never past ``total``)."""
+        k = min(int(k), self.total - self.done)
+        if k <= 0:
+            return
+        self.done += k
+        if self._bar is not None:
+            self._bar.update(k)
+        self._show_in_outer(refresh=False)
 
     def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        """Remove the bar (or this sub-description from the outer bar)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self in _open:
+            _open.remove(self)
+        if self._bar is not None:
+            self._bar.close()
+        elif self._outer is not None and self._outer._bar is not None:
+            self._outer._bar.set_postfix_str("", refresh=True)
 
     def __enter__(self) -> Progress:
         return self
