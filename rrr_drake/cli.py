@@ -15,7 +15,17 @@ import sys
 from rrr_drake.errors import RRRError
 
 #: Sub-commands in help order; each module has ``HELP``, ``add_arguments(p)`` and ``run(args)``.
-COMMANDS = ("id", "sdf", "verify", "allocate", "figures", "simulate", "report", "bench")
+COMMANDS = (
+    "id",
+    "sdf",
+    "trajectory",
+    "verify",
+    "allocate",
+    "figures",
+    "simulate",
+    "report",
+    "bench",
+)
 
 
 def _available():

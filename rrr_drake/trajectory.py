@@ -10,12 +10,16 @@ Presets (all analytic, so they can also be evaluated at any time with :meth:`Tra
 * ``circle``: a circle of radius 30 mm about the origin in 2 s with the platform rotating
   phi = 0.3 sin(2 pi t / 2 s) rad.
 
-CSV files: header ``t,x,y,phi,vx,vy,omega,ax,ay,alpha`` and optional ``fx,fy,mz``.
+CSV files: header ``t,x,y,phi,vx,vy,omega,ax,ay,alpha`` and optional ``fx,fy,mz`` (any
+order, comma-separated, UTF-8 with or without a byte-order mark). A file whose columns
+contradict each other (positions against the integral of the velocities, velocities against
+the integral of the accelerations) is refused, see :func:`check_consistency`.
 """
 
 from __future__ import annotations
 
 import csv
+import difflib
 import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,6 +32,34 @@ from rrr_drake.errors import TrajectoryError
 CSV_COLUMNS = ("t", "x", "y", "phi", "vx", "vy", "omega", "ax", "ay", "alpha")
 WRENCH_COLUMNS = ("fx", "fy", "mz")
 PRESETS = ("paper", "preload", "circle")
+ALLOWED_COLUMNS = CSV_COLUMNS + WRENCH_COLUMNS
+
+#: The (value, derivative) column pairs the consistency check integrates.
+CONSISTENCY_PAIRS = (
+    ("x", "vx"),
+    ("y", "vy"),
+    ("phi", "omega"),
+    ("vx", "ax"),
+    ("vy", "ay"),
+    ("omega", "alpha"),
+)
+#: A contradiction between columns (two columns swapped, mm against m, degrees against
+#: radians, a flipped sign) is of the order of the motion itself, while columns sampled from
+#: one smooth motion disagree only by the trapezoidal rule's error (bounded separately below)
+#: and the print precision of the values. 1 % of the motion's extent in that coordinate lies
+#: orders of magnitude above the second and below the first, and admits values printed with
+#: as few as 4 significant digits.
+CONSISTENCY_REL = 1e-2
+#: Absolute floor, in the column's unit (m, rad, m/s, rad/s): a coordinate that does not
+#: move (y = 0 up to round-off) must not fail on round-off; 1e-12 is below any physical motion.
+CONSISTENCY_ABS = 1e-12
+#: The trapezoidal rule on [t_k, t_k+1] errs by dt^3 / 12 |f'''| for a smooth f, that is
+#: dt^2 T max|f'''| / 12 summed over a run of length T. f''' is estimated from the second
+#: divided difference of the derivative column around each interval. That estimate is the
+#: mean of f''' over two intervals; a factor 6 makes the bound cover its peak within them and
+#: also the worst case of a step in the derivative between two samples (error dt |jump| / 2,
+#: where the second difference gives dt |jump| / 12).
+TRAPEZOID_SAFETY = 6.0
 
 #: The paper's acceleration, m/s^2 (98,000 mm/s^2, Sec. 3.1) and duration, s.
 PAPER_ACCELERATION = 98.0
@@ -191,25 +223,64 @@ def preset(name: str, **kwargs) -> Trajectory:
     raise TrajectoryError(f"unknown trajectory preset {name!r} (presets: {', '.join(PRESETS)})")
 
 
-def parse_trajectory_csv(text: str, *, source: str = "<csv>") -> Trajectory:
+def _header_problem(header: list[str]) -> str | None:
+    """Why ``header`` is not a trajectory header, or None."""
+    seen = set()
+    for h in header:
+        if h in seen:
+            return f"column {h!r} appears twice in the header"
+        seen.add(h)
+    allowed = ", ".join(ALLOWED_COLUMNS)
+    for h in header:
+        if h in ALLOWED_COLUMNS:
+            continue
+        if h.lower() in ALLOWED_COLUMNS:
+            return (
+                f"unknown column {h!r}: column names are lower case (did you mean "
+                f"{h.lower()!r}?); allowed columns: {allowed}"
+            )
+        near = difflib.get_close_matches(h.lower(), ALLOWED_COLUMNS, n=1, cutoff=0.6)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        return f"unknown column {h!r}{hint}; allowed columns: {allowed}"
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if missing:
+        return f"missing column(s) {', '.join(missing)} in the header"
+    has_w = [c in header for c in WRENCH_COLUMNS]
+    if any(has_w) and not all(has_w):
+        return "the wrench needs all of fx, fy, mz, or none"
+    return None
+
+
+def parse_trajectory_csv(
+    text: str, *, source: str = "<csv>", check_columns: bool = True
+) -> Trajectory:
     """Parse a trajectory CSV (see the module docstring for the columns).
 
+    Args:
+        text: the file's text (a leading UTF-8 byte-order mark is ignored).
+        source: the name used in messages.
+        check_columns: run :func:`check_consistency` on the result.
+
     Raises:
-        TrajectoryError: missing columns, non-numeric or non-finite values, or times that are
-            not strictly increasing, naming the row (1 = first data row) and column.
+        TrajectoryError: another separator than ',', unknown, repeated or missing columns,
+            non-numeric or non-finite values, times that are not strictly increasing, or
+            columns that contradict each other, naming the row (1 = first data row), column
+            or sample.
     """
+    text = text.removeprefix("\ufeff")
+    first = text.split("\n", 1)[0]
+    for sep, name in ((";", "';'"), ("\t", "a tab")):
+        if sep in first and "," not in first:
+            raise TrajectoryError(f"{source}: the file uses {name} as separator; expected ','")
     reader = csv.reader(io.StringIO(text))
     try:
         header = [h.strip() for h in next(reader)]
     except StopIteration:
         raise TrajectoryError(f"{source}: empty file") from None
-    missing = [c for c in CSV_COLUMNS if c not in header]
-    if missing:
-        raise TrajectoryError(f"{source}: missing column(s) {', '.join(missing)} in the header")
-    has_w = [c in header for c in WRENCH_COLUMNS]
-    if any(has_w) and not all(has_w):
-        raise TrajectoryError(f"{source}: the wrench needs all of fx, fy, mz, or none")
-    cols = list(CSV_COLUMNS) + (list(WRENCH_COLUMNS) if all(has_w) else [])
+    problem = _header_problem(header)
+    if problem:
+        raise TrajectoryError(f"{source}: {problem}")
+    cols = list(CSV_COLUMNS) + (list(WRENCH_COLUMNS) if WRENCH_COLUMNS[0] in header else [])
     idx = [header.index(c) for c in cols]
     rows = []
     row_numbers = []  # the row number of each kept row, as in the other messages
@@ -245,7 +316,7 @@ def parse_trajectory_csv(text: str, *, source: str = "<csv>") -> Trajectory:
             f"{source}: row {row_numbers[j]}: time {t[j]:.9g} s is {what} (times must be "
             "strictly increasing)"
         )
-    return Trajectory(
+    traj = Trajectory(
         t=t,
         x=a[:, 1:4],
         xi=a[:, 4:7],
@@ -253,10 +324,86 @@ def parse_trajectory_csv(text: str, *, source: str = "<csv>") -> Trajectory:
         wrench=a[:, 10:13] if a.shape[1] > 10 else None,
         name=Path(source).stem,
     )
+    if check_columns:
+        check_consistency(traj, source=source, rows=row_numbers)
+    return traj
 
 
-def load_trajectory(spec: str | Path) -> Trajectory:
-    """A preset name or a CSV path."""
+def trapezoid_error_bound(t: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Bound on the trapezoidal rule's error integrating ``g`` (N,) from t[0] to each t[k].
+
+    Sums ``TRAPEZOID_SAFETY * dt^3 / 12 * |f'''|`` over the intervals, with f''' estimated by
+    the second divided difference of ``g``; zero for fewer than 3 samples.
+    """
+    N = t.shape[0]
+    if N < 3:
+        return np.zeros(N)
+    dt = np.diff(t)
+    slope = np.diff(g) / dt
+    d2 = np.abs(np.diff(slope)) / (0.5 * (dt[1:] + dt[:-1]))  # ~ |f'''| at nodes 1..N-2
+    d2 = np.r_[d2[0], d2, d2[-1]]  # nodes 0..N-1
+    f3 = np.maximum(d2[:-1], d2[1:])  # per interval, the larger of its two nodes
+    return np.r_[0.0, np.cumsum(TRAPEZOID_SAFETY * dt**3 / 12.0 * f3)]
+
+
+def check_consistency(
+    traj: Trajectory, *, source: str | None = None, rows: list[int] | None = None
+) -> None:
+    """Check that the positions, velocities and accelerations describe one motion.
+
+    For each pair of :data:`CONSISTENCY_PAIRS`, the value column's change since the first
+    sample is compared with the trapezoidal integral of the derivative column, at every
+    sample. The tolerance is ``CONSISTENCY_REL`` of the motion's extent in that column plus
+    :func:`trapezoid_error_bound` plus ``CONSISTENCY_ABS``. phi is unwrapped first (a file
+    may wrap it into (-pi, pi]).
+
+    Args:
+        traj: the trajectory.
+        source: the name used in messages (default: the trajectory's name).
+        rows: the file's row number of each sample, to name it in messages.
+
+    Raises:
+        TrajectoryError: naming the column pair, the first sample (and row) out of tolerance
+            and the size of the disagreement.
+    """
+    if traj.n_samples < 2:
+        return
+    where = source or traj.name
+    t = traj.t
+    dt = np.diff(t)
+    data = {
+        "x": traj.x[:, 0],
+        "y": traj.x[:, 1],
+        "phi": np.unwrap(traj.x[:, 2]),
+        "vx": traj.xi[:, 0],
+        "vy": traj.xi[:, 1],
+        "omega": traj.xi[:, 2],
+        "ax": traj.xi_dot[:, 0],
+        "ay": traj.xi_dot[:, 1],
+        "alpha": traj.xi_dot[:, 2],
+    }
+    for value, deriv in CONSISTENCY_PAIRS:
+        f, g = data[value], data[deriv]
+        change = f - f[0]
+        integral = np.r_[0.0, np.cumsum(0.5 * (g[1:] + g[:-1]) * dt)]
+        extent = max(np.abs(change).max(), np.abs(integral).max())
+        tol = CONSISTENCY_REL * extent + trapezoid_error_bound(t, g) + CONSISTENCY_ABS
+        gap = np.abs(change - integral)
+        bad = gap > tol
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            row = f", row {rows[k]}" if rows is not None else ""
+            raise TrajectoryError(
+                f"{where}: columns {value} and {deriv} disagree at sample {k}{row} "
+                f"(t = {t[k]:.6g} s): {value} changed by {change[k]:.6g} since the first "
+                f"sample, the trapezoidal integral of {deriv} is {integral[k]:.6g} "
+                f"(difference {gap[k]:.3g}, tolerance {tol[k]:.3g}); "
+                "--no-consistency-check skips this check"
+            )
+
+
+def load_trajectory(spec: str | Path, *, check_columns: bool = True) -> Trajectory:
+    """A preset name or a CSV path (``check_columns``: see :func:`parse_trajectory_csv`)."""
     spec = str(spec)
     if spec in PRESETS:
         return preset(spec)
@@ -266,10 +413,10 @@ def load_trajectory(spec: str | Path) -> Trajectory:
             f"{spec}: no such trajectory file or preset (presets: {', '.join(PRESETS)})"
         )
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise TrajectoryError(f"{spec}: cannot read: {exc}") from None
-    return parse_trajectory_csv(text, source=spec)
+    return parse_trajectory_csv(text, source=spec, check_columns=check_columns)
 
 
 def trajectory_to_csv(traj: Trajectory) -> str:
@@ -282,3 +429,51 @@ def trajectory_to_csv(traj: Trajectory) -> str:
     buf = io.StringIO()
     np.savetxt(buf, np.hstack(data), delimiter=",", fmt="%.17g", header=",".join(cols), comments="")
     return buf.getvalue()
+
+
+#: A step divides a duration when the step count is an integer within this relative error
+#: (far above the round-off of T / dt, far below a step that leaves a sample out).
+DIVIDES_RTOL = 1e-9
+
+
+def resample(traj: Trajectory, *, dt: float) -> Trajectory:
+    """The trajectory at t0, t0 + dt, ..., t_end.
+
+    Analytic trajectories are evaluated exactly; sampled ones are interpolated with cubic
+    Hermite splines (positions with their velocities, velocities with their accelerations,
+    so the columns stay consistent), accelerations and the wrench linearly.
+
+    Raises:
+        TrajectoryError: ``dt`` is not positive or does not divide the duration (the message
+            names the nearest steps that do).
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise TrajectoryError(f"{traj.name}: the step must be a positive number of s, got {dt!r}")
+    t0, t1 = float(traj.t[0]), float(traj.t[-1])
+    T = t1 - t0
+    if T <= 0:
+        raise TrajectoryError(f"{traj.name}: a single sample cannot be resampled")
+    n = round(T / dt)
+    if n < 1 or abs(n * dt - T) > DIVIDES_RTOL * T:
+        lo, hi = max(int(np.floor(T / dt)), 1), int(np.ceil(T / dt))
+        near = sorted({T / hi, T / lo})
+        raise TrajectoryError(
+            f"{traj.name}: step {dt:g} s does not divide the duration {T:.9g} s; nearest steps "
+            f"that do: {' and '.join(f'{v:.9g} s' for v in near)}"
+        )
+    t = t0 + np.arange(n + 1) * (T / n)
+    t[-1] = t1
+    if traj.evaluator is not None:
+        x, xi, xi_dot = traj.at(t)
+    else:
+        from scipy.interpolate import CubicHermiteSpline
+
+        pose = traj.x.copy()
+        pose[:, 2] = np.unwrap(pose[:, 2])
+        x = CubicHermiteSpline(traj.t, pose, traj.xi, axis=0)(t)
+        xi = CubicHermiteSpline(traj.t, traj.xi, traj.xi_dot, axis=0)(t)
+        xi_dot = np.stack([np.interp(t, traj.t, traj.xi_dot[:, j]) for j in range(3)], -1)
+    wrench = None
+    if traj.wrench is not None:
+        wrench = np.stack([np.interp(t, traj.t, traj.wrench[:, j]) for j in range(3)], -1)
+    return Trajectory(t, x, xi, xi_dot, wrench, traj.name, traj.evaluator)

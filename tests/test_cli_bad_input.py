@@ -27,7 +27,7 @@ FILES = {
     "unsorted_csv": ("unsorted.csv", HEADER + "0.2,0,0,0,0,0,0,0,0,0\n" + REST),
     "repeated_csv": ("repeated.csv", HEADER + REST + REST),
     "missing_column_csv": ("missing.csv", "t,x,y,phi\n0,0,0,0\n"),
-    "unreachable_csv": ("far.csv", HEADER + REST + "0.1,0.5,0,0,0,0,0,0,0,0\n"),
+    "unreachable_csv": ("far.csv", HEADER + "0,0,0,0,5,0,0,0,0,0\n0.1,0.5,0,0,5,0,0,0,0,0\n"),
 }
 
 #: (case id, argv template, expected exit code). {f:NAME} is the bad file, {out} the output.

@@ -24,8 +24,9 @@ CSV_RTOL = 5e-12
 #: 3-RRR measured).
 CSV_RESIDUAL_RTOL = 1e-10
 
-#: The printed summary has 4 decimals.
-PRINT_ATOL = 5e-5
+#: The printed summary has 4 significant digits: half a unit of the 4th digit is at most
+#: 5e-4 of the value.
+PRINT_RTOL = 5e-4
 
 
 def _header(n):
@@ -85,8 +86,10 @@ def test_4rrr_peak_torque_is_lower_than_3rrr(tmp_path, capsys):
         header, data = _read(out)
         tau_cols = [j for j, h in enumerate(header) if h.startswith("tau_")]
         peaks[mech] = np.abs(data[:, tau_cols]).max()
-        printed = float(re.search(r"peak single-motor \|tau\| = ([0-9.]+) N m", stdout).group(1))
-        assert printed == pytest.approx(peaks[mech], abs=PRINT_ATOL)
+        printed = float(
+            re.search(r"peak single-motor \|tau\| = ([0-9.eE+-]+) N m", stdout).group(1)
+        )
+        assert printed == pytest.approx(peaks[mech], rel=PRINT_RTOL)
     # Gao & Zhang (2014), Fig. 2 vs Fig. 3: redundancy lowers the peak single-motor torque.
     assert peaks["4rrr"] < peaks["3rrr"], peaks
 
@@ -128,7 +131,8 @@ def _bad_cases(tmp):
         "negative mass": (["-m", str(neg_mass)], ["chains[1].link1.mass", "must be positive"]),
         "unknown preset": (["-m", "5rrr"], ["5rrr", "no such mechanism file or preset"]),
         "unreachable": (
-            ["-t", _write_traj(tmp / "far.csv", x_last=0.5)],
+            # x jumps at the last sample, against vx: the columns disagree on purpose.
+            ["--no-consistency-check", "-t", _write_traj(tmp / "far.csv", x_last=0.5)],
             ["chain", "cannot reach", "t = 0.04 s", "reach 0.4 m"],
         ),
         "singular": (["--max-cond", "1.5"], ["singularity", "sample 0", "cond(J)", "limit 1.5"]),

@@ -12,13 +12,16 @@ from rrr_drake.trajectory import (
     PAPER_DURATION,
     PRESETS,
     Trajectory,
+    check_consistency,
     circle,
     constant_acceleration,
     load_trajectory,
     parse_trajectory_csv,
     point_to_point,
     preset,
+    resample,
     trajectory_to_csv,
+    trapezoid_error_bound,
 )
 
 #: Closed-form values (positions of 0.01-0.1 m, products of a few exact binary fractions):
@@ -185,14 +188,12 @@ def test_csv_round_trip(with_wrench):
     assert back.name == "c"
 
 
-def test_csv_column_order_spaces_and_extra_columns(tmp_path):
+def test_csv_column_order_and_spaces(tmp_path):
     traj = preset("paper", n_samples=5)
     text = trajectory_to_csv(traj)
     rows = [line.split(",") for line in text.strip().splitlines()]
     order = [9, 0, 3, 1, 2, 4, 6, 5, 8, 7]
-    shuffled = "\n".join(
-        ", ".join([r[j] for j in order] + ["note" if i == 0 else "x"]) for i, r in enumerate(rows)
-    )
+    shuffled = "\n".join(", ".join(r[j] for j in order) for r in rows)
     back = parse_trajectory_csv(shuffled)
     np.testing.assert_array_equal(back.x, traj.x)
     np.testing.assert_array_equal(back.xi_dot, traj.xi_dot)
@@ -280,3 +281,156 @@ def test_csv_empty_and_header_only(tmp_path):
         load_trajectory(tmp_path / "none.csv")
     with pytest.raises(TrajectoryError, match="cannot read"):
         load_trajectory(tmp_path)
+
+
+# ------------------------------------------------------------------ messy CSV files
+
+
+def test_csv_utf8_bom_is_accepted(tmp_path):
+    """Spreadsheets save "CSV UTF-8" with a byte-order mark before the header."""
+    traj = preset("paper", n_samples=5)
+    path = tmp_path / "bom.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + trajectory_to_csv(traj).encode())
+    np.testing.assert_array_equal(load_trajectory(path).x, traj.x)
+    np.testing.assert_array_equal(
+        parse_trajectory_csv("\ufeff" + trajectory_to_csv(traj)).t, traj.t
+    )
+
+
+def test_csv_semicolon_separator_is_named():
+    text = trajectory_to_csv(preset("paper", n_samples=3)).replace(",", ";")
+    _bad(text, "the file uses ';' as separator; expected ','")
+
+
+def test_csv_upper_case_header_gets_a_hint():
+    text = trajectory_to_csv(preset("paper", n_samples=3))
+    header, rest = text.split("\n", 1)
+    _bad(header.upper() + "\n" + rest, "unknown column 'T'", "lower case", "did you mean 't'")
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        ("Fx", ["'Fx'", "lower case", "did you mean 'fx'"]),
+        ("omgea", ["'omgea'", "did you mean 'omega'"]),
+        ("note", ["'note'", "allowed columns: t, x, y, phi"]),
+    ],
+)
+def test_csv_unknown_column_is_an_error(extra, words):
+    """An unknown column is never dropped silently (a load named Fx would vanish)."""
+    lines = trajectory_to_csv(preset("paper", n_samples=3)).strip().split("\n")
+    text = "\n".join([lines[0] + "," + extra] + [ln + ",1" for ln in lines[1:]])
+    _bad(text, *words)
+
+
+def test_csv_repeated_column():
+    _bad(_csv(header=HEADER + ",x"), "'x' appears twice")
+
+
+# -------------------------------------------------------------- column consistency
+
+
+def _columns_swapped(traj: Trajectory, a: int, b: int) -> str:
+    """The CSV of ``traj`` with its data columns a and b (0 = t) exchanged."""
+    lines = trajectory_to_csv(traj).strip().split("\n")
+    out = [lines[0]]
+    for ln in lines[1:]:
+        f = ln.split(",")
+        f[a], f[b] = f[b], f[a]
+        out.append(",".join(f))
+    return "\n".join(out) + "\n"
+
+
+#: Steps every preset is written at by ``rrr-drake trajectory NAME --dt``: its default
+#: sampling (None) and coarser ones that divide all three durations.
+PRESET_STEPS = (None, 2e-3, 4e-2)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("dt", PRESET_STEPS)
+def test_every_preset_written_as_csv_passes_the_check(name, dt):
+    traj = preset(name)
+    if dt is not None and dt < traj.t[-1]:
+        traj = resample(traj, dt=dt)
+    back = parse_trajectory_csv(trajectory_to_csv(traj), source="p.csv")  # checks
+    assert back.n_samples == traj.n_samples
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_swapped_position_and_velocity_fail_naming_the_pair(name):
+    traj = preset(name)
+    col = {"paper": 1, "preload": 1, "circle": 2}[name]  # a coordinate that moves
+    text = _columns_swapped(traj, col, col + 3)
+    with pytest.raises(TrajectoryError) as info:
+        parse_trajectory_csv(text, source="swap.csv")
+    msg = str(info.value)
+    value, deriv = CSV_COLUMNS[col], CSV_COLUMNS[col + 3]
+    assert f"columns {value} and {deriv} disagree at sample" in msg, msg
+    assert "row" in msg and "difference" in msg and "--no-consistency-check" in msg
+    # The check is what refused it: without it the file loads.
+    parse_trajectory_csv(text, check_columns=False)
+
+
+def test_swapped_velocity_and_acceleration_fail():
+    _bad(_columns_swapped(preset("circle"), 5, 8), "columns", "disagree")  # vy <-> ay
+
+
+def test_unit_slip_fails():
+    """Positions in mm against velocities in m/s: a factor 1000."""
+    traj = preset("preload")
+    slipped = Trajectory(traj.t, traj.x * [1000, 1000, 1], traj.xi, traj.xi_dot, name="mm")
+    with pytest.raises(TrajectoryError, match="columns x and vx disagree"):
+        check_consistency(slipped)
+
+
+def test_wrapped_phi_passes():
+    """phi wrapped into (-pi, pi] is the same motion."""
+    traj = preset("circle", phi_amplitude=5.0)
+    wrapped = np.angle(np.exp(1j * traj.x[:, 2]))
+    assert np.ptp(wrapped) > np.pi  # the wrap does happen
+    x = np.c_[traj.x[:, :2], wrapped]
+    check_consistency(Trajectory(traj.t, x, traj.xi, traj.xi_dot, name="wrapped"))
+
+
+@pytest.mark.parametrize("n_samples", [11, 41, 401])
+def test_trapezoid_bound_covers_the_true_error(n_samples):
+    """The bound, estimated from the velocity samples alone, covers the trapezoidal rule's
+    true local errors against the analytic positions (an independent computation), summed
+    in absolute value, and is not vacuous: within 10 times that sum (6 is its safety factor,
+    the rest the larger of two neighbouring second differences)."""
+    traj = preset("circle", n_samples=n_samples)
+    dt = np.diff(traj.t)
+    for j in range(3):
+        g = traj.xi[:, j]
+        local = np.diff(traj.x[:, j]) - 0.5 * (g[1:] + g[:-1]) * dt
+        true = np.r_[0.0, np.cumsum(np.abs(local))]
+        bound = trapezoid_error_bound(traj.t, g)
+        assert np.all(true <= bound), (j, (true - bound).max())
+        assert bound[-1] <= 10 * true[-1], (j, bound[-1], true[-1])
+
+
+# ------------------------------------------------------------------------ resampling
+
+
+def test_resample_sampled_csv_matches_the_analytic_motion():
+    """Hermite interpolation of a sampled circle against the circle's own evaluator.
+
+    Cubic Hermite errs by h^4 / 384 max|f''''|: h = 5 ms, r w^4 = 0.03 pi^4 ~ 2.9 m/s^4
+    gives ~5e-12 m; velocities likewise with w^5; 1e-9 is a safe bound for both."""
+    exact = preset("circle")
+    sampled = parse_trajectory_csv(trajectory_to_csv(exact))
+    assert sampled.evaluator is None
+    r = resample(sampled, dt=0.01)
+    x, xi, _ = exact.at(r.t)
+    np.testing.assert_allclose(r.x, x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(r.xi, xi, rtol=0, atol=1e-8)
+    assert r.t[-1] == exact.t[-1] and r.n_samples == 201
+    check_consistency(r)
+
+
+def test_resample_step_must_divide_the_duration():
+    with pytest.raises(TrajectoryError, match="does not divide the duration 0.04 s") as info:
+        resample(preset("paper"), dt=3e-4)
+    assert "0.000298507463 s and 0.00030075188 s" in str(info.value)  # 0.04/134, 0.04/133
+    with pytest.raises(TrajectoryError, match="positive"):
+        resample(preset("paper"), dt=-1e-3)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from rrr_drake.errors import InputError
 from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
@@ -30,6 +31,17 @@ def add_trajectory(p: argparse.ArgumentParser, default: str = "paper") -> None:
         metavar="T",
         help=f"preset ({', '.join(TRAJECTORY_PRESETS)}) or trajectory CSV path (default {default})",
     )
+    add_consistency_check(p)
+
+
+def add_consistency_check(p: argparse.ArgumentParser) -> None:
+    """``--no-consistency-check``: accept a CSV whose columns contradict each other."""
+    p.add_argument(
+        "--no-consistency-check",
+        action="store_true",
+        help="do not check that a CSV's positions, velocities and accelerations agree "
+        "(trapezoidal integrals)",
+    )
 
 
 def mechanism(args: argparse.Namespace) -> Mechanism:
@@ -37,7 +49,21 @@ def mechanism(args: argparse.Namespace) -> Mechanism:
 
 
 def trajectory(args: argparse.Namespace) -> Trajectory:
-    return load_trajectory(args.trajectory)
+    return load_trajectory(
+        args.trajectory, check_columns=not getattr(args, "no_consistency_check", False)
+    )
+
+
+def wrote(path: str, detail: str | None = None, *, indent: str = "  ") -> None:
+    """Print the summary line naming a file a command wrote: ``  wrote PATH (detail)``.
+
+    ``-`` is named "standard output". The line goes to stdout, which the CLI sends to stderr
+    when an output is ``-``, so it never mixes with the data.
+    """
+    from rrr_drake.io import is_stdout
+
+    name = "standard output" if is_stdout(path) else str(path)
+    print(f"{indent}wrote {name}" + (f" ({detail})" if detail else ""), file=sys.stdout)
 
 
 def finite_float(text: str) -> float:

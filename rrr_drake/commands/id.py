@@ -16,7 +16,9 @@ HELP = "inverse dynamics (paper's screw formulation or the Drake reference), min
 def add_arguments(p: argparse.ArgumentParser) -> None:
     _common.add_mechanism(p)
     _common.add_trajectory(p)
-    p.add_argument("--out", "-o", metavar="FILE.csv", help="write one row per sample")
+    p.add_argument(
+        "--out", "-o", metavar="FILE.csv", help="write one row per sample (- for stdout)"
+    )
     p.add_argument(
         "--formulation",
         choices=("screw", "drake"),
@@ -70,10 +72,10 @@ def run(args: argparse.Namespace) -> int:
     )
     for i, v in enumerate(peak, start=1):
         k = int(np.argmax(np.abs(tau[:, i - 1])))
-        print(f"  peak |tau_{i}| = {v:8.4f} N m at t = {traj.t[k]:.4g} s")
-    print(f"  peak single-motor |tau| = {peak.max():.4f} N m (motor {int(np.argmax(peak)) + 1})")
+        print(f"  peak |tau_{i}| = {v:.4g} N m at t = {traj.t[k]:.4g} s")
+    print(f"  peak single-motor |tau| = {peak.max():.4g} N m (motor {int(np.argmax(peak)) + 1})")
     k = int(np.argmax(cond))
     print(f"  worst cond(J) = {cond[k]:.4g} at t = {traj.t[k]:.4g} s")
     if args.out:
-        print(f"  wrote {args.out} ({traj.n_samples} rows)")
+        _common.wrote(args.out, f"{traj.n_samples} rows")
     return 0

@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.out:
         atomic_write_text(args.out, text)
+        _common.wrote(args.out, f"SDFormat, {mech.n} chains", indent="")
     else:
         sys.stdout.write(text)
     return 0
