@@ -1,5 +1,5 @@
 """Bad input to every sub-command: one clear stderr line, a non-zero exit, no traceback and
-no output file left behind (issue 7)."""
+no output file left behind."""
 
 from __future__ import annotations
 
@@ -112,3 +112,111 @@ def test_infeasible_allocation_is_a_result(tmp_path, capsys):
     rows = out.read_text().splitlines()
     assert rows[0].startswith("t,tau_1,tau_2,tau_3,tau_4,mu,pattern,cost,status")
     assert all(r.endswith(",infeasible") for r in rows[1:])
+
+
+# --------------------------------------------------- through the installed entry point
+
+import os  # noqa: E402
+import re  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+from rrr_drake.trajectory import preset, trajectory_to_csv  # noqa: E402
+
+_CHAIN = PRESET[PRESET.index("[[chains]]") :].split("[[chains]]")[1]
+MESSY = {
+    "bom.csv": "\ufeff" + trajectory_to_csv(preset("paper", n_samples=5)),
+    "semicolon.csv": trajectory_to_csv(preset("paper", n_samples=5)).replace(",", ";"),
+    "upper.csv": HEADER.upper() + REST,
+    "load.csv": HEADER.strip() + ",Fx,Fy,Mz\n" + REST.strip() + ",100,0,0\n",
+    "omgea.csv": HEADER.replace("omega", "omgea") + REST,
+    # x and vx exchanged under an unchanged header
+    "swapped.csv": HEADER
+    + "\n".join(
+        ",".join(f[:1] + f[4:5] + f[2:4] + f[1:2] + f[5:])
+        for f in (ln.split(",") for ln in trajectory_to_csv(preset("preload")).splitlines()[1:])
+    )
+    + "\n",
+    "twice.toml": PRESET + "\n[[chains]]" + _CHAIN,
+    "origin.toml": re.sub(r"attach = \[[^]]*\]", "attach = [0.0, 0.0]", PRESET),
+}
+
+#: (case id, argv, words the one stderr line must contain).
+CLI_CASES = [
+    ("negative-step", "simulate --time-step -1e-4 -o {out}.csv", ["--time-step", "positive"]),
+    ("negative-max-cond", "id --max-cond -1e-4 -o {out}.csv", ["--max-cond", "must exceed 1"]),
+    ("semicolon", "id -t {semicolon.csv} -o {out}.csv", ["uses ';' as separator; expected ','"]),
+    ("upper-case", "id -t {upper.csv} -o {out}.csv", ["'T'", "lower case", "did you mean 't'"]),
+    ("unknown-load", "id -t {load.csv} -o {out}.csv", ["'Fx'", "did you mean 'fx'"]),
+    ("near-miss", "allocate -t {omgea.csv} -o {out}.csv", ["'omgea'", "did you mean 'omega'"]),
+    ("swapped", "id -t {swapped.csv} -o {out}.csv", ["columns x and vx disagree", "sample"]),
+    ("swapped-sim", "simulate -t {swapped.csv} -o {out}.csv", ["columns x and vx disagree"]),
+    ("chain-twice", "id -m {twice.toml} -o {out}.csv", ["chains[1] and chains[5]", "twice"]),
+    ("origin-id", "id -m {origin.toml} -o {out}.csv", ["same point", "not controllable"]),
+    ("origin-sim", "simulate -m {origin.toml} -o {out}.csv", ["same point", "not controllable"]),
+    ("device-full", "id -o /dev/full", ["/dev/full", "No space left on device"]),
+]
+
+
+def _cli(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rrr_drake", *argv],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=dict(os.environ),
+        timeout=120,
+    )
+
+
+@pytest.fixture()
+def messy(tmp_path: Path) -> Path:
+    d = tmp_path / "in"
+    d.mkdir()
+    for name, text in MESSY.items():
+        (d / name).write_text(text, encoding="utf-8")
+    return d
+
+
+@pytest.mark.parametrize(("case", "template", "words"), CLI_CASES, ids=[c[0] for c in CLI_CASES])
+def test_cli_rejects_with_the_real_reason(case, template, words, messy, tmp_path):
+    out = tmp_path / "out" / "result"
+    out.parent.mkdir()
+    argv = [
+        re.sub(r"\{(\w+\.\w+)\}", lambda m: str(messy / m.group(1)), tok)
+        for tok in template.split()
+    ]
+    argv = [tok.replace("{out}", str(out)) for tok in argv]
+    if case == "device-full" and not Path("/dev/full").exists():
+        pytest.skip("no /dev/full on this system")
+    proc = _cli(argv, tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert list(out.parent.iterdir()) == [], "an output file was left behind"
+    if case == "device-full":
+        assert Path("/dev/full").is_char_device()  # written in place, not replaced
+        assert proc.stdout == ""  # nothing else said
+
+
+def test_cli_common_attach_point_is_one_reason_everywhere(messy, tmp_path):
+    """id and simulate refuse the mechanism with the same words (it is the description's
+    property, found where the description is loaded)."""
+    reasons = []
+    for cmd in ("id", "simulate", "allocate"):
+        proc = _cli([cmd, "-m", str(messy / "origin.toml"), "-o", "r.csv"], tmp_path)
+        assert proc.returncode == 2
+        reasons.append(proc.stderr.split("error: ", 1)[1])
+    assert len(set(reasons)) == 1, reasons
+
+
+def test_cli_bom_file_is_accepted(messy, tmp_path):
+    proc = _cli(["id", "-t", str(messy / "bom.csv")], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_cli_no_consistency_check_accepts_the_swapped_file(messy, tmp_path):
+    proc = _cli(["id", "--no-consistency-check", "-t", str(messy / "swapped.csv")], tmp_path)
+    assert proc.returncode == 0, proc.stderr

@@ -1,4 +1,4 @@
-"""Mechanism files: presets, TOML round trip, validation of every bad input of issue 2."""
+"""Mechanism files: presets, TOML round trip, validation of every bad input."""
 
 from __future__ import annotations
 
@@ -305,4 +305,71 @@ def test_dataclass_validation():
     chain = Chain(base=(0.0, 0.25), attach=(0.0, 0.05), elbow=1, link1=link, link2=link)
     with pytest.raises(MechanismError, match="at least 3 chains"):
         Mechanism(chains=(chain, chain), platform=Platform(mass=0.5, inertia=1e-3))
-    assert link.inertia_proximal == pytest.approx(1e-3 + 0.3 * 0.1**2, rel=1e-15)
+    # Values are stored as floats whatever number type was given.
+    assert Link(length=1, mass=2, inertia=0, com=0).length == 1.0
+    assert isinstance(Link(length=1, mass=2, inertia=0, com=0).mass, float)
+
+
+#: A uniform rod of mass m and length L: m L^2 / 12 about its centre (the preset's inertia),
+#: m L^2 / 3 about an end (a separate closed form, integral of m/L s^2 ds over [0, L]); the
+#: two agree to rounding of 0.2 m numbers.
+ROD_TOL = 1e-15
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_proximal_inertia_is_the_rod_about_its_end(name):
+    mech = load_mechanism(name)
+    for c in mech.chains:
+        for ln in (c.link1, c.link2):
+            assert ln.com == pytest.approx(ln.length / 2)  # the presets' links are rods
+            end = ln.mass * ln.length**2 / 3
+            assert ln.inertia_proximal == pytest.approx(end, rel=ROD_TOL)
+    ends = [c.link1.mass * c.link1.length**2 / 3 for c in mech.chains]
+    assert mech.I1_proximal == pytest.approx(ends, rel=ROD_TOL)
+    ends = [c.link2.mass * c.link2.length**2 / 3 for c in mech.chains]
+    assert mech.I2_proximal == pytest.approx(ends, rel=ROD_TOL)
+
+
+def _chain_block(k: int) -> str:
+    """The text of chain k (1-based) of GOOD."""
+    return "[[chains]]" + GOOD.split("[[chains]]")[k]
+
+
+def test_a_chain_listed_twice_is_refused_naming_both():
+    _raises(GOOD + "\n" + _chain_block(2), "chains[2] and chains[4]", "same base", "twice")
+
+
+def test_chains_that_differ_only_in_elbow_are_still_one_chain_twice():
+    twin = _chain_block(1).replace("elbow = 1\n", "elbow = -1\n")
+    _raises(GOOD + "\n" + twin, "chains[1] and chains[4]")
+
+
+def test_same_base_other_attach_is_allowed():
+    other = _chain_block(1).replace("attach = [0.0, 0.05]", "attach = [0.01, 0.05]")
+    assert parse_mechanism_toml(GOOD + "\n" + other).n == 4
+
+
+@pytest.mark.parametrize("point", ["[0.0, 0.0]", "[0.01, -0.02]"])
+def test_a_common_attach_point_is_refused(point):
+    """All chains attached at one platform point: no torque about it (J^T has rank 2)."""
+    import re
+
+    text = re.sub(r"attach = \[[^]]*\]", f"attach = {point}", GOOD)
+    _raises(text, "every chain attaches to the platform at the same point", "not controllable")
+
+
+def test_a_common_attach_point_makes_J_rank_2():
+    """The reason the description is refused, checked on J itself: with distinct attach
+    points moved onto one another in steps, cond(J) grows without bound."""
+    import numpy as np
+
+    from rrr_drake.kinematics import condition_number, inverse_kinematics, screw_jacobian
+
+    mech = parse_mechanism_toml(GOOD)
+    conds = []
+    for shrink in (1.0, 1e-3, 1e-6):
+        chains = tuple(replace(c, attach=tuple(shrink * np.array(c.attach))) for c in mech.chains)
+        m = replace(mech, chains=chains)
+        J = screw_jacobian(m, inverse_kinematics(m, np.zeros(3))).J
+        conds.append(float(condition_number(J)[0]))
+    assert conds[0] < 100 and conds[1] > 1e2 * conds[0] and conds[2] > 1e2 * conds[1], conds
