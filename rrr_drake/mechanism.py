@@ -38,9 +38,9 @@ PRESETS = ("4rrr", "3rrr")
 #: Why a description whose chains all attach at one platform point is refused (the same words
 #: wherever it is caught: every command loads its mechanism through this module).
 SINGULAR_ATTACH_REASON = (
-    "every chain attaches to the platform at the same point: each chain pushes along a line "
-    "through that point, so no torque about it can be applied and the platform rotation is "
-    "not controllable (J^T has rank 2 at every pose); attach the chains at distinct points"
+    "each chain pushes along a line through it, so no torque about it can be applied and the "
+    "platform rotation is not controllable (J^T has rank 2 at every pose); attach the chains "
+    "at distinct points"
 )
 
 
@@ -219,7 +219,8 @@ class Mechanism:
                     )
         if np.all(np.abs(attach - attach[0]) <= SAME_POINT):
             raise MechanismError(
-                f"{where}: {SINGULAR_ATTACH_REASON} (every chain attaches at {_pt(attach[0])} in P)"
+                f"{where}: every chain attaches to the platform at the same point "
+                f"{_pt(attach[0])} in P: {SINGULAR_ATTACH_REASON}"
             )
 
     @property
