@@ -1,7 +1,8 @@
 """The ``rrr-drake`` command line: one sub-command per module in ``rrr_drake.commands``.
 
 Every :class:`~rrr_drake.errors.RRRError` becomes one line on stderr and exit status 2;
-a failed check (``verify``, infeasible allocation, ...) exits with 1.
+a failed check (``verify``, infeasible allocation, ...) exits with 1. An output option given
+as ``-`` sends that output to stdout and every summary line to stderr.
 """
 
 from __future__ import annotations

@@ -224,3 +224,23 @@ def test_subprocess_exit_status_and_stderr(tmp_path):
     assert len(proc.stderr.splitlines()) == 1 and "Traceback" not in proc.stderr
     assert "not valid TOML" in proc.stderr
     assert not out.exists()
+
+
+def test_small_torques_keep_their_significant_digits(tmp_path):
+    """On the slow preload move the torques are ~1e-3 N m: each printed peak agrees with the
+    CSV to 4 significant digits (a fixed 4 decimals would be off by up to 15 %)."""
+    out = tmp_path / "id.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "rrr_drake", "id", "-t", "preload", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    header, data = _read(out)
+    printed = re.findall(r"peak \|tau_(\d)\| = ([0-9.eE+-]+) N m", proc.stdout)
+    assert len(printed) == 4
+    for i, value in printed:
+        peak = np.abs(data[:, header.index(f"tau_{i}")]).max()
+        assert peak < 2e-3  # small: the case the format is for
+        assert float(value) == pytest.approx(peak, rel=PRINT_RTOL)
