@@ -73,13 +73,14 @@ def check_output_file(path: str | Path, flag: str) -> None:
     """
     if is_stdout(path):
         return
-    path = Path(os.path.realpath(path)) if Path(path).is_symlink() else Path(path)
-    if path.is_dir():
-        raise InputError(f"{flag} {path}: is a directory, expected a file")
-    if path.exists() and not path.is_file():
+    path = Path(path)
+    if path.exists() and not path.is_file() and not path.is_dir():  # a device, FIFO, pipe
         if not os.access(path, os.W_OK):
             raise InputError(f"{flag} {path}: is not writable")
         return
+    path = Path(os.path.realpath(path)) if path.is_symlink() else path
+    if path.is_dir():
+        raise InputError(f"{flag} {path}: is a directory, expected a file")
     parent = _parent(path)
     if not parent.is_dir():
         raise InputError(f"{flag} {path}: directory {parent} does not exist")
@@ -122,10 +123,8 @@ def _write(path: str | Path, data: bytes) -> None:
         _write_stdout(data)
         return
     shown = Path(path)
-    # Follow a symbolic link (a chain of them too): replace the target, keep the link.
-    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
     try:
-        st = os.stat(target)
+        st = os.stat(shown)  # follows links, also /dev/stdout -> /proc/self/fd/1 -> a pipe
     except FileNotFoundError:
         st = None
     except OSError as exc:
@@ -133,13 +132,15 @@ def _write(path: str | Path, data: bytes) -> None:
     if st is not None and not stat.S_ISREG(st.st_mode):
         if stat.S_ISDIR(st.st_mode):
             raise InputError(f"{shown}: is a directory, expected a file")
-        # A device or a FIFO is not ours to replace: write into it.
+        # A device, a FIFO or a pipe is not ours to replace: write into it.
         try:
-            with open(target, "wb") as f:
+            with open(shown, "wb") as f:
                 f.write(data)
         except OSError as exc:
             raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
         return
+    # A regular file or a new one: replace the target of a symbolic link, keep the link.
+    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
     parent = _parent(target)
     if not parent.is_dir():
         raise InputError(f"{shown}: directory {parent} does not exist")

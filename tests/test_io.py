@@ -149,3 +149,13 @@ def test_cli_sdf_names_the_file_it_wrote(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "wrote m.sdf (SDFormat, 4 chains)"
     assert (tmp_path / "m.sdf").read_text().startswith("<?xml")
+
+
+@pytest.mark.skipif(not Path("/dev/stdout").is_symlink(), reason="no /dev/stdout link")
+def test_cli_dev_stdout_writes_into_the_pipe_and_keeps_the_link(tmp_path):
+    """/dev/stdout -> /proc/self/fd/1 -> a pipe here: written in place, not replaced."""
+    proc = _cli("id", "-o", "/dev/stdout", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("t,theta_1,")
+    assert "wrote /dev/stdout (401 rows)" in proc.stdout
+    assert Path("/dev/stdout").is_symlink()
