@@ -151,6 +151,8 @@ def _write(path: str | Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+            f.flush()
+            os.fsync(f.fileno())  # a full disk shows here, not after the rename
         # mkstemp creates 0600: keep the mode of the file replaced, else what open() gives.
         os.chmod(tmp, stat.S_IMODE(st.st_mode) if st is not None else _umask_mode())
         os.replace(tmp, target)
