@@ -8,12 +8,16 @@ allocations, a verification running simulations) shows a single bar.
 from __future__ import annotations
 
 import sys
+import time
 from typing import TextIO
 
 from tqdm import tqdm
 
 #: The open Progress objects, outermost first.
 _open: list[Progress] = []
+
+#: Seconds between redraws (tqdm's own mininterval, and the sub-description's).
+REDRAW_INTERVAL = 0.1
 
 
 class Progress:
@@ -49,20 +53,22 @@ class Progress:
                 file=stream,
                 leave=False,
                 dynamic_ncols=True,
-                mininterval=0.1,
+                mininterval=REDRAW_INTERVAL,
                 unit="step",
             )
         _open.append(self)
         self._closed = False
-        self._show_in_outer(refresh=True)
+        self._shown = 0.0
+        self._show_in_outer(force=True)
 
-    def _show_in_outer(self, *, refresh: bool) -> None:
+    def _show_in_outer(self, *, force: bool) -> None:
         outer = self._outer
         if outer is None or outer._bar is None:
             return
-        outer._bar.set_postfix_str(f"{self.label} {self.done}/{self.total}", refresh=refresh)
-        if not refresh:
-            outer._bar.update(0)  # redraws at most every mininterval
+        now = time.monotonic()
+        if force or now - self._shown >= REDRAW_INTERVAL or self.done == self.total:
+            self._shown = now
+            outer._bar.set_postfix_str(f"{self.label} {self.done}/{self.total}", refresh=True)
 
     def update(self, k: int = 1) -> None:
         """Advance by ``k`` steps (never past ``total``)."""
@@ -72,7 +78,7 @@ class Progress:
         self.done += k
         if self._bar is not None:
             self._bar.update(k)
-        self._show_in_outer(refresh=False)
+        self._show_in_outer(force=False)
 
     def close(self) -> None:
         """Remove the bar (or this sub-description from the outer bar)."""

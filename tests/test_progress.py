@@ -53,6 +53,7 @@ def test_nested_progress_is_the_outer_bars_sub_description():
         outer.update()
     text = stream.getvalue()
     assert "allocate 0/5" in text and "simulate 0/3" in text  # shown when each opens
+    assert "allocate 5/5" in text  # and when it completes
     # one bar: every redraw is of the "report" line, none starts another description
     draws = [d for d in text.split("\r") if d.strip()]
     assert draws and all(d.startswith("report") for d in draws), draws
