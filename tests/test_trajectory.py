@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rrr_drake.errors import RRRError, TrajectoryError
 from rrr_drake.trajectory import (
@@ -434,3 +436,32 @@ def test_resample_step_must_divide_the_duration():
     assert "0.000298507463 s and 0.00030075188 s" in str(info.value)  # 0.04/134, 0.04/133
     with pytest.raises(TrajectoryError, match="positive"):
         resample(preset("paper"), dt=-1e-3)
+
+
+_settings = settings(max_examples=60, deadline=None, derandomize=True)
+
+
+@_settings
+@given(
+    radius=st.floats(1e-3, 0.1),
+    period=st.floats(0.01, 10.0),
+    phi_amplitude=st.floats(0.0, 3.0),
+    n=st.integers(8, 400),
+)
+def test_any_sampled_circle_passes_the_check(radius, period, phi_amplitude, n):
+    """No false alarm on a smooth motion sampled with 8 or more samples per period (coarser,
+    the samples no longer determine the motion's third derivative)."""
+    check_consistency(
+        circle(radius=radius, period=period, phi_amplitude=phi_amplitude, n_samples=n)
+    )
+
+
+@_settings
+@given(
+    start=st.tuples(st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-1.0, 1.0)),
+    end=st.tuples(st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-1.0, 1.0)),
+    duration=st.floats(0.01, 10.0),
+    n=st.integers(8, 400),
+)
+def test_any_sampled_rest_to_rest_move_passes_the_check(start, end, duration, n):
+    check_consistency(point_to_point(start=start, end=end, duration=duration, n_samples=n))
