@@ -227,13 +227,15 @@ def _header_problem(header: list[str]) -> str | None:
     """Why ``header`` is not a trajectory header, or None."""
     seen = set()
     for h in header:
-        if h in seen:
+        if h in seen and h:
             return f"column {h!r} appears twice in the header"
         seen.add(h)
     allowed = ", ".join(ALLOWED_COLUMNS)
     for h in header:
         if h in ALLOWED_COLUMNS:
             continue
+        if not h:
+            return "an empty column name in the header (a ',' too many?)"
         if h.lower() in ALLOWED_COLUMNS:
             return (
                 f"unknown column {h!r}: column names are lower case (did you mean "

@@ -465,3 +465,14 @@ def test_any_sampled_circle_passes_the_check(radius, period, phi_amplitude, n):
 )
 def test_any_sampled_rest_to_rest_move_passes_the_check(start, end, duration, n):
     check_consistency(point_to_point(start=start, end=end, duration=duration, n_samples=n))
+
+
+def test_csv_windows_line_endings_are_accepted():
+    traj = preset("circle", n_samples=9)
+    back = parse_trajectory_csv(trajectory_to_csv(traj).replace("\n", "\r\n"))
+    np.testing.assert_array_equal(back.x, traj.x)
+
+
+def test_csv_trailing_comma_is_named():
+    lines = trajectory_to_csv(preset("paper", n_samples=3)).strip().split("\n")
+    _bad("\n".join(ln + "," for ln in lines) + "\n", "empty column name", "',' too many")
