@@ -6,6 +6,8 @@ Every file the package writes goes through :func:`atomic_write_text` or
 * a regular file (or a new one) is written to a temporary file beside it and renamed over
   it, so a failed or interrupted write leaves the old content (or nothing) behind;
 * a symbolic link is followed: its target is replaced, the link stays;
+* a path naming the process's own stdout or stderr (``/dev/stdout`` onto a file) is written
+  through that descriptor;
 * anything that is not a regular file (a device such as ``/dev/null``, a FIFO) is written in
   place, never replaced;
 * ``-`` is standard output (see :func:`stdout_stream`);
@@ -118,6 +120,32 @@ def _write_stdout(data: bytes) -> None:
         raise InputError(f"standard output: cannot write: {exc.strerror or exc}") from None
 
 
+def _own_stream(st: os.stat_result | None) -> int | None:
+    """The standard stream (1 or 2) whose open file ``st`` describes, or None."""
+    if st is None:
+        return None
+    for fd in (1, 2):
+        try:
+            own = os.fstat(fd)
+        except OSError:
+            continue
+        if (own.st_dev, own.st_ino) == (st.st_dev, st.st_ino):
+            return fd
+    return None
+
+
+def _write_fd(fd: int, data: bytes, shown: Path) -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+    except OSError as exc:
+        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+
+
 def _write(path: str | Path, data: bytes) -> None:
     if is_stdout(path):
         _write_stdout(data)
@@ -129,6 +157,12 @@ def _write(path: str | Path, data: bytes) -> None:
         st = None
     except OSError as exc:
         raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    fd = _own_stream(st)
+    if fd is not None:
+        # /dev/stdout, /proc/self/fd/1, ... onto a file the shell opened for us: write through
+        # that descriptor (a rename would leave the shell's file empty).
+        _write_fd(fd, data, shown)
+        return
     if st is not None and not stat.S_ISREG(st.st_mode):
         if stat.S_ISDIR(st.st_mode):
             raise InputError(f"{shown}: is a directory, expected a file")

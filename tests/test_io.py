@@ -159,3 +159,25 @@ def test_cli_dev_stdout_writes_into_the_pipe_and_keeps_the_link(tmp_path):
     assert proc.stdout.startswith("t,theta_1,")
     assert "wrote /dev/stdout (401 rows)" in proc.stdout
     assert Path("/dev/stdout").is_symlink()
+
+
+@pytest.mark.skipif(not Path("/dev/stdout").is_symlink(), reason="no /dev/stdout link")
+def test_cli_dev_stdout_onto_a_file_writes_through_the_shells_descriptor(tmp_path):
+    """`> out.txt` then `-o /dev/stdout`: the link leads to out.txt; renaming a new file over
+    it would leave the shell's descriptor on the old, empty inode."""
+    out = tmp_path / "out.txt"
+    with open(out, "w") as f:
+        inode = os.fstat(f.fileno()).st_ino
+        proc = subprocess.run(
+            [sys.executable, "-m", "rrr_drake", "id", "-o", "/dev/stdout"],
+            stdout=f,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=tmp_path,
+            timeout=120,
+        )
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_ino == inode
+    text = out.read_text()
+    assert text.startswith("t,theta_1,") and "wrote /dev/stdout (401 rows)" in text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
