@@ -1,9 +1,9 @@
-"""Samples per second of the batched screw-theory inverse dynamics of the 4-RRR (issue 2 / 7).
+"""Samples per second of the batched screw-theory inverse dynamics of the 4-RRR.
 
 Prints one row per batch size N: ``inverse_dynamics`` with and without cond(J), the min-norm
 torques alone, and the full ``rrr-drake id`` pipeline (inverse dynamics with cond(J) and the
 min-norm torques). Each figure is the best of several runs (wall clock, one process), so it
-measures the code, not a busy machine. Issue 7 targets >= 1e6 samples/s for the inverse
+measures the code, not a busy machine. The project targets >= 1e6 samples/s for the inverse
 dynamics on 2 cores. Not a test: nothing is asserted.
 
 The process is warmed up by one call at the largest N first, as in a long sweep: glibc's
@@ -28,7 +28,7 @@ from rrr_drake.kinematics import BLOCK
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
-TARGET = 1.0e6  # samples/s, issue 7
+TARGET = 1.0e6  # samples/s, the project target for the batched kernel
 
 
 def best_time(fn, *, repeats: int = 7, min_total: float = 0.3) -> float:

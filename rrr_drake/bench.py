@@ -1,7 +1,7 @@
 """Benchmarks: per-sample cost of every formulation, on one machine in one run.
 
 Figures are measured, never asserted in tests. ``run_benchmarks`` returns a dict whose keys
-include the contract of issue 7 (read by other tools):
+include a contract read by other tools:
 ``screw_id_samples_per_s``, ``drake_reference_us_per_sample``, ``mp_allocation_us_per_sample``,
 ``closed_form_allocation_us_per_sample``, ``sim_realtime_factor_h1e-3``,
 ``sim_realtime_factor_h1e-4``, ``peak_memory_mb_n1e5``, ``machine``, ``versions``.
@@ -21,7 +21,7 @@ from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import Trajectory
 
-#: Targets of issue 7.
+#: The project's speed targets.
 TARGETS = {
     "screw_id_samples_per_s": (">=", 1.0e6),
     "mp_allocation_us_per_sample": ("<=", 1000.0),

@@ -69,7 +69,7 @@ CONTINUITY_MIN_DOT = 0.99
 
 #: Held pattern against per-sample switching: per sample the switching optimum is never worse,
 #: so the totals differ in the held direction up to summation rounding only (~1e-14 relative of
-#: the sum); 1e-9 is the issue's contract tolerance, as FEAS.
+#: the sum); 1e-9 is the allocation's contract tolerance, as FEAS.
 HOLD_COST_REL = 1e-9
 
 #: preload_sign="either" keeps the cheaper of the two branches, each solved as in the one-sign

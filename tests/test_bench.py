@@ -1,4 +1,4 @@
-"""The benchmark's plumbing and its JSON contract (issue 7); no speed is asserted here."""
+"""The benchmark's plumbing and its JSON contract; no speed is asserted here."""
 
 from __future__ import annotations
 

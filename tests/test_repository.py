@@ -18,7 +18,7 @@ README_MAX_BYTES = 12 * 1024
 MACHINE_PATH = re.compile(r"(?<![\w.])/(?:home|root|work|tmp|Users|mnt)/[\w.-]+")
 
 #: Text that belongs to how the work was organised, not to the project.
-PROCESS_NOTE = re.compile(r"\bissue\s+#?\d+", re.IGNORECASE)
+PROCESS_NOTE = re.compile(r"\bissue\s+#?\d+|\bthe issue\b", re.IGNORECASE)
 
 
 def _tracked_text_files() -> list[Path]:
