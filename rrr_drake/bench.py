@@ -26,6 +26,7 @@ TARGETS = {
     "screw_id_samples_per_s": (">=", 1.0e6),
     "mp_allocation_us_per_sample": ("<=", 1000.0),
     "drake_reference_us_per_sample": ("<=", 200.0),
+    "sim_realtime_factor_h1e-3": (">=", 1.0),  # computed-torque, every per-step measurement
 }
 
 
@@ -138,9 +139,14 @@ def bench_allocation(n_mp: int = 601, n_cf: int = 100_000) -> dict:
 
 
 def bench_simulation(time_step: float, duration: float) -> float:
+    """Real-time factor of computed-torque (the inverse dynamics at the measured state every
+    step) on the circle, with the per-step measurements and the CSV row of ``simulate``."""
     from rrr_drake.simulation import realtime_factor
 
-    return realtime_factor(load_mechanism("4rrr"), time_step=time_step, duration=duration)
+    mech = load_mechanism("4rrr")
+    return realtime_factor(
+        mech, time_step=time_step, duration=duration, controller="computed-torque"
+    )
 
 
 def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
@@ -209,8 +215,12 @@ def format_table(res: dict) -> str:
         ),
         ("closed_form_allocation_us_per_sample", res["closed_form_allocation_us_per_sample"], ""),
         ("closed form / MP speed-up", res["closed_form_over_mp_speedup"], ""),
-        ("sim_realtime_factor_h1e-3", res["sim_realtime_factor_h1e-3"], ""),
-        ("sim_realtime_factor_h1e-4", res["sim_realtime_factor_h1e-4"], ""),
+        (
+            "sim_realtime_factor_h1e-3 (computed-torque)",
+            res["sim_realtime_factor_h1e-3"],
+            target("sim_realtime_factor_h1e-3"),
+        ),
+        ("sim_realtime_factor_h1e-4 (computed-torque)", res["sim_realtime_factor_h1e-4"], ""),
         ("peak_memory_mb_n1e5 (screw ID)", res["peak_memory_mb_n1e5"], ""),
     ]
     w = max(len(r[0]) for r in rows)

@@ -8,12 +8,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from rrr_drake.checks import CheckResult
+from rrr_drake.checks import KINDS, CheckResult
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.sim_studies import (
     CONVERGENCE_STEPS,
     DEFAULT_PULSE,
+    LEADING_TERM_TOL,
     PREDICTED_ORDER,
+    constant_acceleration,
+    convergence_study,
     fitted_order,
     linear_error_response,
     observed_orders,
@@ -48,16 +51,38 @@ def test_quick_verification_rows_all_pass(quick_rows):
         "sim-ff-order",
         "sim-ff-leading-term",
         "sim-ct-tracking",
+        "sim-ffpd-lag",
+        "sim-ct-decay",
         "sim-ct-loop-gap",
-        "sim-preload-crosscheck",
+        "sim-joint-reaction",
         "sim-energy",
         "sim-disturbance",
     } <= names
     for r in quick_rows:
         assert isinstance(r, CheckResult)
         assert r.passed, f"{r.check}: {r.note}"
-        assert math.isfinite(r.max_abs) and r.note
+        assert math.isfinite(r.max_abs) and math.isfinite(r.max_rel) and r.note
+        assert r.kind in KINDS and r.unit, r.check
+        assert "NOT met" not in r.note
         CheckResult.from_dict(r.to_dict())  # the rows serialise
+    kinds = {r.check: r.kind for r in quick_rows}
+    assert kinds["sim-joint-reaction"] == "residual"  # both sides meet in the SAP step
+    assert kinds["sim-ct-decay"] == kinds["sim-energy"] == "independent"
+
+
+def test_loop_gap_row_is_within_the_physical_bound(quick_rows):
+    (gap,) = [r for r in quick_rows if r.check == "sim-ct-loop-gap"]
+    assert gap.max_abs <= 1.2e-6 and gap.max_rel <= 0.05
+
+
+def test_leading_term_follows_the_trajectorys_own_acceleration():
+    """The prediction reads traj.xi_dot: a 5 g move gets its own a h T / 2, met by Drake."""
+    half = preset("paper", acceleration=(49.0, 0.0, 0.0))
+    assert constant_acceleration(half) == 49.0
+    assert math.isnan(constant_acceleration(preset("circle")))
+    assert math.isnan(constant_acceleration(preset("preload")))
+    cs = convergence_study(load_mechanism("4rrr"), half, steps=(1e-3, 5e-4))
+    np.testing.assert_array_less(np.abs(cs.max_error / cs.leading_term - 1), LEADING_TERM_TOL)
 
 
 def test_observed_order_of_an_exact_power_law():
@@ -131,6 +156,11 @@ def test_study_data_has_the_report_series():
     tr = d["tracking"]
     assert tr["t"].shape == tr["error"].shape == tr["loop_gap"].shape == tr["mu"].shape
     assert tr["tau"].shape == (tr["t"].shape[0], 4)
+    dec = d["decay"]
+    for ctrl in ("computed-torque", "feedforward-pd"):
+        assert dec[ctrl]["error"].shape == (dec["t"].shape[0], 3)
+        assert set(dec[ctrl]["deviation"]) == {"x", "phi"}
+    assert tr["pd_error"].shape == tr["error"].shape
     ds = d["disturbance"]
     assert ds["t"].shape == ds["deviation"].shape == ds["predicted"].shape
     assert ds["peak"] > 0 and math.isfinite(ds["recovery_time"])

@@ -1,17 +1,15 @@
-"""Drake-simulated runs: consistent start, order in h, tracking, loops, preload, CLI, HTML."""
+"""Drake-simulated runs: consistent start, order in h, tracking, loops, preload, stops."""
 
 from __future__ import annotations
 
-import base64
-import csv
+import dataclasses
 import math
 import re
 
 import numpy as np
 import pytest
 
-from rrr_drake.allocation import null_direction as allocation_null_direction
-from rrr_drake.cli import main
+from rrr_drake.allocation import null_direction
 from rrr_drake.drake_model import ModelNames, make_plant
 from rrr_drake.errors import SimulationError
 from rrr_drake.kinematics import inverse_kinematics, screw_jacobian
@@ -24,45 +22,50 @@ from rrr_drake.simulation import (
     Gains,
     StateMap,
     build_simulation,
-    external_urls,
     make_plan,
     simulate,
+    step_count,
 )
-from rrr_drake.trajectory import PAPER_ACCELERATION, preset, trajectory_to_csv
+from rrr_drake.trajectory import preset, trajectory_to_csv
 
-#: Jacobians from Drake's joint angles and from the closed-form IK: the same formula on angles
-#: that agree to rounding, so 1e-12 relative of |J| (~10 1/m).
+#: Drake's joint coordinates mapped back to chain poses against the closed-form IK of the same
+#: pose: the same angles to rounding, so J agrees to 1e-12 relative of |J| (~10 1/m).
 JACOBIAN_RTOL = 1e-12
 #: An assembled start: the IK places every loop to rounding of 0.2 m numbers, and the
 #: loop-consistent rates make the tip and platform-point velocities agree to rounding.
 START_GAP_TOL = 1e-14  # m
 START_VEL_TOL = 1e-12  # m/s
+#: The platform's pose and twist at the start, as Drake evaluates them, against the ones asked
+#: for: the state is set from them, so equal to rounding.
+START_POSE_TOL = 1e-15
 #: Feedforward error ratio when h halves: first order predicts 2; measured 2.004 (1e-3 -> 5e-4).
 HALVING_RATIO = 2.0
 HALVING_TOL = 0.1
 #: Feedforward error against the translation's leading term a h T / 2; the rotating links
 #: shift the constant by ~3 %, so 8 % separates "that term" from anything else.
 LEADING_TERM_RTOL = 0.08
-#: Computed-torque: the platform lags the plan by a h / w (the PD against the stepping's
-#: velocity offset a h / 2); measured within 0.1 % at h = 1e-4 s, allowed 2 %.
-CT_PREDICTION_RTOL = 0.02
-#: The issue's tracking target, m.
+#: feedforward-pd lags the plan by a h / w (the PD against the stepping's velocity offset
+#: a h / 2); measured within 0.1 % at h = 1e-4 s, allowed 2 %.
+LAG_PREDICTION_RTOL = 0.02
+#: Tracking target, m.
 TRACKING_TOL = 1e-4
 #: The loop gap of SAP's ball constraints is h^2 |a_rel| once the drift has built up (the
 #: first quarter of the run is the build-up); measured within 3 %, allowed 5 %.
 LOOP_PREDICTION_RTOL = 0.05
-#: Feedback through (J^T)^+ lies in range(J), orthogonal to B(x): B^T tau_fb is zero to the
-#: rounding of |tau| ~ 15 N m.
+#: Identity: feedback through (J^T)^+ lies in range(J), orthogonal to B(x), so B^T tau_fb is
+#: zero to the rounding of |tau| ~ 15 N m.
 NO_INTERNAL_FORCE_TOL = 1e-12  # N m
-#: The logged mu is B^T u computed once more: equal up to the summation order, ~1e-15 N m.
-MU_ROUNDING = 1e-13
-#: B(x)^T u against the torques rebuilt from Drake's joint reactions: the SAP solve's residual.
-PRELOAD_CROSSCHECK_TOL = 1e-6  # N m
-#: Motor work against the kinetic energy change: SAP dissipates O(h), 0.3 % at 1e-4 s.
+#: The applied torques against the ones rebuilt from Drake's joint reactions: both meet in the
+#: SAP step, so they agree to its solve's residual (~1e-9 N m measured).
+JOINT_REACTION_TOL = 1e-6  # N m
+#: Computed-torque holds B^T u = mu_plan at the model's pose; Drake's joint angles differ from
+#: the model's IK there by the loop gap (7 um at h = 2.5e-4 s over 0.2 m links), which moves
+#: B by ~3e-5 and the preload present by ~1e-4 N m (7e-5 measured). feedforward-pd drifts by
+#: (B(x) - B(x_ref))^T tau_plan instead (9e-3 N m measured), so 1e-3 N m tells them apart.
+CT_PRELOAD_HELD_TOL = 1e-3  # N m
+#: Motor and external work against Drake's kinetic plus potential energy change: SAP
+#: dissipates O(h), 0.3 % at 1e-4 s.
 ENERGY_RTOL = 0.01
-#: The platform's translational velocity at the start, as Drake evaluates it, against the plan's:
-#: the state is set from the plan, so equal to rounding of ~0.1 m/s (0 measured).
-START_TWIST_TOL = 1e-15  # m/s
 #: Plan from the CSV-sampled circle (Hermite interpolation of 5 ms samples) against the
 #: analytic one: |x^(4)| dt^4 / 384 ~ 1e-11 m on the pose (4.4e-11 m measured); the acceleration
 #: is the twist spline's derivative, O(dt^2) ~ 1e-5 relative on the torques at worst (3.2e-8 of
@@ -71,11 +74,10 @@ SAMPLED_POSE_TOL = 1e-10  # m
 SAMPLED_TAU_RTOL = 1e-4
 #: Slack on the bound |mu - mu_plan| <= |B - B_ref| |tau_plan|: rounding of ~15 N m torques.
 MU_BOUND_SLACK = 1e-12  # N m
-#: The printed max position error has 4 significant digits (:.4g): <= 5e-4 relative.
-PRINTED_RTOL = 1e-3
-#: CSV values are written with 12 significant digits.
-CSV_RTOL = 5e-12
-#: A pulse that drives the open-loop mechanism through a chain's alignment at t ~ 0.02 s.
+#: The running summary against the same figure from the kept series: equal up to the order
+#: of the floating-point sums (the RMS), ~1e-16 relative.
+SUMMARY_RTOL = 1e-12
+#: A pulse that drives the open-loop mechanism through a chain's alignment before the end.
 BIG_PULSE = Disturbance(start=0.005, duration=0.01, wrench=(0.0, 3000.0, 0.0))
 
 
@@ -91,8 +93,14 @@ def paper():
 
 @pytest.fixture(scope="module")
 def ct_run(mech, paper):
-    """The issue's done-when run: computed-torque, paper move, h = 1e-4 s (400 steps)."""
+    """Computed-torque, paper move, h = 1e-4 s (400 steps)."""
     return simulate(mech, paper, controller="computed-torque", time_step=1e-4)
+
+
+@pytest.fixture(scope="module")
+def pd_run(mech, paper):
+    """feedforward-pd, paper move, h = 1e-4 s."""
+    return simulate(mech, paper, controller="feedforward-pd", time_step=1e-4)
 
 
 def _state_map(mech):
@@ -100,7 +108,12 @@ def _state_map(mech):
     return plant, StateMap.of(plant, mech.n)
 
 
-def test_actual_kinematics_matches_the_screw_jacobian(mech):
+def _acceleration(traj) -> float:
+    return float(np.hypot(*traj.xi_dot[0, :2]))
+
+
+def test_actual_kinematics_reads_drake_joint_coordinates(mech):
+    """Drake's q (planar pose, theta_i1, relative theta_i2) read back as the IK's chain poses."""
     plant, smap = _state_map(mech)
     kin = ActualKinematics(mech, smap)
     rng = np.random.default_rng(5)
@@ -109,7 +122,6 @@ def test_actual_kinematics_matches_the_screw_jacobian(mech):
     )
     poses = inverse_kinematics(mech, x, continuous=False)
     J_ref = screw_jacobian(mech, poses).J
-    B_ref = allocation_null_direction(J_ref)
     for k in range(len(x)):
         q = np.zeros(smap.nq)
         q[smap.planar_q : smap.planar_q + 3] = x[k]
@@ -118,36 +130,47 @@ def test_actual_kinematics_matches_the_screw_jacobian(mech):
         J, J_theta, B = kin(q)
         scale = np.abs(J_ref[k]).max()
         np.testing.assert_allclose(J, J_ref[k], rtol=0, atol=JACOBIAN_RTOL * scale)
-        np.testing.assert_allclose(B, B_ref[k], rtol=0, atol=JACOBIAN_RTOL * 10)
-        assert np.linalg.det(np.column_stack((J, B))) > 0
         assert np.all(np.sign(J_theta) == np.sign(J_theta[0]))
+        # Identities of the null direction: J^T B = 0, |B| = 1, det [J B] > 0.
+        assert np.abs(J.T @ B).max() < JACOBIAN_RTOL * scale
+        assert abs(np.linalg.norm(B) - 1) < JACOBIAN_RTOL
+        assert np.linalg.det(np.column_stack((J, B))) > 0
 
 
-def test_start_is_assembled_with_loop_consistent_velocities(mech):
-    """Drake's own kinematics at the initial state: gaps and relative velocities vanish."""
-    circle = preset("circle")  # moving at t = 0 (the paper move starts at rest)
-    plan = make_plan(mech, circle, time_step=1e-3, t_end=0.002)
-    setup = build_simulation(mech, plan, controller="feedforward")
+def _assembly_errors(mech, setup):
+    """Largest loop gap and tip-vs-platform-point velocity, from Drake's own kinematics."""
     plant = setup.plant
     pc = plant.GetMyContextFromRoot(setup.simulator.get_context())
     names = ModelNames(mech.n)
     W = plant.world_frame()
     P = plant.GetBodyByName(names.platform)
-    V_P = P.EvalSpatialVelocityInWorld(pc)
-    X_P = P.EvalPoseInWorld(pc)
+    V_P, X_P = P.EvalSpatialVelocityInWorld(pc), P.EvalPoseInWorld(pc)
+    gap = vel = 0.0
     for i in range(mech.n):
         link = plant.GetBodyByName(names.link(i + 1, 2))
         p_tip = plant.CalcPointsPositions(pc, link.body_frame(), [mech.l2[i], 0, 0], W)[:, 0]
         p_C = X_P.multiply(np.r_[mech.attach[i], 0.0])
-        assert np.linalg.norm(p_tip - p_C) < START_GAP_TOL
-        X_L = link.EvalPoseInWorld(pc)
-        V_L = link.EvalSpatialVelocityInWorld(pc)
+        gap = max(gap, np.linalg.norm(p_tip - p_C))
+        X_L, V_L = link.EvalPoseInWorld(pc), link.EvalSpatialVelocityInWorld(pc)
         v_tip = V_L.Shift(X_L.rotation().multiply([mech.l2[i], 0, 0])).translational()
         v_C = V_P.Shift(X_P.rotation().multiply(np.r_[mech.attach[i], 0.0])).translational()
-        assert np.linalg.norm(v_tip - v_C) < START_VEL_TOL
-    np.testing.assert_allclose(
-        V_P.translational()[:2], plan.xi[0, :2], rtol=0, atol=START_TWIST_TOL
-    )
+        vel = max(vel, np.linalg.norm(v_tip - v_C))
+    phi = math.atan2(X_P.rotation().matrix()[1, 0], X_P.rotation().matrix()[0, 0])
+    pose = np.r_[X_P.translation()[:2], phi]
+    return gap, vel, pose, V_P.translational()[:2]
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (0.002, -0.001, 0.01)])
+def test_start_is_assembled_with_loop_consistent_velocities(mech, offset):
+    """Drake's own kinematics at the initial state: gaps and relative velocities vanish, and
+    the platform sits at the plan's first pose plus the offset."""
+    circle = preset("circle")  # moving at t = 0 (the paper move starts at rest)
+    plan = make_plan(mech, circle, time_step=1e-3, t_end=0.002)
+    setup = build_simulation(mech, plan, controller="feedforward", offset=offset)
+    gap, vel, pose, v = _assembly_errors(mech, setup)
+    assert gap < START_GAP_TOL and vel < START_VEL_TOL
+    np.testing.assert_allclose(pose, plan.x[0] + np.array(offset), rtol=0, atol=START_POSE_TOL)
+    np.testing.assert_allclose(v, plan.xi[0, :2], rtol=0, atol=START_POSE_TOL)
 
 
 def test_feedforward_error_is_first_order_in_h(mech, paper):
@@ -155,16 +178,20 @@ def test_feedforward_error_is_first_order_in_h(mech, paper):
     e = [r.max_position_error for r in runs]
     assert abs(e[0] / e[1] - HALVING_RATIO) < HALVING_TOL
     for r in runs:
-        lead = PAPER_ACCELERATION * r.time_step * r.simulated_time / 2
+        lead = _acceleration(paper) * r.time_step * r.simulated_time / 2
         assert abs(r.max_position_error / lead - 1) < LEADING_TERM_RTOL
 
 
 def test_computed_torque_tracks_within_the_target(ct_run):
-    r = ct_run
-    assert r.completed and r.rows == 401
-    assert r.max_position_error < TRACKING_TOL
-    predicted = PAPER_ACCELERATION * r.time_step / (2 * math.pi * Gains().bandwidth_hz)
-    assert abs(r.position_error[-1] / predicted - 1) < CT_PREDICTION_RTOL
+    assert ct_run.completed and ct_run.rows == 401
+    assert ct_run.max_position_error < TRACKING_TOL
+
+
+def test_feedforward_pd_lags_by_a_h_over_w(pd_run, paper):
+    r = pd_run
+    assert r.completed
+    predicted = _acceleration(paper) * r.time_step / Gains().w
+    assert abs(r.position_error[-1] / predicted - 1) < LAG_PREDICTION_RTOL
 
 
 def test_loop_gap_is_the_sap_prediction(mech, paper, ct_run):
@@ -175,8 +202,9 @@ def test_loop_gap_is_the_sap_prediction(mech, paper, ct_run):
     np.testing.assert_allclose(r.loop_gap[settled], pred[settled], rtol=LOOP_PREDICTION_RTOL)
 
 
-def test_feedback_adds_no_internal_force(mech, paper, ct_run):
-    r = ct_run
+def test_feedback_adds_no_internal_force(mech, paper, pd_run):
+    """feedforward-pd: the feedback is in range(J(x)), so it adds nothing along B(x)."""
+    r = pd_run
     plan = make_plan(mech, paper, time_step=r.time_step)
     _, smap = _state_map(mech)
     kin = ActualKinematics(mech, smap)
@@ -184,48 +212,103 @@ def test_feedback_adds_no_internal_force(mech, paper, ct_run):
     tau_fb = r.tau - plan.tau[: r.rows]
     assert np.abs(tau_fb).max() > 1e-3  # the feedback is at work
     assert np.abs(np.einsum("ki,ki->k", B, tau_fb)).max() < NO_INTERNAL_FORCE_TOL
-    np.testing.assert_allclose(r.mu, np.einsum("ki,ki->k", B, r.tau), rtol=0, atol=MU_ROUNDING)
 
 
-def test_energy_supplied_matches_kinetic_energy(ct_run):
-    r = ct_run
-    dke = r.kinetic[-1] - r.kinetic[0]
-    assert abs(r.energy[-1] / dke - 1) < ENERGY_RTOL
+def test_energy_supplied_matches_stored_energy(ct_run):
+    assert abs(ct_run.energy_supplied / ct_run.energy_stored - 1) < ENERGY_RTOL
 
 
-def test_preload_sign_is_held(mech, paper):
+def test_energy_balance_counts_gravity_and_the_external_wrench(mech):
+    """Gravity in the plane and a constant planned wrench: the potential energy and the
+    wrench's work enter the balance (without them it is off by far more than SAP's loss)."""
+    w = (5.0, -3.0, 0.1)
+    traj = preset("circle").with_wrench(w)
+    heavy = dataclasses.replace(mech, gravity=(0.0, -9.81))
+    r = simulate(heavy, traj, controller="computed-torque", time_step=1e-3, t_end=0.3)
+    s = r.summary
+    assert r.completed and abs(s.external_work) > 0.01 * abs(s.motor_work)
+    assert abs(s.potential_last - s.potential_first) > 0.01 * abs(s.motor_work)
+    assert abs(r.energy_supplied / r.energy_stored - 1) < ENERGY_RTOL
+    assert abs(s.motor_work / r.energy_stored - 1) > 10 * ENERGY_RTOL
+
+
+def test_preload_is_held(mech, paper):
     """Power allocation (mu >= 0.2 N m): the preload present keeps its sign and its size."""
     settings = AllocationSettings(method="power")
-    r = simulate(mech, paper, controller="computed-torque", time_step=2.5e-4, allocation=settings)
-    plan = make_plan(mech, paper, time_step=2.5e-4, allocation=settings)
-    assert r.completed
-    assert np.all(r.mu > 0)
-    # mu - mu_plan = (B(x) - B(x_ref))^T tau_plan, so |mu - mu_plan| <= |B(x) - B(x_ref)| |tau|.
+    h = 2.5e-4
+    plan = make_plan(mech, paper, time_step=h, allocation=settings)
     _, smap = _state_map(mech)
     kin = ActualKinematics(mech, smap)
-    B = np.array([kin(q)[2] for q in r.q])
-    B_ref = allocation_null_direction(plan.J)
-    bound = np.linalg.norm(B - B_ref, axis=1) * np.linalg.norm(plan.tau, axis=1) + MU_BOUND_SLACK
-    assert np.all(r.mu >= 0.2 - bound)
-    assert np.abs(r.mu - r.mu_reaction).max() < PRELOAD_CROSSCHECK_TOL
-    slow = simulate(
-        mech,
-        preset("preload"),
-        controller="computed-torque",
-        time_step=1e-3,
-        allocation=settings,
-        t_end=0.3,
-    )
-    assert slow.mu.min() > 0.2 - PRELOAD_CROSSCHECK_TOL
+    B_ref = null_direction(plan.J)
+    for ctrl in ("feedforward-pd", "computed-torque"):
+        r = simulate(mech, paper, controller=ctrl, time_step=h, allocation=settings)
+        assert r.completed and np.all(r.mu > 0)
+        assert np.abs(r.tau - r.tau_reaction).max() < JOINT_REACTION_TOL
+        if ctrl == "feedforward-pd":
+            # mu - mu_plan = (B(x) - B(x_ref))^T tau_plan: the feedback adds nothing along B.
+            B = np.array([kin(q)[2] for q in r.q])
+            bound = np.linalg.norm(B - B_ref, axis=1) * np.linalg.norm(plan.tau, axis=1)
+            assert np.all(r.mu >= 0.2 - bound - MU_BOUND_SLACK)
+        else:
+            assert np.abs(r.mu - r.mu_plan).max() < CT_PRELOAD_HELD_TOL
+    slow = simulate(mech, preset("preload"), controller="computed-torque", time_step=1e-3,
+                    allocation=settings, t_end=0.3)  # fmt: skip
+    assert slow.mu.min() > 0.2 - JOINT_REACTION_TOL
     assert np.all(np.sign(slow.tau) == np.sign(slow.tau[0]))
 
 
 def test_singular_configuration_stops_the_run_and_keeps_the_log(mech, paper):
-    r = simulate(mech, paper, controller="feedforward", time_step=1e-4, disturbance=BIG_PULSE)
+    """A pulse pushes a chain through alignment: the run stops at the step it happens, names
+    the chain and the time, and keeps every row before it."""
+    h = 1e-4
+    r = simulate(mech, paper, controller="feedforward", time_step=h, disturbance=BIG_PULSE)
     assert not r.completed
-    assert "chain 3" in r.stopped and "t = 0.0196 s" in r.stopped
-    assert r.rows == 196 and np.all(np.isfinite(r.tau)) and np.all(np.isfinite(r.x))
-    assert r.t[-1] == pytest.approx(0.0195)
+    m = re.search(r"t = ([0-9.e+-]+) s .*chain (\d)'s links passed through alignment", r.stopped)
+    t_stop, chain = float(m.group(1)), int(m.group(2))
+    assert BIG_PULSE.start < t_stop < paper.t[-1]
+    assert r.rows == round(t_stop / h)  # the rows before the stopping step, none after
+    assert r.t[-1] == pytest.approx(t_stop - h, abs=1e-12)
+    assert np.all(np.isfinite(r.tau)) and np.all(np.isfinite(r.x))
+    _, smap = _state_map(mech)
+    kin = ActualKinematics(mech, smap)
+    J_theta = np.array([kin(q)[1] for q in r.q])
+    assert np.all(np.sign(J_theta) == np.sign(J_theta[0]))  # every logged row in the mode
+    ratio = np.abs(J_theta[-1] / J_theta[0])
+    assert int(np.argmin(ratio)) == chain - 1  # the named chain is the one nearest alignment
+
+
+def test_streamed_log_keeps_only_the_summary(mech, paper):
+    """keep_series=False: no per-step arrays, the same summary as the kept series give."""
+    kw = dict(controller="computed-torque", time_step=1e-3)
+    full = simulate(mech, paper, **kw)
+    lean = simulate(mech, paper, keep_series=False, replay_stride=7, **kw)
+    assert lean.t.shape[0] == 0 and lean.rows == full.rows
+    e = full.position_error
+    s = lean.summary
+    assert s.max_position_error == pytest.approx(e.max(), rel=SUMMARY_RTOL)
+    assert s.rms_position_error == pytest.approx(np.sqrt(np.mean(e**2)), rel=SUMMARY_RTOL)
+    assert s.max_loop_gap == pytest.approx(full.loop_gap.max(), rel=SUMMARY_RTOL)
+    assert s.mu_min == pytest.approx(full.mu.min(), abs=1e-15)
+    assert lean.energy_supplied == pytest.approx(full.energy[-1], rel=SUMMARY_RTOL)
+    np.testing.assert_array_equal(lean.replay.q, full.q[::7])
+
+
+def test_time_step_rules():
+    """Steps that do not divide the duration name the nearest that do; too many are refused
+    before anything is computed; h <= 0 is refused with the reason."""
+    with pytest.raises(SimulationError, match="nearest steps") as err:
+        step_count(0.04, 3e-4)
+    near = [float(v) for v in re.findall(r"([0-9.e-]+) s and ([0-9.e-]+) s", str(err.value))[0]]
+    for h in near:
+        assert abs(0.04 / h - round(0.04 / h)) < 1e-9 * (0.04 / h)
+    assert near[0] < 3e-4 < near[1]
+    with pytest.raises(SimulationError, match=r"4e\+07 steps .* limit of 2000000 steps"):
+        step_count(0.04, 1e-9)
+    assert step_count(0.04, 1e-9, max_steps=50_000_000) == 40_000_000
+    for bad in (0.0, -1e-4, math.inf):
+        with pytest.raises(SimulationError, match="positive number of seconds"):
+            step_count(0.04, bad)
+    assert step_count(0.3, 1e-3) == 300  # 0.3 / 1e-3 = 299.99999999999994 in floating point
 
 
 def test_gains_and_pulse_validation():
@@ -235,6 +318,8 @@ def test_gains_and_pulse_validation():
         Disturbance(start=0.0, duration=-1.0, wrench=(0.0, 0.0, 0.0))
     with pytest.raises(SimulationError):
         simulate(load_mechanism("4rrr"), preset("paper"), time_step=0.1)
+    with pytest.raises(SimulationError, match="start pose"):
+        simulate(load_mechanism("4rrr"), preset("paper"), time_step=1e-3, offset=(1.0, 0, 0))
 
 
 def test_sampled_trajectory_gives_the_analytic_plan(mech, tmp_path):
@@ -248,100 +333,6 @@ def test_sampled_trajectory_gives_the_analytic_plan(mech, tmp_path):
     b = make_plan(mech, sampled, time_step=1e-3, t_end=0.5)
     np.testing.assert_allclose(b.x, a.x, rtol=0, atol=SAMPLED_POSE_TOL)
     np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=SAMPLED_TAU_RTOL * np.abs(a.tau).max())
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def _read(path):
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    return rows[0], np.array(rows[1:], dtype=float)
-
-
-def test_cli_writes_the_contract_csv_and_summary(tmp_path, capsys, mech, paper):
-    out = tmp_path / "run.csv"
-    args = ["simulate", "--controller", "computed-torque", "--time-step", "1e-3", "--out", str(out)]
-    assert main(args) == 0
-    stdout = capsys.readouterr().out
-    header, data = _read(out)
-    assert header == (
-        ["t", "x_ref", "y_ref", "phi_ref", "x", "y", "phi"]
-        + [f"tau_{i}" for i in range(1, 5)]
-        + ["loop_gap", "mu"]
-    )
-    r = simulate(mech, paper, controller="computed-torque", time_step=1e-3)
-    ref = np.column_stack((r.t, r.x_ref, r.x, r.tau, r.loop_gap, r.mu))
-    assert data.shape == ref.shape == (41, 13)
-    scale = np.maximum(np.abs(ref).max(axis=0), 1e-300)
-    assert np.all(np.abs(data - ref) <= CSV_RTOL * scale + 1e-300)
-    for what in ("position error", "RMS", "orientation error", "loop-closure gap",
-                 "real-time factor", "preload mu", "energy supplied"):  # fmt: skip
-        assert what in stdout
-    m = re.search(r"position error\s+max ([0-9.e+-]+) mm", stdout)
-    assert float(m.group(1)) == pytest.approx(r.max_position_error * 1e3, rel=PRINTED_RTOL)
-
-
-def test_cli_stopped_run_writes_the_partial_log_and_exits_2(tmp_path, capsys):
-    out = tmp_path / "ff.csv"
-    args = ["simulate", "--controller", "feedforward", "--pulse", "0.005,0.01,0,3000,0",
-            "--out", str(out)]  # fmt: skip
-    assert main(args) == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip().splitlines()
-    assert len(err) == 1 and "stopped at t = 0.0196 s" in err[0] and str(out) in err[0]
-    _, data = _read(out)
-    assert data.shape[0] == 196 and np.all(np.isfinite(data))
-    assert "partial" in captured.out
-
-
-def test_cli_bad_plans_write_nothing(tmp_path, capsys):
-    out = tmp_path / "x.csv"
-    # 20 N m limits (the preset's) cannot give the 10 g move 1 N m motors: infeasible -> 1.
-    assert main(["simulate", "--tau-max", "1", "--time-step", "1e-3", "--out", str(out)]) == 1
-    assert "infeasible at t = 0 s" in capsys.readouterr().err
-    assert not out.exists()
-    far = preset("paper", acceleration=(400.0, 0.0, 0.0))
-    path = tmp_path / "far.csv"
-    path.write_text(trajectory_to_csv(far))
-    assert main(["simulate", "-t", str(path), "--time-step", "1e-3", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "cannot reach" in err[0]
-    assert not out.exists()
-    assert main(["simulate", "--time-step", "-1", "--out", str(out)]) == 2
-    assert not out.exists()
-
-
-def _commands(html):
-    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
-    return [base64.b64decode(b) for b in blobs]
-
-
-def test_cli_html_is_self_contained_and_animated(tmp_path, capsys):
-    out, page = tmp_path / "run.csv", tmp_path / "run.html"
-    args = ["simulate", "--time-step", "1e-3", "--out", str(out), "--html", str(page)]
-    assert main(args) == 0
-    assert "plays offline, 100x slower" in capsys.readouterr().out
-    html = page.read_text()
-    assert external_urls(html) == []
-    cmds = _commands(html)
-    assert any(c.startswith(b"\x83\xa4type\xadset_animation") for c in cmds)
-    objects = b"".join(c for c in cmds if b"set_object" in c)
-    assert b"/paths/plan" in objects and b"/paths/simulated" in objects
-
-
-def test_external_urls_finds_loaded_sources():
-    html = (
-        '<script src="https://cdn.example.com/x.js"></script>'
-        '<link rel="stylesheet" href="http://example.com/s.css">'
-        "<script>import('https://example.com/m.js'); fetch(\"data:application/x;base64,AA\");"
-        "// see https://developer.mozilla.org/docs</script>"
-    )
-    assert external_urls(html) == [
-        "http://example.com/s.css",
-        "https://cdn.example.com/x.js",
-        "https://example.com/m.js",
-    ]
 
 
 def test_planned_wrench_is_applied_and_compensated(mech):

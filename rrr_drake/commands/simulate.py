@@ -1,25 +1,32 @@
 """``rrr-drake simulate``: the mechanism in a Drake Diagram, driven by the allocated torques.
 
 Output CSV (a contract): ``t,x_ref,y_ref,phi_ref,x,y,phi,tau_1..tau_n,loop_gap,mu``, one row
-per time step. A run that the mechanism stops early (a singular configuration, a chain passing
+per time step, streamed to a temporary file beside ``--out`` as the run goes and renamed onto
+it at the end. A run that the mechanism stops early (a singular configuration, a chain passing
 through alignment, a torn loop) still writes the complete rows logged up to then, prints their
 summary and exits 2 with one line naming the time; a plan that cannot be simulated at all
-(unreachable or singular planned pose, infeasible allocation, bad options) writes nothing.
+(unreachable or singular planned pose, infeasible allocation, bad options, a time step that
+does not divide the duration or makes too many steps) writes nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
-
-import numpy as np
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
 
 from rrr_drake.commands import _common
 from rrr_drake.errors import InputError, SimulationError
-from rrr_drake.io import atomic_write_text, csv_text, numbered
+from rrr_drake.io import atomic_write_text
 
-HELP = "simulate the closed-chain mechanism in Drake under feedforward or computed-torque control"
+HELP = (
+    "simulate the closed-chain mechanism in Drake under feedforward, feedforward-pd or "
+    "computed-torque control"
+)
 
 
 def _allocation_methods() -> tuple[str, ...]:
@@ -45,11 +52,29 @@ def _pulse(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _offset(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected DX,DY,DPHI (m, m, rad), got {text!r}")
+    return tuple(_common.finite_float(p) for p in parts)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
+    return v
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from rrr_drake.simulation import (
         CONTROLLERS,
         DEFAULT_BANDWIDTH_HZ,
         DEFAULT_DAMPING_RATIO,
+        DEFAULT_MAX_STEPS,
         DEFAULT_TIME_STEP,
     )
 
@@ -60,8 +85,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "-c",
         choices=CONTROLLERS,
         default="computed-torque",
-        help="feedforward: the planned allocated torques, open loop; computed-torque: plus a "
-        "task-space PD mapped through (J^T)^+ (adds no internal force) (default computed-torque)",
+        help="feedforward: the planned allocated torques, open loop; feedforward-pd: plus a "
+        "task-space PD through the planned inertia; computed-torque: the inverse dynamics at "
+        "the measured state every step, keeping the planned preload (default computed-torque)",
     )
     p.add_argument(
         "--allocation",
@@ -84,21 +110,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=_common.finite_float,
         default=DEFAULT_TIME_STEP,
         metavar="h",
-        help=f"time step of the discrete plant, s (default {DEFAULT_TIME_STEP:g})",
+        help=f"time step of the discrete plant, s; must divide the duration (default "
+        f"{DEFAULT_TIME_STEP:g})",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=_positive_int,
+        default=DEFAULT_MAX_STEPS,
+        metavar="N",
+        help=f"refuse a run of more steps (default {DEFAULT_MAX_STEPS})",
     )
     p.add_argument(
         "--bandwidth",
         type=_common.finite_float,
         default=DEFAULT_BANDWIDTH_HZ,
         metavar="HZ",
-        help=f"computed-torque PD bandwidth, Hz (default {DEFAULT_BANDWIDTH_HZ:g})",
+        help=f"task-space PD bandwidth, Hz (default {DEFAULT_BANDWIDTH_HZ:g})",
     )
     p.add_argument(
         "--damping",
         type=_common.finite_float,
         default=DEFAULT_DAMPING_RATIO,
         metavar="ZETA",
-        help=f"computed-torque PD damping ratio (default {DEFAULT_DAMPING_RATIO:g})",
+        help=f"task-space PD damping ratio (default {DEFAULT_DAMPING_RATIO:g})",
+    )
+    p.add_argument(
+        "--initial-offset",
+        type=_offset,
+        default=(0.0, 0.0, 0.0),
+        metavar="DX,DY,DPHI",
+        help="start at the plan's first pose plus this offset (m, m, rad), assembled with "
+        "loop-consistent velocities (write --initial-offset=-0.002,0,0 for a negative DX)",
     )
     p.add_argument(
         "--pulse",
@@ -118,26 +160,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-cross-check",
         action="store_true",
-        help="skip rebuilding the preload from Drake's joint reaction forces each step",
+        help="skip rebuilding the motor torques from Drake's joint reaction forces each step",
     )
     p.add_argument("--html", metavar="FILE", help="write a self-contained Meshcat replay")
-    p.add_argument("--out", "-o", required=True, metavar="FILE.csv", help="one row per step")
+    p.add_argument(
+        "--out", "-o", required=True, metavar="FILE.csv", help="one row per step ('-': stdout)"
+    )
 
 
 def simulate_columns(n: int) -> list[str]:
     """The ``simulate`` CSV header (a contract)."""
-    return (
-        ["t", "x_ref", "y_ref", "phi_ref", "x", "y", "phi"]
-        + numbered("tau", n)
-        + ["loop_gap", "mu"]
-    )
+    from rrr_drake.simulation import csv_columns
 
-
-def result_csv(res) -> str:
-    return csv_text(
-        simulate_columns(res.tau.shape[1]),
-        [res.t, res.x_ref, res.x, res.tau, res.loop_gap, res.mu],
-    )
+    return csv_columns(n)
 
 
 def _um(v: float) -> str:
@@ -145,12 +180,15 @@ def _um(v: float) -> str:
 
 
 def summary_lines(res, *, gains=None) -> list[str]:
-    """The printed summary of a run."""
+    """The printed summary of a run (from its running figures: no series needed)."""
+    from rrr_drake.simulation import FEEDBACK_CONTROLLERS
+
+    s = res.summary
     lines = [
         f"mechanism {res.mechanism}, trajectory {res.trajectory}, controller {res.controller}"
         + (
             f" ({gains.bandwidth_hz:g} Hz, zeta {gains.damping_ratio:g})"
-            if gains is not None and res.controller == "computed-torque"
+            if gains is not None and res.controller in FEEDBACK_CONTROLLERS
             else ""
         )
         + f", allocation {res.allocation}",
@@ -160,31 +198,69 @@ def summary_lines(res, *, gains=None) -> list[str]:
     ]
     if res.rows == 0:
         return lines + ["  nothing was logged"]
-    e = res.position_error
-    k = int(np.argmax(e))
     lines += [
-        f"  position error     max {e[k] * 1e3:.4g} mm (t = {res.t[k]:.4g} s), "
-        f"RMS {res.rms_position_error * 1e3:.4g} mm",
-        f"  orientation error  max {res.max_orientation_error:.3g} rad",
-        f"  loop-closure gap   max {_um(res.max_loop_gap)}",
+        f"  position error     max {s.max_position_error * 1e3:.4g} mm "
+        f"(t = {s.t_max_position_error:.4g} s), RMS {s.rms_position_error * 1e3:.4g} mm",
+        f"  orientation error  max {s.max_orientation_error:.3g} rad",
+        f"  loop-closure gap   max {_um(s.max_loop_gap)} (from Drake's frame poses)",
     ]
-    mu = res.mu[np.isfinite(res.mu)]
-    if mu.size and res.tau.shape[1] == 4:
-        line = (
-            f"  preload mu         min {mu.min():.4g}, max {mu.max():.4g} N m "
-            f"(plan {np.nanmin(res.mu_plan):.4g} .. {np.nanmax(res.mu_plan):.4g})"
+    if res.n_motors == 4:
+        lines.append(
+            f"  preload mu         min {s.mu_min:.4g}, max {s.mu_max:.4g} N m: B(x)^T u, the "
+            f"applied torques on the null direction at the simulated pose (plan "
+            f"{s.mu_plan_min:.4g} .. {s.mu_plan_max:.4g})"
         )
-        d = res.max_mu_reaction_mismatch
-        if math.isfinite(d):
-            line += f"; vs Drake joint reactions: max |diff| {d:.2g} N m"
-        lines.append(line)
+    if math.isfinite(s.max_reaction_mismatch):
+        lines.append(
+            f"  joint reactions    max |u - tau| {s.max_reaction_mismatch:.2g} N m (motor "
+            "torques rebuilt from Drake's joint reactions and accelerations)"
+        )
+    dV = s.potential_last - s.potential_first
+    dT = s.kinetic_last - s.kinetic_first
     lines += [
-        f"  energy supplied    {res.energy[-1]:.6g} J (kinetic energy change "
-        f"{res.kinetic[-1] - res.kinetic[0]:.6g} J)",
+        f"  energy balance     supplied {res.energy_supplied:.6g} J (motors {s.motor_work:.6g}"
+        f" J, external wrench {s.external_work:.6g} J) against stored {res.energy_stored:.6g} J"
+        f" (kinetic {dT:.6g} J, potential {dV:.6g} J); difference "
+        f"{res.energy_supplied - res.energy_stored:.3g} J (SAP's time stepping dissipates O(h))",
         f"  real-time factor   {res.realtime_factor:.3g} ({res.simulated_time:.4g} s simulated "
         f"in {res.wall_time:.3g} s of stepping)",
     ]
     return lines
+
+
+@contextmanager
+def _streamed(path: str):
+    """A text file the CSV is streamed to: a temporary file beside ``path``, renamed onto it
+    by ``finish()``; removed if the run raises or logs nothing. ``-`` is stdout."""
+    if path == "-":
+        yield sys.stdout, (lambda keep: None)
+        return
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InputError(f"--out {path}: cannot write: {exc.strerror}") from None
+    f = os.fdopen(fd, "w", newline="")
+    done = []
+
+    def finish(keep: bool) -> None:
+        f.close()
+        if keep:
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(tmp, 0o666 & ~mask)  # mkstemp creates 0600
+            os.replace(tmp, target)
+        else:
+            Path(tmp).unlink(missing_ok=True)
+        done.append(True)
+
+    try:
+        yield f, finish
+    finally:
+        if not done:
+            f.close()
+            Path(tmp).unlink(missing_ok=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -197,6 +273,7 @@ def run(args: argparse.Namespace) -> int:
         export_html,
         external_urls,
         make_plan,
+        replay_stride,
     )
     from rrr_drake.simulation import run as run_simulation
 
@@ -222,25 +299,33 @@ def run(args: argparse.Namespace) -> int:
             allocation=settings,
             t_end=args.until,
             cond_limit=args.max_cond,
+            with_inertia=args.controller == "feedforward-pd",
+            max_steps=args.max_steps,
         )
     except InfeasiblePlanError as exc:
         print(f"rrr-drake simulate: {exc}", file=sys.stderr)
         return 1
-    with Progress(plan.steps + 1, "simulate") as bar:
-        setup = build_simulation(
-            mech,
-            plan,
-            controller=args.controller,
-            gains=gains,
-            disturbance=args.pulse,
-            cross_check=not args.no_cross_check,
-            cond_limit=args.max_cond,
-            progress=bar,
-        )
-        res = run_simulation(setup)
-    if res.rows == 0:
-        raise SimulationError(f"{res.stopped}; nothing was logged, no file written")
-    atomic_write_text(args.out, result_csv(res))
+    out = sys.stderr if args.out == "-" else sys.stdout
+    with _streamed(args.out) as (stream, finish):
+        with Progress(plan.steps + 1, "simulate") as bar:
+            setup = build_simulation(
+                mech,
+                plan,
+                controller=args.controller,
+                gains=gains,
+                disturbance=args.pulse,
+                cross_check=not args.no_cross_check,
+                cond_limit=args.max_cond,
+                progress=bar,
+                offset=args.initial_offset,
+                stream=stream,
+                keep_series=False,
+                replay_stride=replay_stride(plan.steps, plan.duration) if args.html else None,
+            )
+            res = run_simulation(setup)
+        if res.rows == 0:
+            raise SimulationError(f"{res.stopped}; nothing was logged, no file written")
+        finish(True)
     html_note = None
     if args.html:
         html, slowdown = export_html(mech, res)
@@ -248,14 +333,18 @@ def run(args: argparse.Namespace) -> int:
         if bad:
             raise InputError(f"{args.html}: the page would load {bad[0]}; not written")
         atomic_write_text(args.html, html)
-        html_note = f"  wrote {args.html} (plays offline, {slowdown:g}x slower than real time)"
+        html_note = (
+            f"  wrote {args.html}: a Meshcat replay of the run in one HTML page (no server; "
+            f"plays offline, {slowdown:g}x slower than real time)"
+        )
     for line in summary_lines(res, gains=gains):
-        print(line)
-    print(f"  wrote {args.out} ({res.rows} rows{'' if res.completed else ', partial'})")
+        print(line, file=out)
+    where = "stdout" if args.out == "-" else args.out
+    print(f"  wrote {where} ({res.rows} rows{'' if res.completed else ', partial'})", file=out)
     if html_note:
-        print(html_note)
+        print(html_note, file=out)
     if not res.completed:
         raise SimulationError(
-            f"{res.stopped}; the {res.rows} rows logged up to then are in {args.out}"
+            f"{res.stopped}; the {res.rows} rows logged up to then are in {where}"
         )
     return 0

@@ -1,0 +1,176 @@
+"""The Diagram of a run, built in one straight line by :func:`build_simulation`::
+
+    PlanSource (x_ref, xi_ref, xi_step_ref, xi_dot_ref, tau_plan, mu_plan, Lam_ref, wrench_plan)
+        |                                   plant_state
+        v                                       |
+    controller (feedforward: tau_plan itself) --actuation--> MultibodyPlant (discrete, SAP,
+                                                             ball-constraint loops)
+    PlatformWrenchSource (planned wrench + disturbance) --spatial_forces--> applied spatial force
+
+plus a Simulator whose :class:`RunMonitor` logs every step and stops a run that goes singular.
+The plant is built by :func:`add_plant`, apart from the controller wiring, so that a model with
+more bodies (rotors, gears) only replaces that function.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rrr_drake.errors import SimulationError
+from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.simulation.controllers import (
+    ComputedTorqueController,
+    FeedforwardPDController,
+    PlanSource,
+    PlatformWrenchSource,
+)
+from rrr_drake.simulation.log import RunLog
+from rrr_drake.simulation.measure import StepMeasurements
+from rrr_drake.simulation.monitor import RunMonitor
+from rrr_drake.simulation.plan import Plan
+from rrr_drake.simulation.settings import CONTROLLERS, Gains, initial_offset
+from rrr_drake.simulation.state import ActualKinematics, StateMap
+
+
+@dataclass
+class SimulationSetup:
+    """A built simulation: the Diagram, its Simulator and handles into it."""
+
+    mech: Mechanism
+    plan: Plan
+    controller: str
+    diagram: object
+    simulator: object
+    plant: object
+    controller_system: object
+    smap: StateMap
+    kinematics: ActualKinematics
+    cross_check: bool
+    log: RunLog
+    monitor: RunMonitor
+
+
+def add_plant(builder, mech: Mechanism, *, time_step: float, reactions: bool):
+    """The mechanism's MultibodyPlant (discrete, SAP) in ``builder``, finalized.
+
+    Args:
+        reactions: the plant computes its output ports (reaction forces, accelerations) from
+            the current state and input (``use_sampled_output_ports=False``), for the
+            per-step joint-reaction check.
+    """
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+
+    from rrr_drake.drake_model import add_mechanism_to_plant
+
+    config = MultibodyPlantConfig(
+        time_step=time_step,
+        discrete_contact_approximation="sap",
+        use_sampled_output_ports=not reactions,
+    )
+    plant, _scene_graph = AddMultibodyPlant(config, builder)
+    add_mechanism_to_plant(plant, mech)
+    plant.Finalize()
+    return plant
+
+
+def build_simulation(
+    mech: Mechanism,
+    plan: Plan,
+    *,
+    controller: str = "feedforward",
+    gains: Gains | None = None,
+    disturbance=None,
+    cross_check: bool = True,
+    cond_limit: float = DEFAULT_COND_LIMIT,
+    progress=None,
+    offset=(0.0, 0.0, 0.0),
+    stream=None,
+    keep_series: bool = True,
+    replay_stride: int | None = None,
+) -> SimulationSetup:
+    """Build the Diagram and its Simulator, started at the plan's first pose plus ``offset``.
+
+    Args:
+        controller: one of :data:`CONTROLLERS`.
+        cross_check: rebuild the motor torques from Drake's joint reactions every step.
+        progress: a :class:`rrr_drake.progress.Progress` advanced once per step, or None.
+        offset: (dx, dy, dphi) added to the plan's first pose, m, m, rad; the mechanism is
+            assembled there (IK) with loop-consistent rates for the plan's first twist.
+        stream, keep_series, replay_stride: see :class:`RunLog`.
+    """
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from rrr_drake.drake_model import ModelNames
+
+    if controller not in CONTROLLERS:
+        raise SimulationError(
+            f"unknown controller {controller!r} (controllers: {', '.join(CONTROLLERS)})"
+        )
+    if controller == "feedforward-pd" and plan.Lam is None:
+        raise SimulationError("feedforward-pd needs the plan's task-space inertia (with_inertia)")
+    gains = gains or Gains()
+    offset = initial_offset(offset)
+    builder = DiagramBuilder()
+    plant = add_plant(builder, mech, time_step=plan.h, reactions=cross_check)
+    smap = StateMap.of(plant, mech.n)
+    kin = ActualKinematics(mech, smap)
+
+    source = builder.AddSystem(PlanSource(plan))
+    ctrl = None
+    if controller == "feedforward":
+        actuation = source.GetOutputPort("tau_plan")
+    elif controller == "feedforward-pd":
+        ctrl = builder.AddSystem(FeedforwardPDController(kin, gains))
+        for name in ("x_ref", "xi_ref", "tau_plan", "Lam_ref"):
+            builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
+    else:
+        ctrl = builder.AddSystem(
+            ComputedTorqueController(mech, smap, gains, wrench=plan.wrench is not None)
+        )
+        builder.Connect(source.GetOutputPort("xi_step_ref"), ctrl.GetInputPort("xi_ref"))
+        for name in ("x_ref", "xi_dot_ref", "mu_plan", "wrench_plan"):
+            builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
+    if ctrl is not None:
+        builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
+        actuation = ctrl.GetOutputPort("actuation")
+    builder.Connect(actuation, plant.get_actuation_input_port())
+    wrench_port = None
+    if plan.wrench is not None or disturbance is not None:
+        body = plant.GetBodyByName(ModelNames(mech.n).platform).index()
+        wrench = builder.AddSystem(PlatformWrenchSource(body, float(plan.t[0]), disturbance))
+        builder.Connect(source.GetOutputPort("wrench_plan"), wrench.GetInputPort("wrench_plan"))
+        builder.Connect(
+            wrench.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+        )
+        wrench_port = wrench.GetOutputPort("wrench")
+    diagram = builder.Build()
+    diagram.set_name(f"{mech.name}_{controller}")
+
+    simulator = Simulator(diagram)
+    pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    q0, v0 = smap.assembled_state(mech, plan.x[0] + offset, plan.xi[0])
+    plant.SetPositions(pc, q0)
+    plant.SetVelocities(pc, v0)
+    log = RunLog(plan, smap.nq, stream=stream, keep_series=keep_series, replay_stride=replay_stride)
+    measurements = StepMeasurements(plant, mech, kin, reactions=cross_check)
+    monitor = RunMonitor(
+        plant, measurements, log, wrench_port=wrench_port, cond_limit=cond_limit,
+        label=controller, progress=progress,
+    )  # fmt: skip
+    simulator.set_monitor(monitor)
+    return SimulationSetup(
+        mech=mech,
+        plan=plan,
+        controller=controller,
+        diagram=diagram,
+        simulator=simulator,
+        plant=plant,
+        controller_system=ctrl,
+        smap=smap,
+        kinematics=kin,
+        cross_check=cross_check,
+        log=log,
+        monitor=monitor,
+    )

@@ -1,0 +1,363 @@
+"""The run log: one row per step, streamed to the CSV as the run goes, and the run's result.
+
+Memory is bounded in the length of the run unless the series are asked for: the log keeps
+running figures (:class:`RunSummary`) and, for a replay, every ``replay_stride``-th state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rrr_drake.errors import SimulationError
+from rrr_drake.simulation.measure import StepMeasurement
+from rrr_drake.simulation.plan import Plan
+
+#: CSV number format (12 significant digits).
+CSV_FORMAT = "%.12g"
+
+
+def csv_columns(n: int) -> list[str]:
+    """The ``simulate`` CSV header (a contract): t, the planned and simulated pose, the
+    applied torques, the largest loop gap and the preload present."""
+    return (
+        ["t", "x_ref", "y_ref", "phi_ref", "x", "y", "phi"]
+        + [f"tau_{i}" for i in range(1, n + 1)]
+        + ["loop_gap", "mu"]
+    )
+
+
+@dataclass
+class RunSummary:
+    """Running figures of a run (all that the printed summary and the checks need).
+
+    Position error: |p - p_ref| of O', m; orientation error |phi - phi_ref| (wrapped), rad.
+    ``max_reaction_mismatch``: max over steps and motors of |u - tau_reaction|, N m (NaN when
+    the reactions were not evaluated). Energies in J: ``motor_work`` = sum u_k . (theta_k+1 -
+    theta_k) (the torques are held over each step), ``external_work`` = sum w_k . (x_k+1 - x_k)
+    of the wrench on the platform at O'.
+    """
+
+    rows: int = 0
+    t_first: float = math.nan
+    t_last: float = math.nan
+    max_position_error: float = 0.0
+    t_max_position_error: float = math.nan
+    sum_sq_position_error: float = 0.0
+    max_orientation_error: float = 0.0
+    max_loop_gap: float = 0.0
+    max_cond: float = 0.0
+    mu_min: float = math.inf
+    mu_max: float = -math.inf
+    mu_plan_min: float = math.inf
+    mu_plan_max: float = -math.inf
+    max_reaction_mismatch: float = math.nan
+    max_mu_reaction_mismatch: float = math.nan
+    max_passive_torque: float = math.nan
+    motor_work: float = 0.0
+    external_work: float = 0.0
+    kinetic_first: float = math.nan
+    kinetic_last: float = math.nan
+    potential_first: float = math.nan
+    potential_last: float = math.nan
+
+    @property
+    def rms_position_error(self) -> float:
+        return math.sqrt(self.sum_sq_position_error / self.rows) if self.rows else math.nan
+
+
+@dataclass(frozen=True)
+class Replay:
+    """States for a replay: every ``stride``-th row (all rows when the series are kept)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What a run logged. Row k is at trajectory time t[k] = t0 + k h.
+
+    The per-step series are present when the run kept them (``keep_series``, the library
+    default), else empty arrays with zero rows; the summary figures are always there.
+
+    Attributes:
+        t: times, (K,).
+        x_ref, x: planned and simulated platform pose, (K, 3).
+        q: Drake's generalized positions, (K, nq).
+        tau: applied motor torques over the step that starts at t[k], (K, n).
+        loop_gap: largest loop-closure gap from Drake's frame poses, (K,), m.
+        mu: preload present, B(x)^T u at the simulated pose, (K,) (0 for n = 3).
+        mu_plan: the plan's preload at t[k], (K,).
+        tau_reaction: motor torques rebuilt from Drake's joint reactions, (K, n) (NaN when
+            the reactions were not evaluated); mu_reaction = B(x)^T tau_reaction, (K,).
+        passive_torque: largest |moment about z| at a passive joint, (K,), N m.
+        energy: motor work up to t[k], (K,), J; kinetic, potential: the plant's, (K,), J;
+        external_work: work of the wrench on the platform up to t[k], (K,), J.
+        cond: cond(J) at the simulated pose, (K,).
+        summary: the running figures (:class:`RunSummary`).
+        replay: states for :func:`rrr_drake.simulation.export_html`.
+        controller, time_step, allocation: settings.
+        wall_time: wall-clock time of the stepping only (Simulator.AdvanceTo), s.
+        stopped: None, or the one-line reason the run stopped early (the log ends before it).
+    """
+
+    t: np.ndarray
+    x_ref: np.ndarray
+    x: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    loop_gap: np.ndarray
+    mu: np.ndarray
+    mu_plan: np.ndarray
+    tau_reaction: np.ndarray
+    mu_reaction: np.ndarray
+    passive_torque: np.ndarray
+    energy: np.ndarray
+    kinetic: np.ndarray
+    potential: np.ndarray
+    external_work: np.ndarray
+    cond: np.ndarray
+    summary: RunSummary
+    replay: Replay
+    controller: str
+    time_step: float
+    allocation: str
+    wall_time: float
+    stopped: str | None = None
+    mechanism: str = ""
+    trajectory: str = ""
+    planned_duration: float = field(default=float("nan"))
+
+    @property
+    def rows(self) -> int:
+        return self.summary.rows
+
+    @property
+    def completed(self) -> bool:
+        return self.stopped is None
+
+    @property
+    def n_motors(self) -> int:
+        return int(self.tau.shape[1])
+
+    @property
+    def has_series(self) -> bool:
+        return self.t.shape[0] == self.rows
+
+    def _series(self) -> None:
+        if not self.has_series:
+            raise SimulationError("this run kept no per-step series (keep_series=False)")
+
+    @property
+    def position_error(self) -> np.ndarray:
+        """|p - p_ref| of O', (K,), m."""
+        self._series()
+        return np.hypot(*(self.x[:, :2] - self.x_ref[:, :2]).T)
+
+    @property
+    def orientation_error(self) -> np.ndarray:
+        """|phi - phi_ref| (wrapped), (K,), rad."""
+        self._series()
+        return np.abs(np.angle(np.exp(1j * (self.x[:, 2] - self.x_ref[:, 2]))))
+
+    @property
+    def max_position_error(self) -> float:
+        return self.summary.max_position_error
+
+    @property
+    def rms_position_error(self) -> float:
+        return self.summary.rms_position_error
+
+    @property
+    def max_orientation_error(self) -> float:
+        return self.summary.max_orientation_error
+
+    @property
+    def max_loop_gap(self) -> float:
+        return self.summary.max_loop_gap
+
+    @property
+    def simulated_time(self) -> float:
+        s = self.summary
+        return float(s.t_last - s.t_first) if s.rows > 1 else 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated time / wall time of the stepping (> 1: faster than real time)."""
+        return self.simulated_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+    @property
+    def max_mu_reaction_mismatch(self) -> float:
+        """max |mu - mu_reaction|, N m (NaN when the reactions were not evaluated)."""
+        return self.summary.max_mu_reaction_mismatch
+
+    @property
+    def max_reaction_mismatch(self) -> float:
+        """max |u - tau_reaction| over steps and motors, N m (NaN when not evaluated)."""
+        return self.summary.max_reaction_mismatch
+
+    @property
+    def energy_supplied(self) -> float:
+        """Motor work plus the work of the external wrench, J."""
+        return self.summary.motor_work + self.summary.external_work
+
+    @property
+    def energy_stored(self) -> float:
+        """Change of kinetic plus potential energy, J."""
+        s = self.summary
+        return (s.kinetic_last - s.kinetic_first) + (s.potential_last - s.potential_first)
+
+
+def _nanmax(a: float, b: float) -> float:
+    return b if math.isnan(a) else max(a, b)
+
+
+class RunLog:
+    """Rows of a run: streamed to ``stream`` (CSV text, header first) as they come.
+
+    Args:
+        plan: the plan (the reference pose and preload of each row).
+        nq: number of generalized positions.
+        stream: a text file to write the CSV to, or None.
+        keep_series: keep every row in memory (for the studies and the tests).
+        replay_stride: keep every this-many-th state for a replay (without the series).
+    """
+
+    def __init__(
+        self,
+        plan: Plan,
+        nq: int,
+        *,
+        stream=None,
+        keep_series: bool = True,
+        replay_stride: int | None = None,
+    ) -> None:
+        self.plan = plan
+        self.n, self.nq = plan.n, nq
+        self.stream = stream
+        self.keep_series = keep_series
+        self.replay_stride = replay_stride
+        self.summary = RunSummary()
+        K = plan.steps + 1 if keep_series else 0
+        n = self.n
+        self._s = {
+            "q": np.full((K, nq), np.nan),
+            "x": np.full((K, 3), np.nan),
+            "tau": np.full((K, n), np.nan),
+            "loop_gap": np.full(K, np.nan),
+            "mu": np.full(K, np.nan),
+            "tau_reaction": np.full((K, n), np.nan),
+            "mu_reaction": np.full(K, np.nan),
+            "passive_torque": np.full(K, np.nan),
+            "energy": np.full(K, np.nan),
+            "kinetic": np.full(K, np.nan),
+            "potential": np.full(K, np.nan),
+            "external_work": np.full(K, np.nan),
+            "cond": np.full(K, np.nan),
+        }
+        self._replay: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self._prev = None  # (theta, x, u, wrench) of the previous row
+        self._line = ",".join([CSV_FORMAT] * len(csv_columns(n))) + "\n"
+        if stream is not None:
+            stream.write(",".join(csv_columns(n)) + "\n")
+
+    @property
+    def rows(self) -> int:
+        return self.summary.rows
+
+    def add(self, k: int, m: StepMeasurement, u: np.ndarray, wrench: np.ndarray, theta) -> None:
+        """Log step ``k`` (which must be the next row): measurement ``m``, torques ``u`` held
+        over the step, the platform wrench ``wrench`` over the step, motor angles ``theta``."""
+        s = self.summary
+        if k != s.rows:
+            raise SimulationError(f"run log: step {k} logged as row {s.rows}")
+        p = self.plan
+        t, x_ref = float(p.t[k]), p.x[k]
+        if self._prev is not None:
+            th0, x0, u0, w0 = self._prev
+            s.motor_work += float(u0 @ (theta - th0))
+            dx = m.x - x0
+            dx[2] = math.remainder(dx[2], 2 * math.pi)
+            s.external_work += float(w0 @ dx)
+        self._prev = (theta, m.x, np.array(u, dtype=float), np.array(wrench, dtype=float))
+        e_p = math.hypot(m.x[0] - x_ref[0], m.x[1] - x_ref[1])
+        e_phi = abs(math.remainder(m.x[2] - x_ref[2], 2 * math.pi))
+        if s.rows == 0:
+            s.t_first = t
+            s.kinetic_first, s.potential_first = m.kinetic, m.potential
+        s.t_last = t
+        s.kinetic_last, s.potential_last = m.kinetic, m.potential
+        if e_p > s.max_position_error or s.rows == 0:
+            s.max_position_error, s.t_max_position_error = e_p, t
+        s.sum_sq_position_error += e_p * e_p
+        s.max_orientation_error = max(s.max_orientation_error, e_phi)
+        s.max_loop_gap = max(s.max_loop_gap, m.gap)
+        s.max_cond = max(s.max_cond, m.cond)
+        s.mu_min, s.mu_max = min(s.mu_min, m.mu), max(s.mu_max, m.mu)
+        mp = float(p.mu[k])
+        s.mu_plan_min, s.mu_plan_max = min(s.mu_plan_min, mp), max(s.mu_plan_max, mp)
+        mu_r = math.nan
+        if m.tau_reaction is not None:
+            s.max_reaction_mismatch = _nanmax(
+                s.max_reaction_mismatch, float(np.abs(u - m.tau_reaction).max())
+            )
+            mu_r = m.mu_reaction
+            s.max_mu_reaction_mismatch = _nanmax(s.max_mu_reaction_mismatch, abs(m.mu - mu_r))
+            s.max_passive_torque = _nanmax(s.max_passive_torque, m.passive)
+        if self.keep_series:
+            row = self._s
+            row["q"][k] = m.q
+            row["x"][k] = m.x
+            row["tau"][k] = u
+            row["loop_gap"][k] = m.gap
+            row["mu"][k] = m.mu
+            if m.tau_reaction is not None:
+                row["tau_reaction"][k] = m.tau_reaction
+            row["mu_reaction"][k] = mu_r
+            row["passive_torque"][k] = m.passive
+            row["energy"][k] = s.motor_work
+            row["kinetic"][k] = m.kinetic
+            row["potential"][k] = m.potential
+            row["external_work"][k] = s.external_work
+            row["cond"][k] = m.cond
+        elif self.replay_stride and k % self.replay_stride == 0:
+            self._replay.append((k, m.q.copy(), m.x.copy()))
+        if self.stream is not None:
+            self.stream.write(self._line % (t, *x_ref, *m.x, *u, m.gap, m.mu))
+        s.rows += 1
+
+    def result(self, *, wall_time: float, stopped: str | None, **labels) -> SimulationResult:
+        """The result of the run so far (``labels``: controller, mechanism, trajectory)."""
+        K, p = self.rows, self.plan
+        if self.keep_series:
+            a = {key: v[:K].copy() for key, v in self._s.items()}
+            t, x_ref = p.t[:K].copy(), p.x[:K].copy()
+            mu_plan = p.mu[:K].copy()
+            replay = Replay(t=t, q=a["q"], x=a["x"], x_ref=x_ref)
+        else:
+            a = {key: v[:0] for key, v in self._s.items()}
+            t, x_ref, mu_plan = p.t[:0], p.x[:0], p.mu[:0]
+            idx = np.array([r[0] for r in self._replay], dtype=int)
+            q = np.array([r[1] for r in self._replay]).reshape(len(idx), self.nq)
+            x = np.array([r[2] for r in self._replay]).reshape(len(idx), 3)
+            replay = Replay(t=p.t[idx], q=q, x=x, x_ref=p.x[idx])
+        return SimulationResult(
+            t=t,
+            x_ref=x_ref,
+            mu_plan=mu_plan,
+            summary=self.summary,
+            replay=replay,
+            time_step=p.h,
+            allocation=p.allocation,
+            wall_time=wall_time,
+            stopped=stopped,
+            planned_duration=p.duration,
+            trajectory=p.name,
+            **a,
+            **labels,
+        )

@@ -1,0 +1,136 @@
+"""What is measured at every step, from Drake's context (physics only: no logging, no stopping).
+
+* the loop-closure gap |p(tip of link i2) - p(C_i)| from Drake's frame poses;
+* cond(J) and the sign of J_theta (the working mode) at Drake's joint angles;
+* the preload present mu = B(x)^T u: the commanded torques projected on the null direction
+  of J^T at the simulated pose;
+* the motor torques rebuilt from Drake's joint reactions (link i1's equation of motion about
+  O_i, with the reaction of joint i2 and the acceleration of joint i1 that the SAP step
+  solved), for the joint-reaction consistency check;
+* the kinetic and potential energy of the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrr_drake.errors import SimulationError
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.simulation.state import ActualKinematics
+
+
+@dataclass(frozen=True)
+class StepMeasurement:
+    """One step's measurements.
+
+    Attributes:
+        q: Drake's generalized positions, (nq,).
+        x: platform pose, (3,).
+        gap: largest loop gap, m.
+        cond: cond(J) at the simulated pose (inf if singular).
+        mode: sign of J_theta per chain (the working mode), (n,) bool.
+        mu: B(x)^T u, N m (0 for n = 3).
+        tau_reaction: motor torques rebuilt from Drake's joint reactions, (n,), or None.
+        mu_reaction: B(x)^T tau_reaction, N m (NaN without the reactions or for n = 3).
+        passive: largest |moment about z| at a passive joint in Drake's reactions, N m, or NaN.
+        kinetic, potential: the plant's energies, J.
+    """
+
+    q: np.ndarray
+    x: np.ndarray
+    gap: float
+    cond: float
+    mode: np.ndarray
+    mu: float
+    tau_reaction: np.ndarray | None
+    mu_reaction: float
+    passive: float
+    kinetic: float
+    potential: float
+
+
+class StepMeasurements:
+    """Evaluate :class:`StepMeasurement` from the plant's context and the applied torques."""
+
+    def __init__(self, plant, mech: Mechanism, kinematics: ActualKinematics, *, reactions: bool):
+        from rrr_drake.drake_model import ModelNames
+
+        names = ModelNames(mech.n)
+        self.plant, self.mech, self.kinematics = plant, mech, kinematics
+        self.reactions = reactions
+        self._world = plant.world_frame()
+        self._tip_frames = [
+            plant.GetBodyByName(names.link(i, 2)).body_frame() for i in range(1, mech.n + 1)
+        ]
+        self._tip_points = [np.array([mech.l2[i], 0.0, 0.0]) for i in range(mech.n)]
+        self._platform_frame = plant.GetBodyByName(names.platform).body_frame()
+        self._C_P = np.concatenate((mech.attach, np.zeros((mech.n, 1))), axis=1).T.copy()
+        joints2 = [plant.GetJointByName(names.joint(i, 2)) for i in range(1, mech.n + 1)]
+        for j in joints2:  # the reaction is expressed in the joint's child frame: link i2's
+            X = j.frame_on_child().GetFixedPoseInBodyFrame()
+            if not np.allclose(X.GetAsMatrix4(), np.eye(4)):
+                raise SimulationError(f"{j.name()}: child frame is not link i2's body frame")
+        self._j2 = [int(j.index()) for j in joints2]
+        self._I_O1 = mech.I1 + mech.m1 * mech.c1**2
+        self._grav = mech.m1 * mech.c1 * np.array(mech.gravity)[:, None]  # (2, n)
+
+    def loop_gap(self, pc) -> float:
+        """Largest |p(tip of link i2) - p(C_i)| over the chains, from Drake's frame poses, m."""
+        p_WC = self.plant.CalcPointsPositions(pc, self._platform_frame, self._C_P, self._world)
+        gap = 0.0
+        for i, frame in enumerate(self._tip_frames):
+            d = self.plant.CalcPointsPositions(pc, frame, self._tip_points[i], self._world)[:, 0]
+            gap = max(gap, math.dist(d, p_WC[:, i]))
+        return gap
+
+    def reaction_torques(self, pc, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """Motor torques rebuilt from Drake's joint reactions, and the largest passive moment.
+
+        Link i1 turns about the fixed O_i; at B_i it feels minus the reaction F on link i2 at
+        joint i2, which carries the loop's constraint force; so
+        tau_i = I_O1 alpha_i1 + l1 e_i1 x F - m1 c1 e_i1 x g, with alpha from Drake's
+        acceleration port. A frictionless revolute transmits no moment about z, so the
+        largest such moment at joint i2 is zero up to the solve.
+        """
+        plant, s, mech = self.plant, self.kinematics.smap, self.mech
+        F = plant.get_reaction_forces_output_port().Eval(pc)
+        vdot = plant.get_generalized_acceleration_output_port().Eval(pc)
+        f = np.array([F[j].translational() for j in self._j2])  # in link i2's frame
+        m = max(abs(float(F[j].rotational()[2])) for j in self._j2)
+        th1, th2 = q[s.q1], q[s.q1] + q[s.q2]
+        c2, s2 = np.cos(th2), np.sin(th2)
+        fx = c2 * f[:, 0] - s2 * f[:, 1]
+        fy = s2 * f[:, 0] + c2 * f[:, 1]
+        c1, s1 = np.cos(th1), np.sin(th1)
+        tau = (
+            self._I_O1 * vdot[s.v1]
+            + mech.l1 * (c1 * fy - s1 * fx)
+            - (c1 * self._grav[1] - s1 * self._grav[0])
+        )
+        return tau, m
+
+    def __call__(self, pc, u: np.ndarray) -> StepMeasurement:
+        plant = self.plant
+        q = plant.GetPositions(pc)
+        J, J_theta, B = self.kinematics(q)
+        sv = np.linalg.svd(J, compute_uv=False) if np.all(np.isfinite(J)) else None
+        cond = float(sv[0] / sv[-1]) if sv is not None and sv[-1] > 0 else math.inf
+        tau_r, passive = (None, math.nan)
+        if self.reactions:
+            tau_r, passive = self.reaction_torques(pc, q)
+        return StepMeasurement(
+            q=q,
+            x=self.kinematics.smap.pose(q).copy(),
+            gap=self.loop_gap(pc),
+            cond=cond,
+            mode=J_theta > 0,
+            mu=float(B @ u) if B is not None else 0.0,
+            tau_reaction=tau_r,
+            mu_reaction=float(B @ tau_r) if B is not None and tau_r is not None else math.nan,
+            passive=passive,
+            kinetic=plant.CalcKineticEnergy(pc),
+            potential=plant.CalcPotentialEnergy(pc),
+        )

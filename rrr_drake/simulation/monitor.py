@@ -1,0 +1,86 @@
+"""The Simulator monitor: it observes every step and stops the run on a bad state.
+
+Per step it reads Drake's context once: the measurements (:mod:`.measure`) go to the run log
+(:mod:`.log`), and the run ends with ``EventStatus.ReachedTermination`` when the mechanism is
+singular (cond(J) above the limit), a chain has passed through alignment into the other
+working mode, or a loop has come apart (gap above :data:`LOOP_GAP_LIMIT`). The log keeps every
+complete row before the stop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import EventStatus
+
+from rrr_drake.simulation.controllers import step_index
+from rrr_drake.simulation.log import RunLog
+from rrr_drake.simulation.measure import StepMeasurement, StepMeasurements
+from rrr_drake.simulation.settings import LOOP_GAP_LIMIT
+
+
+def stop_reason(m: StepMeasurement, mode0: np.ndarray, cond_limit: float) -> str | None:
+    """Why the state ``m`` ends a run that started in working mode ``mode0``, or None."""
+    if np.any(m.mode != mode0):
+        i = int(np.argmax(m.mode != mode0)) + 1
+        return (
+            f"chain {i}'s links passed through alignment (a singularity at the edge of its "
+            "reach) into the other working mode"
+        )
+    if not m.cond <= cond_limit:
+        return f"singular pose: cond(J) = {m.cond:.3g} > limit {cond_limit:.3g}"
+    if not m.gap <= LOOP_GAP_LIMIT:
+        return (
+            f"a loop came apart: gap {m.gap:.3g} m > {LOOP_GAP_LIMIT:g} m (torn, or the time "
+            "step is too coarse for this motion)"
+        )
+    return None
+
+
+class RunMonitor:
+    """Called by the Simulator after initialisation and after every step.
+
+    Args:
+        plant: the MultibodyPlant.
+        measurements: what to measure per step.
+        log: where the rows go.
+        wrench_port: the output port of the platform wrench (for the external work), or None.
+        cond_limit: stop above this cond(J).
+        label: the controller's name, for the stop message.
+        progress: a :class:`rrr_drake.progress.Progress` advanced once per step, or None.
+    """
+
+    def __init__(self, plant, measurements: StepMeasurements, log: RunLog, *, wrench_port,
+                 cond_limit: float, label: str, progress=None) -> None:  # fmt: skip
+        self.plant, self.measurements, self.log = plant, measurements, log
+        self.wrench_port = wrench_port
+        self.cond_limit, self.label, self.progress = cond_limit, label, progress
+        self.stopped: str | None = None
+        self._mode0 = None
+        self._q1 = measurements.kinematics.smap.q1
+        self._zero = np.zeros(3)
+
+    def __call__(self, root_context):
+        plan = self.log.plan
+        k = step_index(root_context.get_time(), plan.h, plan.steps)
+        pc = self.plant.GetMyContextFromRoot(root_context)
+        u = self.plant.get_actuation_input_port().Eval(pc)
+        m = self.measurements(pc, u)
+        if self._mode0 is None:
+            self._mode0 = m.mode
+        why = stop_reason(m, self._mode0, self.cond_limit)
+        if why is not None:
+            x = m.x
+            self.stopped = (
+                f"simulation stopped at t = {plan.t[k]:.6g} s ({self.label}): {why}; "
+                f"platform at ({x[0]:.6g} m, {x[1]:.6g} m, {x[2]:.6g} rad)"
+            )
+            return EventStatus.ReachedTermination(None, self.stopped)
+        w = self._zero
+        if self.wrench_port is not None:
+            w = self.wrench_port.Eval(
+                self.wrench_port.get_system().GetMyContextFromRoot(root_context)
+            )
+        self.log.add(k, m, u, w, m.q[self._q1])
+        if self.progress is not None:
+            self.progress.update()
+        return EventStatus.Succeeded()

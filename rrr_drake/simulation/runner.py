@@ -1,0 +1,134 @@
+"""Run a built simulation; plan, build and run in one call; the real-time factor."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from rrr_drake.errors import (
+    AllocationError,
+    SimulationError,
+    SingularityError,
+    UnreachablePoseError,
+)
+from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.simulation.diagram import SimulationSetup, build_simulation
+from rrr_drake.simulation.log import SimulationResult
+from rrr_drake.simulation.plan import make_plan
+from rrr_drake.simulation.settings import (
+    DEFAULT_MAX_STEPS,
+    DEFAULT_TIME_STEP,
+    AllocationSettings,
+    Disturbance,
+    Gains,
+)
+from rrr_drake.trajectory import Trajectory
+
+#: What a failing step raises: Drake's solver errors, and the controllers' own physics at a
+#: state the model cannot handle (unreachable pose, singular J).
+_STEP_FAILURES = (
+    RuntimeError,
+    np.linalg.LinAlgError,
+    UnreachablePoseError,
+    SingularityError,
+    AllocationError,
+)
+
+
+def run(setup: SimulationSetup) -> SimulationResult:
+    """Initialise and step to the end of the plan (or until the monitor stops the run)."""
+    sim = setup.simulator
+    monitor = setup.monitor
+    stopped = None
+    t_wall = time.perf_counter()
+    try:
+        sim.Initialize()
+        if monitor.stopped is None:
+            sim.AdvanceTo(setup.plan.duration)
+    except _STEP_FAILURES as exc:
+        if monitor.stopped is None:
+            t = float(setup.plan.t[0] + sim.get_context().get_time())
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            stopped = (
+                f"simulation stopped at t = {t:.6g} s ({setup.controller}): the step failed: "
+                f"{first}"
+            )
+    wall = time.perf_counter() - t_wall
+    return setup.log.result(
+        wall_time=wall,
+        stopped=monitor.stopped or stopped,
+        controller=setup.controller,
+        mechanism=setup.mech.name,
+    )
+
+
+def simulate(
+    mech: Mechanism,
+    traj: Trajectory,
+    *,
+    controller: str = "feedforward",
+    time_step: float = DEFAULT_TIME_STEP,
+    allocation: AllocationSettings | None = None,
+    gains: Gains | None = None,
+    disturbance: Disturbance | None = None,
+    t_end: float | None = None,
+    cross_check: bool = True,
+    cond_limit: float = DEFAULT_COND_LIMIT,
+    progress=None,
+    offset=(0.0, 0.0, 0.0),
+    stream=None,
+    keep_series: bool = True,
+    replay_stride: int | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+) -> SimulationResult:
+    """Plan, build and run one simulation (see :func:`build_simulation` for the arguments).
+
+    A run the monitor stops returns normally with ``result.stopped`` set and the rows logged
+    up to then; a bad plan raises before anything is simulated.
+    """
+    plan = make_plan(
+        mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
+        cond_limit=cond_limit, with_inertia=controller == "feedforward-pd", max_steps=max_steps,
+    )  # fmt: skip
+    setup = build_simulation(
+        mech, plan, controller=controller, gains=gains, disturbance=disturbance,
+        cross_check=cross_check, cond_limit=cond_limit, progress=progress, offset=offset,
+        stream=stream, keep_series=keep_series, replay_stride=replay_stride,
+    )  # fmt: skip
+    return run(setup)
+
+
+def realtime_factor(
+    mech: Mechanism,
+    *,
+    time_step: float,
+    duration: float,
+    controller: str = "computed-torque",
+    trajectory: str = "circle",
+    cross_check: bool = True,
+) -> float:
+    """Real-time factor of a run of ``duration`` s of a trajectory preset (for the bench).
+
+    Only the stepping is timed (the plan and the build are not); every per-step measurement
+    and the CSV row (written to the null device) are included, as in ``rrr-drake simulate``.
+    """
+    from rrr_drake.trajectory import preset
+
+    traj = preset(trajectory)
+    with open(os.devnull, "w") as sink:
+        res = simulate(
+            mech,
+            traj,
+            controller=controller,
+            time_step=time_step,
+            t_end=float(traj.t[0]) + duration,
+            cross_check=cross_check,
+            stream=sink,
+            keep_series=False,
+        )
+    if res.stopped:
+        raise SimulationError(res.stopped)
+    return res.realtime_factor

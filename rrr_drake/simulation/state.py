@@ -1,0 +1,123 @@
+"""Drake's state of the mechanism: where the coordinates sit, the Jacobian there, the start.
+
+Drake's generalized positions are the planar joint's (x, y, phi) of the platform, theta_i1 at
+joint i1 and the relative angle theta_i2 - theta_i1 at joint i2; velocities likewise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrr_drake.allocation import null_direction
+from rrr_drake.errors import SimulationError, UnreachablePoseError
+from rrr_drake.kinematics import ChainPoses, platform_points, screw_jacobian
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.screw import inverse_dynamics
+
+
+@dataclass(frozen=True)
+class StateMap:
+    """Where the model's coordinates sit in the plant's q and v (found by joint name)."""
+
+    nq: int
+    nv: int
+    planar_q: int
+    planar_v: int
+    q1: np.ndarray  # joint{i}1 positions (theta_i1), (n,)
+    q2: np.ndarray  # joint{i}2 positions (theta_i2 - theta_i1), (n,)
+    v1: np.ndarray
+    v2: np.ndarray
+
+    @staticmethod
+    def of(plant, n: int) -> StateMap:
+        from rrr_drake.drake_model import ModelNames
+
+        names = ModelNames(n)
+        pj = plant.GetJointByName(names.planar_joint)
+        j1 = [plant.GetJointByName(names.joint(i, 1)) for i in range(1, n + 1)]
+        j2 = [plant.GetJointByName(names.joint(i, 2)) for i in range(1, n + 1)]
+        return StateMap(
+            nq=plant.num_positions(),
+            nv=plant.num_velocities(),
+            planar_q=pj.position_start(),
+            planar_v=pj.velocity_start(),
+            q1=np.array([j.position_start() for j in j1]),
+            q2=np.array([j.position_start() for j in j2]),
+            v1=np.array([j.velocity_start() for j in j1]),
+            v2=np.array([j.velocity_start() for j in j2]),
+        )
+
+    def pose(self, q: np.ndarray) -> np.ndarray:
+        """Platform pose (x, y, phi) from the positions."""
+        return q[self.planar_q : self.planar_q + 3]
+
+    def twist(self, v: np.ndarray) -> np.ndarray:
+        """Platform twist (v_x, v_y, omega) from the velocities."""
+        return v[self.planar_v : self.planar_v + 3]
+
+    def assembled_state(self, mech: Mechanism, x: np.ndarray, xi: np.ndarray):
+        """(q, v) of the mechanism assembled at pose ``x`` with platform twist ``xi``.
+
+        Closed-form IK in the working mode, and loop-consistent joint rates from the screw
+        model (theta_dot = J xi, omega_i2 from the loop), so every ball constraint starts
+        closed and at rest relative to its platform point.
+
+        Raises:
+            SimulationError: a chain cannot reach ``x``.
+        """
+        x = np.asarray(x, dtype=float).reshape(1, 3)
+        xi = np.asarray(xi, dtype=float).reshape(1, 3)
+        try:
+            dyn = inverse_dynamics(mech, x, xi, np.zeros((1, 3)), continuous=False)
+        except UnreachablePoseError as exc:
+            raise SimulationError(f"start pose {tuple(x[0])}: {exc}") from None
+        th1, th2 = dyn.poses.theta1[0], dyn.poses.theta2[0]
+        q = np.zeros(self.nq)
+        v = np.zeros(self.nv)
+        q[self.planar_q : self.planar_q + 3] = x[0]
+        q[self.q1] = th1
+        q[self.q2] = np.angle(np.exp(1j * (th2 - th1)))
+        v[self.planar_v : self.planar_v + 3] = xi[0]
+        v[self.v1] = dyn.theta_dot[0]
+        v[self.v2] = dyn.omega2[0] - dyn.theta_dot[0]
+        return q, v
+
+
+class ActualKinematics:
+    """The screw Jacobian at the simulated configuration (Drake's state), memoised per state.
+
+    Row i of J is the actuation wrench of chain i along link i2 as Drake has it (the line
+    through B_i and the tip of link i2, at Drake's joint angles), over J_theta_i, from
+    :func:`rrr_drake.kinematics.screw_jacobian`; for 4 chains B is
+    :func:`rrr_drake.allocation.null_direction` of that J (det [J B] > 0).
+    """
+
+    def __init__(self, mech: Mechanism, smap: StateMap) -> None:
+        self.mech = mech
+        self.smap = smap
+        self._key: bytes | None = None
+        self._val = None
+
+    def poses(self, q: np.ndarray) -> ChainPoses:
+        """The chain poses Drake simulates at positions ``q`` (one sample)."""
+        s, mech = self.smap, self.mech
+        x = s.pose(q)[None, :]
+        th1 = q[s.q1][None, :]
+        th2 = th1 + q[s.q2][None, :]
+        p_WB = mech.base + mech.l1[:, None] * np.stack((np.cos(th1[0]), np.sin(th1[0])), -1)
+        p_tip = p_WB + mech.l2[:, None] * np.stack((np.cos(th2[0]), np.sin(th2[0])), -1)
+        _, s_W = platform_points(mech, x)
+        return ChainPoses(x=x, theta1=th1, theta2=th2, p_WB=p_WB[None], p_WC=p_tip[None], s_W=s_W)
+
+    def __call__(self, q: np.ndarray):
+        """(J (n, 3), J_theta (n,), B (n,) or None) at positions ``q``."""
+        key = q.tobytes()
+        if key == self._key:
+            return self._val
+        jac = screw_jacobian(self.mech, self.poses(q))
+        J = jac.J[0]
+        B = null_direction(jac.J)[0] if self.mech.n == 4 else None
+        self._key, self._val = key, (J, jac.J_theta[0], B)
+        return self._val
