@@ -77,6 +77,9 @@ MU_BOUND_SLACK = 1e-12  # N m
 #: The running summary against the same figure from the kept series: equal up to the order
 #: of the floating-point sums (the RMS), ~1e-16 relative.
 SUMMARY_RTOL = 1e-12
+#: Blocked against one-call allocation: the same closed form per sample with the same
+#: tie-break, so equal to rounding of torques up to the 20 N m limits.
+BLOCK_RTOL = 1e-12
 #: A pulse that drives the open-loop mechanism through a chain's alignment before the end.
 BIG_PULSE = Disturbance(start=0.005, duration=0.01, wrench=(0.0, 3000.0, 0.0))
 
@@ -348,3 +351,21 @@ def test_planned_wrench_is_applied_and_compensated(mech):
     # uncompensated, the same wrench pushes the platform 0.19 m off the plan in 0.3 s.
     assert planned.max_position_error < 2 * bare.max_position_error
     assert unplanned.max_position_error > 20 * bare.max_position_error
+
+
+def test_long_plan_is_allocated_in_blocks_with_the_one_call_answer(mech):
+    """A plan longer than PLAN_BLOCK is allocated block by block (bounded temporaries) with
+    the batch's power tie-break: the torques are the one-call allocation's to rounding."""
+    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.simulation.plan import PLAN_BLOCK, allocate_plan, allocate_torques
+
+    traj = preset("preload")
+    t = np.linspace(0.0, 6.0, PLAN_BLOCK + 5001)
+    x, xi, xi_dot = traj.at(t)
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, t=t)
+    for method in ("power", "min-norm"):
+        settings = AllocationSettings(method=method)
+        one = allocate_torques(mech, dyn.J, dyn.b, dyn.theta_dot, settings, t=t)
+        blocks = allocate_plan(mech, dyn.J, dyn.b, dyn.theta_dot, settings, t=t)
+        np.testing.assert_allclose(blocks[0], one[0], rtol=0, atol=BLOCK_RTOL * 20.0)
+        np.testing.assert_allclose(blocks[1], one[1], rtol=0, atol=BLOCK_RTOL * 20.0)

@@ -24,13 +24,11 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from rrr_drake.allocation import null_direction
 from rrr_drake.errors import SimulationError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.simulation.plan import Plan
 from rrr_drake.simulation.settings import Disturbance, Gains
-from rrr_drake.simulation.state import ActualKinematics, StateMap
+from rrr_drake.simulation.state import ActualKinematics
 
 #: A sample time must sit this close to k h (in steps) to be read as step k (Drake's clock is
 #: t0 + k h to rounding).
@@ -128,24 +126,26 @@ class FeedforwardPDController(LeafSystem):
 
 
 class ComputedTorqueController(LeafSystem):
-    """Inverse dynamics at the measured state: u = (J^T)^+ b(x, xi, a_cmd) + mu_plan B(x).
+    """Inverse dynamics at the measured state: u = (J(x)^T)^+ b(x, xi, a_cmd) + mu_plan B(x).
 
-    J, b and B come from :func:`rrr_drake.screw.inverse_dynamics` at the measured platform
-    pose and twist (the screw model's IK there) and :func:`rrr_drake.allocation.null_direction`.
-    The internal-force term keeps the plan's preload: B(x)^T u = mu_plan exactly, whatever the
-    tracking error, since range(J(x)) is orthogonal to B(x); the range part realises the
-    commanded wrench. The planned external wrench is part of b (it is known); a disturbance
-    is not.
+    b is :func:`rrr_drake.screw.inverse_dynamics` at the measured platform pose and twist with
+    the commanded acceleration; J and B are those of the configuration Drake simulates
+    (:class:`ActualKinematics`: the screw Jacobian at Drake's joint angles and its
+    :func:`rrr_drake.allocation.null_direction`). The internal-force term keeps the plan's
+    preload at the simulated pose: B(x)^T u = mu_plan exactly, whatever the tracking error,
+    since range(J(x)) is orthogonal to B(x); the range part realises the commanded wrench.
+    The planned external wrench is part of b (it is known); a disturbance is not.
 
     Input ports: ``plant_state``, ``x_ref``, ``xi_ref`` (connected to the plan's
     ``xi_step_ref``: the plant's velocity state is the mean over the step just taken),
     ``xi_dot_ref``, ``mu_plan``, ``wrench_plan``. Output port: ``actuation``.
     """
 
-    def __init__(self, mech: Mechanism, smap: StateMap, gains: Gains, *, wrench: bool) -> None:
+    def __init__(self, kinematics: ActualKinematics, gains: Gains, *, wrench: bool) -> None:
         super().__init__()
         self.set_name("computed-torque_controller")
-        self.mech, self.smap = mech, smap
+        mech, smap = kinematics.mech, kinematics.smap
+        self.kinematics, self.mech, self.smap = kinematics, mech, smap
         self.kp, self.kd = gains.kp, gains.kd
         self.wrench = wrench
         self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
@@ -158,20 +158,21 @@ class ComputedTorqueController(LeafSystem):
     def _calc(self, context, output) -> None:
         s = self.smap
         state = self.GetInputPort("plant_state").Eval(context)
-        x, xi = s.pose(state[: s.nq]), s.twist(state[s.nq :])
+        q = state[: s.nq]
+        x, xi = s.pose(q), s.twist(state[s.nq :])
         e = self.GetInputPort("x_ref").Eval(context) - x
         e[2] = wrap_angle(e[2])
         de = self.GetInputPort("xi_ref").Eval(context) - xi
         a_cmd = self.GetInputPort("xi_dot_ref").Eval(context) + self.kd * de + self.kp * e
         w = self.GetInputPort("wrench_plan").Eval(context)[None, :] if self.wrench else None
-        dyn = inverse_dynamics(
+        b = inverse_dynamics(
             self.mech, x[None, :], xi[None, :], a_cmd[None, :], w, continuous=False,
             with_cond=False,
-        )  # fmt: skip
-        J, b = dyn.J[0], dyn.b[0]
+        ).b[0]  # fmt: skip
+        J, _, B = self.kinematics(q)
         tau = J @ np.linalg.solve(J.T @ J, b)
-        if self.mech.n == 4:
-            tau += self.GetInputPort("mu_plan").Eval(context)[0] * null_direction(dyn.J)[0]
+        if B is not None:
+            tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
         output.SetFromVector(tau)
 
 

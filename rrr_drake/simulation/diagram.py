@@ -127,7 +127,7 @@ def build_simulation(
             builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
     else:
         ctrl = builder.AddSystem(
-            ComputedTorqueController(mech, smap, gains, wrench=plan.wrench is not None)
+            ComputedTorqueController(kin, gains, wrench=plan.wrench is not None)
         )
         builder.Connect(source.GetOutputPort("xi_step_ref"), ctrl.GetInputPort("xi_ref"))
         for name in ("x_ref", "xi_dot_ref", "mu_plan", "wrench_plan"):

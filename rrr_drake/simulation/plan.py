@@ -84,6 +84,35 @@ class Plan:
         return int(self.tau.shape[1])
 
 
+def _allocation_result(mech, J, b, theta_dot, settings: AllocationSettings, t, tiebreak=None):
+    return _allocation.allocate(
+        mech,
+        J,
+        b,
+        theta_dot,
+        method=settings.method,
+        tau_min=settings.tau_min,
+        tau_max=settings.tau_max,
+        preload_min=settings.preload_min,
+        preload_sign=settings.preload_sign,
+        weights=None if settings.weights is None else np.asarray(settings.weights, dtype=float),
+        hold_pattern=settings.hold_pattern,
+        backend=settings.backend,
+        t=t,
+        tiebreak=tiebreak,
+    )
+
+
+def _refuse_infeasible(settings: AllocationSettings, t, bad: np.ndarray, first: str) -> None:
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        where = f"sample {k}" if t is None else f"t = {t[k]:.6g} s"
+        raise InfeasiblePlanError(
+            f"allocation {settings.describe()} is infeasible at {where} "
+            f"({int(bad.sum())} of {bad.size} plan samples; {first}): nothing simulated"
+        )
+
+
 def allocate_torques(
     mech: Mechanism,
     J: np.ndarray,
@@ -99,30 +128,53 @@ def allocate_torques(
         AllocationError: bad settings (from the allocation).
         InfeasiblePlanError: no allocation at some sample (named by its time).
     """
-    res = _allocation.allocate(
-        mech,
-        J,
-        b,
-        theta_dot,
-        method=settings.method,
-        tau_min=settings.tau_min,
-        tau_max=settings.tau_max,
-        preload_min=settings.preload_min,
-        preload_sign=settings.preload_sign,
-        weights=None if settings.weights is None else np.asarray(settings.weights, dtype=float),
-        hold_pattern=settings.hold_pattern,
-        backend=settings.backend,
-        t=t,
-    )
+    res = _allocation_result(mech, J, b, theta_dot, settings, t)
     bad = res.status != "ok"
-    if np.any(bad):
-        k = int(np.argmax(bad))
-        where = f"sample {k}" if t is None else f"t = {t[k]:.6g} s"
-        raise InfeasiblePlanError(
-            f"allocation {settings.describe()} is infeasible at {where} "
-            f"({int(bad.sum())} of {bad.size} plan samples; {res.binding[k]}): nothing simulated"
-        )
+    _refuse_infeasible(settings, t, bad, str(res.binding[int(np.argmax(bad))]))
     return np.asarray(res.tau, dtype=float), np.asarray(res.mu, dtype=float)
+
+
+#: Methods whose cost carries the allocation's power tie-break (relative to the batch).
+_TIEBREAK_METHODS = ("power", "power-unbounded")
+
+
+def allocate_plan(
+    mech: Mechanism,
+    J: np.ndarray,
+    b: np.ndarray,
+    theta_dot: np.ndarray,
+    settings: AllocationSettings,
+    *,
+    t: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`allocate_torques` of a whole plan, in blocks of :data:`PLAN_BLOCK` samples.
+
+    Per sample the allocation does not depend on the others, except for a held pattern (one
+    call then) and the power tie-break, whose eps is relative to the whole batch: it is
+    computed once, as :data:`rrr_drake.allocation.TIEBREAK_REL` of the batch's largest
+    w_i thetadot_i^2, and passed to every block, so the blocks give the one-call answer.
+    The blocks bound the allocation's per-pattern temporaries on a long plan.
+    """
+    N = J.shape[0]
+    if settings.hold_pattern or N <= PLAN_BLOCK:
+        return allocate_torques(mech, J, b, theta_dot, settings, t=t)
+    tiebreak = None
+    if settings.method in _TIEBREAK_METHODS:
+        w = np.ones(mech.n) if settings.weights is None else np.asarray(settings.weights, float)
+        peak = float((w * theta_dot**2).max())
+        tiebreak = _allocation.TIEBREAK_REL * peak if peak > 0 else 1.0
+    tau, mu = np.empty((N, mech.n)), np.empty(N)
+    bad = np.zeros(N, dtype=bool)
+    first = ""
+    for j0 in range(0, N, PLAN_BLOCK):
+        sl = slice(j0, min(j0 + PLAN_BLOCK, N))
+        res = _allocation_result(mech, J[sl], b[sl], theta_dot[sl], settings, t[sl], tiebreak)
+        tau[sl], mu[sl] = res.tau, res.mu
+        bad[sl] = res.status != "ok"
+        if not first and np.any(bad[sl]):
+            first = str(res.binding[int(np.argmax(bad[sl]))])
+    _refuse_infeasible(settings, t, bad, first)
+    return tau, mu
 
 
 def sample_trajectory(traj: Trajectory, t: np.ndarray):
@@ -225,7 +277,7 @@ def make_plan(
         J[sl], b[sl] = dyn.J, dyn.b
         theta1[sl], theta2[sl] = dyn.poses.theta1, dyn.poses.theta2
         theta_dot[sl], omega2[sl] = dyn.theta_dot, dyn.omega2
-    tau, mu = allocate_torques(mech, J, b, theta_dot, allocation, t=t)
+    tau, mu = allocate_plan(mech, J, b, theta_dot, allocation, t=t)
     return Plan(
         h=h,
         t=t,

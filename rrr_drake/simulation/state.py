@@ -12,7 +12,7 @@ import numpy as np
 
 from rrr_drake.allocation import null_direction
 from rrr_drake.errors import SimulationError, UnreachablePoseError
-from rrr_drake.kinematics import ChainPoses, platform_points, screw_jacobian
+from rrr_drake.kinematics import ChainPoses, screw_jacobian
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.screw import inverse_dynamics
 
@@ -97,19 +97,27 @@ class ActualKinematics:
     def __init__(self, mech: Mechanism, smap: StateMap) -> None:
         self.mech = mech
         self.smap = smap
+        self._l1, self._l2 = mech.l1[:, None], mech.l2[:, None]
         self._key: bytes | None = None
         self._val = None
 
     def poses(self, q: np.ndarray) -> ChainPoses:
-        """The chain poses Drake simulates at positions ``q`` (one sample)."""
+        """The chain poses Drake simulates at positions ``q`` (one sample); ``p_WC`` is the
+        tip of link i2 (on C_i up to the loop gap) and ``s_W`` that tip less O'."""
         s, mech = self.smap, self.mech
-        x = s.pose(q)[None, :]
-        th1 = q[s.q1][None, :]
-        th2 = th1 + q[s.q2][None, :]
-        p_WB = mech.base + mech.l1[:, None] * np.stack((np.cos(th1[0]), np.sin(th1[0])), -1)
-        p_tip = p_WB + mech.l2[:, None] * np.stack((np.cos(th2[0]), np.sin(th2[0])), -1)
-        _, s_W = platform_points(mech, x)
-        return ChainPoses(x=x, theta1=th1, theta2=th2, p_WB=p_WB[None], p_WC=p_tip[None], s_W=s_W)
+        x = s.pose(q)
+        th1 = q[s.q1]
+        th2 = th1 + q[s.q2]
+        p_WB = mech.base + self._l1 * np.column_stack((np.cos(th1), np.sin(th1)))
+        p_tip = p_WB + self._l2 * np.column_stack((np.cos(th2), np.sin(th2)))
+        return ChainPoses(
+            x=x[None, :],
+            theta1=th1[None, :],
+            theta2=th2[None, :],
+            p_WB=p_WB[None],
+            p_WC=p_tip[None],
+            s_W=(p_tip - x[:2])[None],
+        )
 
     def __call__(self, q: np.ndarray):
         """(J (n, 3), J_theta (n,), B (n,) or None) at positions ``q``."""
