@@ -113,17 +113,18 @@ def _conv_rows(cs: ConvergenceStudy) -> list[CheckResult]:
 def _tracking_rows(tr: TrackingStudy) -> list[CheckResult]:
     r, pd = tr.result, tr.pd_result
     err = r.max_position_error
-    span = float(np.hypot(*(r.x_ref[-1, :2] - r.x_ref[0, :2])))
+    rel = abs(err / tr.predicted_peak - 1.0) if tr.predicted_peak > 0 else math.nan
     rows = [
         _row(
             "sim-ct-tracking",
             err,
-            err / span,
+            rel,
             TRACKING_TOL,
             r.completed and err <= TRACKING_TOL,
-            f"computed-torque, h = {TRACKING_STEP:g} s: max |p - p_ref| {err * 1e3:.4g} mm, max "
-            f"|phi - phi_ref| {r.max_orientation_error:.3g} rad; tolerance on max_abs (m), "
-            f"max_rel = max_abs / the {span * 1e3:.4g} mm travelled",
+            f"computed-torque, h = {TRACKING_STEP:g} s: max |p - p_ref| {err * 1e3:.4g} mm at t = "
+            f"{r.summary.t_max_position_error:.4g} s (the start transient (|a(t0)| h / 2) / (e w) "
+            f"= {tr.predicted_peak * 1e3:.4g} mm; max_rel = distance from it), max |phi - "
+            f"phi_ref| {r.max_orientation_error:.3g} rad; tolerance on max_abs (m)",
             unit="m",
             tol_on="abs",
         )
@@ -311,7 +312,8 @@ def report_data(quick: bool = False) -> dict:
 
     Keys: ``convergence`` (h, max_error, final_error, leading_term, orders, order,
     max_loop_gap, and per-h time series t / error), ``tracking`` (t, error, loop_gap,
-    predicted_gap, mu, tau, realtime_factor, predicted_error, pd_error), ``decay`` (see
+    predicted_gap, mu, tau, realtime_factor, predicted_peak: computed-torque's start transient,
+    pd_error: feedforward-pd's error and predicted_error: its lag a h / w), ``decay`` (see
     :func:`offset_decay_histories`), ``disturbance`` (t, deviation, predicted,
     open_loop_error, peak, recovery_time, pulse), and unless ``quick``, ``preload`` (t, mu,
     mu_plan, mu_reaction, tau, sign changes, and ``mu_how`` / ``mu_reaction_how``).
@@ -339,6 +341,7 @@ def report_data(quick: bool = False) -> dict:
             "loop_gap": r.loop_gap,
             "predicted_gap": tr.predicted_gap[: r.rows],
             "predicted_error": tr.predicted_error,
+            "predicted_peak": tr.predicted_peak,
             "mu": r.mu,
             "tau": r.tau,
             "realtime_factor": r.realtime_factor,

@@ -9,7 +9,10 @@ Each study compares a Drake run with a prediction made without Drake:
   scheme lands at ``a t (t + h) / 2``, ``a h t / 2`` ahead of the plan (1.96 mm at t = 0.04 s
   for the paper's 10 g at h = 1e-3 s); the link dynamics change this by a few per cent.
 * Tracking (computed-torque, h = 1e-4): the inverse dynamics at the measured state, the PD
-  against the mean planned velocity over the step, keeps the platform within 0.1 mm.
+  against the mean planned velocity over the step, keeps the platform within 0.1 mm. What
+  it leaves is the start: the plant starts at the plan's twist xi(t0), whose mean over the
+  first step is xi(t0) + a(t0) h / 2, so the error dynamics start with a velocity error
+  a(t0) h / 2 and the error peaks at (a(t0) h / 2) / (e w) at t = 1 / w (zeta = 1).
   ``feedforward-pd`` compares the plant's velocity with the plan's at t_k and so sees the
   stepping offset ``a h / 2`` as a steady velocity error: it lags ``Kd / Kp * a h / 2 = a h /
   w`` behind the plan (zeta = 1).
@@ -220,12 +223,14 @@ class TrackingStudy:
         result: the computed-torque run.
         pd_result: the feedforward-pd run.
         predicted_error: feedforward-pd's lag a h / w, m (NaN unless a constant translation).
+        predicted_peak: computed-torque's start transient (|a(t0)| h / 2) / (e w), m.
         predicted_gap: h^2 |a_rel| per step, m.
     """
 
     result: SimulationResult
     pd_result: SimulationResult
     predicted_error: float
+    predicted_peak: float
     predicted_gap: np.ndarray
 
 
@@ -245,7 +250,11 @@ def tracking_study(
     plan = make_plan(mech, traj, time_step=time_step, allocation=allocation, with_inertia=False)
     gap = time_step**2 * relative_tip_acceleration(mech, plan)
     lag = constant_acceleration(traj) * time_step / gains.w
-    return TrackingStudy(result=ct, pd_result=pd, predicted_error=lag, predicted_gap=gap)
+    a0 = float(np.hypot(*plan.xi_dot[0, :2]))
+    peak = a0 * time_step / 2 / (math.e * gains.w)
+    return TrackingStudy(
+        result=ct, pd_result=pd, predicted_error=lag, predicted_peak=peak, predicted_gap=gap
+    )
 
 
 # --------------------------------------------------------------------------- decay

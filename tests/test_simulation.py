@@ -293,7 +293,8 @@ def test_streamed_log_keeps_only_the_summary(mech, paper):
     assert s.max_loop_gap == pytest.approx(full.loop_gap.max(), rel=SUMMARY_RTOL)
     assert s.mu_min == pytest.approx(full.mu.min(), abs=1e-15)
     assert lean.energy_supplied == pytest.approx(full.energy[-1], rel=SUMMARY_RTOL)
-    np.testing.assert_array_equal(lean.replay.q, full.q[::7])
+    rows = np.r_[np.arange(0, full.rows, 7), full.rows - 1]  # every 7th, and the last
+    np.testing.assert_array_equal(lean.replay.q, full.q[rows])
 
 
 def test_time_step_rules():

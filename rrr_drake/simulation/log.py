@@ -261,6 +261,7 @@ class RunLog:
             "cond": np.full(K, np.nan),
         }
         self._replay: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self._last = None  # the last row's state: the replay ends there
         self._prev = None  # (theta, x, u, wrench) of the previous row
         self._line = ",".join([CSV_FORMAT] * len(csv_columns(n))) + "\n"
         if stream is not None:
@@ -325,8 +326,10 @@ class RunLog:
             row["potential"][k] = m.potential
             row["external_work"][k] = s.external_work
             row["cond"][k] = m.cond
-        elif self.replay_stride and k % self.replay_stride == 0:
-            self._replay.append((k, m.q.copy(), m.x.copy()))
+        elif self.replay_stride:
+            if k % self.replay_stride == 0:
+                self._replay.append((k, m.q.copy(), m.x.copy()))
+            self._last = (k, m.q, m.x)
         if self.stream is not None:
             self.stream.write(self._line % (t, *x_ref, *m.x, *u, m.gap, m.mu))
         s.rows += 1
@@ -342,6 +345,8 @@ class RunLog:
         else:
             a = {key: v[:0] for key, v in self._s.items()}
             t, x_ref, mu_plan = p.t[:0], p.x[:0], p.mu[:0]
+            if self._last is not None and self._last[0] != self._replay[-1][0]:
+                self._replay.append(self._last)
             idx = np.array([r[0] for r in self._replay], dtype=int)
             q = np.array([r[1] for r in self._replay]).reshape(len(idx), self.nq)
             x = np.array([r[2] for r in self._replay]).reshape(len(idx), 3)
