@@ -186,3 +186,12 @@ def test_external_urls_finds_loaded_sources():
         "https://cdn.example.com/x.js",
         "https://example.com/m.js",
     ]
+
+
+def test_cli_out_dash_writes_the_csv_to_stdout(capsys):
+    args = ["simulate", "-t", "circle", "--until", "0.01", "--time-step", "1e-3", "--out", "-"]
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    lines = captured.out.strip().splitlines()
+    assert lines[0].split(",") == _columns(4) and len(lines) == 1 + 11
+    assert "position error" in captured.err and "wrote stdout (11 rows)" in captured.err

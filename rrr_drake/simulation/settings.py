@@ -29,7 +29,8 @@ DEFAULT_DAMPING_RATIO = 1.0
 #: torn open or a step far too coarse for the motion.
 LOOP_GAP_LIMIT = 1.0e-3
 #: Most steps a run may take unless raised (``--max-steps``): 2e6 steps are 2000 s of motion at
-#: h = 1e-3 s, about an hour of stepping on a 2-vCPU machine; the plan holds ~0.5 kB per step.
+#: h = 1e-3 s, about half an hour of computed-torque stepping on a 2-vCPU machine, and a plan
+#: of about 0.8 GB (it holds ~0.4 kB per step; the streamed log adds nothing per step).
 DEFAULT_MAX_STEPS = 2_000_000
 #: The plant is discrete with one fixed step (a last, shorter step is impossible), so the step
 #: must divide the simulated duration: D / h within this relative distance of an integer.
