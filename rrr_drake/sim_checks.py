@@ -248,7 +248,7 @@ def _disturbance_row(ds: DisturbanceStudy) -> CheckResult:
 
 def _preload_row(ps: PreloadStudy) -> CheckResult:
     r = ps.result
-    short = float(ps.preload_min - np.min(r.mu))
+    short = max(0.0, float(ps.preload_min - np.min(r.mu)))
     extra = int(np.abs(ps.sign_changes - ps.plan_sign_changes).sum())
     return _row(
         "sim-preload-sign",
