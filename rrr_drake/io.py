@@ -198,6 +198,119 @@ def _write(path: str | Path, data: bytes) -> None:
         raise
 
 
+class StreamedFile:
+    """A text file written row by row as a long run goes (see :func:`streamed_write`)."""
+
+    def __init__(self, file: TextIO, shown: str, commit=None, discard=None) -> None:
+        self.file = file
+        self._shown = shown
+        self._commit = commit
+        self._discard = discard
+        self.done = False
+
+    def write(self, text: str) -> None:
+        try:
+            self.file.write(text)
+        except OSError as exc:
+            raise InputError(f"{self._shown}: cannot write: {exc.strerror or exc}") from None
+
+    def finish(self, keep: bool = True) -> None:
+        """Close; ``keep``: put the rows in place (else remove them where they were ours)."""
+        if self.done:
+            return
+        self.done = True
+        try:
+            self.file.flush()
+            if self._commit is None:
+                return
+            if keep:
+                os.fsync(self.file.fileno())
+        except OSError as exc:
+            self._close_discard()
+            raise InputError(f"{self._shown}: cannot write: {exc.strerror or exc}") from None
+        if keep:
+            self.file.close()
+            self._commit()
+        else:
+            self._close_discard()
+
+    def _close_discard(self) -> None:
+        with contextlib.suppress(OSError):
+            self.file.close()
+        if self._discard is not None:
+            self._discard()
+
+
+@contextlib.contextmanager
+def streamed_write(path: str | Path) -> Iterator[StreamedFile]:
+    """Stream text to ``path`` with the rules of :func:`atomic_write_text`.
+
+    A regular (or new) file is written to a temporary file beside the link's target and renamed
+    onto it by ``finish(keep=True)``; ``finish(keep=False)``, or leaving the block without a
+    finish, removes the temporary file and leaves the old file untouched. ``-``, the process's
+    own standard streams, devices and FIFOs are written in place as the rows come.
+    """
+    if is_stdout(path):
+        out = StreamedFile(_stdout.get() or sys.stdout, "standard output")
+        try:
+            yield out
+        finally:
+            out.finish()
+        return
+    shown = Path(path)
+    try:
+        st = os.stat(shown)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    fd = _own_stream(st)
+    if fd is not None or (st is not None and not stat.S_ISREG(st.st_mode)):
+        if st is not None and stat.S_ISDIR(st.st_mode):
+            raise InputError(f"{shown}: is a directory, expected a file")
+        try:
+            f = os.fdopen(os.dup(fd), "w") if fd is not None else open(shown, "w")  # noqa: SIM115
+        except OSError as exc:
+            raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+        out = StreamedFile(f, str(shown))
+        try:
+            yield out
+        finally:
+            out.finish()
+            with contextlib.suppress(OSError):
+                f.close()
+        return
+    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
+    parent = _parent(target)
+    if not parent.is_dir():
+        raise InputError(f"{shown}: directory {parent} does not exist")
+    try:
+        tmp_fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    mode = stat.S_IMODE(st.st_mode) if st is not None else _umask_mode()
+
+    def commit() -> None:
+        try:
+            os.chmod(tmp, mode)  # mkstemp creates 0600
+            os.replace(tmp, target)
+        except OSError as exc:
+            Path(tmp).unlink(missing_ok=True)
+            raise InputError(f"{shown}: cannot write: {exc.strerror or exc}") from None
+
+    out = StreamedFile(
+        os.fdopen(tmp_fd, "w", newline=""),
+        str(shown),
+        commit=commit,
+        discard=lambda: Path(tmp).unlink(missing_ok=True),
+    )
+    try:
+        yield out
+    finally:
+        if not out.done:
+            out.finish(keep=False)
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` (UTF-8, newlines as given) to ``path`` safely; ``-`` is standard output.
 

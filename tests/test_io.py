@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from rrr_drake.errors import InputError
-from rrr_drake.io import atomic_write_bytes, atomic_write_text, check_output_file
+from rrr_drake.io import atomic_write_bytes, atomic_write_text, check_output_file, streamed_write
 
 
 def test_regular_file_is_replaced_and_keeps_its_mode(tmp_path):
@@ -181,3 +181,39 @@ def test_cli_dev_stdout_onto_a_file_writes_through_the_shells_descriptor(tmp_pat
     text = out.read_text()
     assert text.startswith("t,theta_1,") and "wrote /dev/stdout (401 rows)" in text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+
+
+def _stream_rows(path, rows, *, keep=True):
+    with streamed_write(path) as out:
+        for row in rows:
+            out.write(row)
+        if keep is not None:
+            out.finish(keep=keep)
+
+
+def test_streamed_rows_replace_a_file_only_when_kept(tmp_path):
+    p = tmp_path / "run.csv"
+    p.write_text("old\n")
+    _stream_rows(p, ["a\n", "b\n"], keep=False)
+    assert p.read_text() == "old\n"
+    _stream_rows(p, ["a\n", "b\n"], keep=None)  # left without a finish: an interrupted run
+    assert p.read_text() == "old\n"
+    _stream_rows(p, ["a\n", "b\n"])
+    assert p.read_text() == "a\nb\n"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["run.csv"]  # no temporary left
+
+
+def test_streamed_rows_follow_a_symlink_and_write_devices_in_place(tmp_path):
+    target = tmp_path / "real.csv"
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    _stream_rows(link, ["a\n"])
+    assert link.is_symlink() and target.read_text() == "a\n"
+    _stream_rows("/dev/null", ["a\n"])
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full")
+def test_streamed_rows_report_a_full_device():
+    with pytest.raises(InputError, match="No space left on device"):
+        _stream_rows("/dev/full", ["a\n" * 10000])

@@ -13,15 +13,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
-from contextlib import contextmanager
-from pathlib import Path
 
 from rrr_drake.commands import _common
 from rrr_drake.errors import InputError, SimulationError
-from rrr_drake.io import atomic_write_text
+from rrr_drake.io import atomic_write_text, streamed_write
 
 HELP = (
     "simulate the closed-chain mechanism in Drake under feedforward, feedforward-pd or "
@@ -228,41 +224,6 @@ def summary_lines(res, *, gains=None) -> list[str]:
     return lines
 
 
-@contextmanager
-def _streamed(path: str):
-    """A text file the CSV is streamed to: a temporary file beside ``path``, renamed onto it
-    by ``finish()``; removed if the run raises or logs nothing. ``-`` is stdout."""
-    if path == "-":
-        yield sys.stdout, (lambda keep: None)
-        return
-    target = Path(path)
-    parent = target.parent if str(target.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise InputError(f"--out {path}: cannot write: {exc.strerror}") from None
-    f = os.fdopen(fd, "w", newline="")
-    done = []
-
-    def finish(keep: bool) -> None:
-        f.close()
-        if keep:
-            mask = os.umask(0)
-            os.umask(mask)
-            os.chmod(tmp, 0o666 & ~mask)  # mkstemp creates 0600
-            os.replace(tmp, target)
-        else:
-            Path(tmp).unlink(missing_ok=True)
-        done.append(True)
-
-    try:
-        yield f, finish
-    finally:
-        if not done:
-            f.close()
-            Path(tmp).unlink(missing_ok=True)
-
-
 def run(args: argparse.Namespace) -> int:
     from rrr_drake.progress import Progress
     from rrr_drake.simulation import (
@@ -306,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"rrr-drake simulate: {exc}", file=sys.stderr)
         return 1
     out = sys.stderr if args.out == "-" else sys.stdout
-    with _streamed(args.out) as (stream, finish):
+    with streamed_write(args.out) as stream:
         with Progress(plan.steps + 1, "simulate") as bar:
             setup = build_simulation(
                 mech,
@@ -325,7 +286,7 @@ def run(args: argparse.Namespace) -> int:
             res = run_simulation(setup)
         if res.rows == 0:
             raise SimulationError(f"{res.stopped}; nothing was logged, no file written")
-        finish(True)
+        stream.finish(keep=True)
     html_note = None
     if args.html:
         html, slowdown = export_html(mech, res)
