@@ -110,8 +110,8 @@ class _DynConsts(NamedTuple):
 
 def _dyn_consts(mech: Mechanism) -> _DynConsts:
     m1, m2, c1, c2 = mech.m1, mech.m2, mech.c1, mech.c2
-    I1_O = mech.I1 + m1 * c1**2  # about O_i (parallel axes)
-    I2_B = mech.I2 + m2 * c2**2  # about B_i
+    I1_O = mech.I1_proximal  # about O_i (parallel axes)
+    I2_B = mech.I2_proximal  # about B_i
     cols = (1.0 / mech.l2, m1 * c1 / mech.l1, m2, c2, m2 * c2, I1_O, I2_B)
     return _DynConsts(*(np.asarray(v, dtype=float)[:, None] for v in cols))
 
@@ -354,7 +354,7 @@ def kinetic_energy(mech: Mechanism, dyn: InverseDynamics, xi: np.ndarray) -> np.
     e1 = np.stack((np.cos(poses.theta1), np.sin(poses.theta1)), -1)
     u = np.stack((np.cos(poses.theta2), np.sin(poses.theta2)), -1)
     om1, om2 = dyn.theta_dot, dyn.omega2
-    T1 = 0.5 * (mech.I1 + mech.m1 * mech.c1**2) * om1**2
+    T1 = 0.5 * mech.I1_proximal * om1**2
     v_B = (mech.l1 * om1)[..., None] * perp(e1)
     v_c2 = v_B + (mech.c2 * om2)[..., None] * perp(u)
     T2 = 0.5 * mech.m2 * np.einsum("nik,nik->ni", v_c2, v_c2) + 0.5 * mech.I2 * om2**2

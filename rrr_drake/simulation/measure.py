@@ -74,7 +74,7 @@ class StepMeasurements:
             if not np.allclose(X.GetAsMatrix4(), np.eye(4)):
                 raise SimulationError(f"{j.name()}: child frame is not link i2's body frame")
         self._j2 = [int(j.index()) for j in joints2]
-        self._I_O1 = mech.I1 + mech.m1 * mech.c1**2
+        self._I_O1 = mech.I1_proximal
         self._grav = mech.m1 * mech.c1 * np.array(mech.gravity)[:, None]  # (2, n)
 
     def loop_gap(self, pc) -> float:
