@@ -519,6 +519,34 @@ def test_power_tiebreak_at_rest_gives_min_norm():
     assert jump <= JUMP_FACTOR * np.abs(np.diff(ref, axis=0)).max() + JUMP_SLACK
 
 
+def test_power_tiebreak_lets_a_split_batch_give_the_one_call_answer():
+    # The tie-break eps is relative to the whole batch: allocating the rest-to-rest move in two
+    # halves, each given power_tiebreak of the whole (weighted), reproduces the one call to
+    # rounding; each half on its own eps does not at the rest end, where eps decides.
+    mech, traj, dyn = case("4rrr", "preload")
+    w = (1.0, 2.0, 1.0, 2.0)
+    kw = dict(method="power-unbounded", weights=w, backend="closed-form")
+    whole = al.allocate(mech, dyn.J, dyn.b, dyn.theta_dot, t=traj.t, **kw)
+    eps = al.power_tiebreak(dyn.theta_dot, w)
+    assert eps == pytest.approx(whole.tiebreak, rel=EXACT_REL)
+    half = dyn.J.shape[0] // 2
+    parts = [slice(0, half), slice(half, None)]
+    split = np.concatenate(
+        [
+            al.allocate(
+                mech, dyn.J[s], dyn.b[s], dyn.theta_dot[s], t=traj.t[s], tiebreak=eps, **kw
+            ).tau
+            for s in parts
+        ]
+    )
+    atol = EXACT_REL * np.abs(whole.tau).max()
+    np.testing.assert_allclose(split, whole.tau, rtol=0, atol=atol)
+    own = al.allocate(mech, dyn.J[parts[0]], dyn.b[parts[0]], dyn.theta_dot[parts[0]],
+                      t=traj.t[parts[0]], **kw)  # fmt: skip
+    assert np.abs(own.tau - whole.tau[parts[0]]).max() > atol
+    assert al.power_tiebreak(np.zeros((3, mech.n))) == 1.0  # a batch at rest: plain min-norm
+
+
 def test_summarize_against_direct_formulas():
     mech, traj, dyn = case("4rrr", "circle")
     r = run("4rrr", "circle", method="power")

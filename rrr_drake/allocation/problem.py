@@ -270,6 +270,24 @@ def _preload(mech: Mechanism, method: str, preload_min, preload_sign: str):
     return (mu_min, preload_sign), branches
 
 
+def power_tiebreak(theta_dot, weights=None) -> float:
+    """eps of the power tie-break over a batch (:data:`TIEBREAK_REL`), (rad/s)^2.
+
+    Args:
+        theta_dot: actuated joint rates, (N, n) rad/s.
+        weights: the cost's motor weights w_i (n,), or None for ones.
+
+    Returns:
+        TIEBREAK_REL * max_k,i (w_i thetadot_i^2), or 1.0 when the whole batch is at rest. Pass
+        it as ``tiebreak`` when allocating a batch in parts, so the parts give its one-call
+        answer.
+    """
+    theta_dot = np.asarray(theta_dot, dtype=float)
+    w = np.ones(theta_dot.shape[-1]) if weights is None else np.asarray(weights, dtype=float)
+    peak = float((w * theta_dot**2).max())
+    return TIEBREAK_REL * peak if peak > 0 else 1.0
+
+
 def _weights(method: str, weights, theta_dot: np.ndarray, tiebreak):
     N, n = theta_dot.shape
     if weights is not None and method in ("min-norm", "min-max"):
@@ -285,8 +303,7 @@ def _weights(method: str, weights, theta_dot: np.ndarray, tiebreak):
         return np.broadcast_to(w, (N, n)), 0.0
     p2 = w * theta_dot**2
     if tiebreak is None:
-        peak = float(p2.max())
-        eps = TIEBREAK_REL * peak if peak > 0 else 1.0
+        eps = power_tiebreak(theta_dot, w)
     else:
         eps = float(tiebreak)
         if not (np.isfinite(eps) and eps > 0):

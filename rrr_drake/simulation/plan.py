@@ -151,8 +151,8 @@ def allocate_plan(
 
     Per sample the allocation does not depend on the others, except for a held pattern (one
     call then) and the power tie-break, whose eps is relative to the whole batch: it is
-    computed once, as :data:`rrr_drake.allocation.TIEBREAK_REL` of the batch's largest
-    w_i thetadot_i^2, and passed to every block, so the blocks give the one-call answer.
+    computed once for the batch (:func:`rrr_drake.allocation.power_tiebreak`) and passed to
+    every block, so the blocks give the one-call answer.
     The blocks bound the allocation's per-pattern temporaries on a long plan.
     """
     N = J.shape[0]
@@ -160,9 +160,7 @@ def allocate_plan(
         return allocate_torques(mech, J, b, theta_dot, settings, t=t)
     tiebreak = None
     if settings.method in _TIEBREAK_METHODS:
-        w = np.ones(mech.n) if settings.weights is None else np.asarray(settings.weights, float)
-        peak = float((w * theta_dot**2).max())
-        tiebreak = _allocation.TIEBREAK_REL * peak if peak > 0 else 1.0
+        tiebreak = _allocation.power_tiebreak(theta_dot, settings.weights)
     tau, mu = np.empty((N, mech.n)), np.empty(N)
     bad = np.zeros(N, dtype=bool)
     first = ""
