@@ -30,12 +30,12 @@ from rrr_drake.report.common import fmt_desc, plain  # noqa: E402
 from rrr_drake.report.conventions import section_conventions  # noqa: E402
 from rrr_drake.report.simulation import (  # noqa: E402
     DecayRun,
-    critically_damped,
     decay_blocks,
     decay_runs,
     plot_preload_deviation,
 )
 from rrr_drake.report.workspace import section_conditioning  # noqa: E402
+from rrr_drake.sim_studies import critically_damped_decay  # noqa: E402
 from rrr_drake.trajectory import preset as trajectory_preset  # noqa: E402
 
 SECTIONS = (
@@ -237,8 +237,8 @@ def test_decay_against_the_closed_form():
     # Synthetic runs: one on the closed form, one 10 % of e0 above it at every step.
     w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
     t = np.linspace(0, 0.2, 2001)
-    exact = DecayRun("computed-torque", t, critically_damped(t, e0x, w),
-                     critically_damped(t, e0p, w))  # fmt: skip
+    cf = critically_damped_decay(t, w)
+    exact = DecayRun("computed-torque", t, e0x * cf, e0p * cf)
     off = DecayRun("feedforward-pd", t, exact.error_x + 0.1 * e0x, exact.error_phi)
     fig, table = decay_blocks([exact, off], w=w, e0_x=e0x, e0_phi=e0p)
     assert isinstance(fig, Figure) and fig.png.startswith(b"\x89PNG")
@@ -251,13 +251,25 @@ def test_decay_against_the_closed_form():
     assert [r.controller for r in runs] == ["computed-torque"]
     assert np.array_equal(runs[0].error_x, exact.error_x)
     assert np.array_equal(runs[0].error_phi, exact.error_phi)
-    # The closed form itself: e0 at t = 0, zero slope there, e0 2 / e at t = 1 / w.
-    assert critically_damped(0.0, e0x, w) == e0x
-    assert critically_damped(1 / w, 1.0, w) == pytest.approx(2 / np.e, rel=1e-15)
 
 
-def test_capability_maps_join_the_conditioning_section_when_available():
-    pytest.importorskip("rrr_drake.capability_plots")
+#: The closed form against scipy's integration of the ODE: solve_ivp's rtol / atol set the bar.
+DECAY_ODE_TOL = 1e-8
+
+
+def test_the_drawn_closed_form_solves_the_critically_damped_ode():
+    # The report draws sim_studies' closed form; integrate e'' + 2 w e' + w^2 e = 0 from
+    # e(0) = 1, e'(0) = 0 independently and compare.
+    from scipy.integrate import solve_ivp
+
+    w = 2 * np.pi * 16
+    t = np.linspace(0.0, 0.2, 201)
+    sol = solve_ivp(lambda _, y: [y[1], -2 * w * y[1] - w**2 * y[0]], (0.0, 0.2), [1.0, 0.0],
+                    t_eval=t, rtol=1e-11, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(critically_damped_decay(t, w), sol.y[0], atol=DECAY_ODE_TOL)
+
+
+def test_capability_maps_join_the_conditioning_section():
     mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
     sec = section_conditioning(mechs, resolution=21)
     names = [b.name for b in sec.blocks if isinstance(b, Figure)]

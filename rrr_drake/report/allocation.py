@@ -37,8 +37,8 @@ _STRATEGIES = (
     ("min-norm", {"method": "min-norm"}),
     ("weighted W1 = diag(1, 2, 1, 2)", {"method": "weighted", "weights": REPORT_WEIGHTS}),
     ("min-max (LP)", {"method": "min-max"}),
-    ("power, preload >= 0.2, per sample", {"method": "power"}),
-    ("power, preload >= 0.2, held pattern", {"method": "power", "hold_pattern": True}),
+    ("power, mu >= 0.2 N m, per sample", {"method": "power"}),
+    ("power, mu >= 0.2 N m, held pattern", {"method": "power", "hold_pattern": True}),
 )
 
 

@@ -17,10 +17,6 @@ from rrr_drake.report.common import fmt, plain
 #: move the plan holds mu on its floor and the simulated preload stays within ~1 nN m of it.
 PRELOAD_AXIS_SCALE = 1.0e-9
 
-#: The decay of an initial offset is held to this fraction of e0 (the largest deviation of the
-#: simulated error from the critically damped closed form, at any step).
-DECAY_TARGET = 0.03
-
 
 @dataclass(frozen=True)
 class DecayRun:
@@ -50,35 +46,35 @@ def decay_runs(histories: Mapping) -> list[DecayRun]:
     ]
 
 
-def critically_damped(t: np.ndarray, e0: float, w: float) -> np.ndarray:
-    """e0 (1 + w t) exp(-w t): the error of critically damped second-order dynamics."""
-    t = np.asarray(t, dtype=float)
-    return e0 * (1.0 + w * t) * np.exp(-w * t)
-
-
 def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: float) -> list:
     """Each run's error against the closed-form decay: a figure and a table of deviations.
+
+    The closed form is :func:`rrr_drake.sim_studies.critically_damped_decay`, the band the
+    simulation's check allows :data:`rrr_drake.sim_studies.DECAY_TOL` (of e0).
 
     Args:
         runs: one per controller (e.g. computed-torque and feedforward-pd).
         w: the closed loop's natural frequency, rad/s.
         e0_x, e0_phi: the initial offset in x (m) and phi (rad).
     """
+    from rrr_drake.sim_studies import DECAY_TOL
+    from rrr_drake.sim_studies import critically_damped_decay as decay
+
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(12, 6), sharex=True, sharey="row")
     t_ref = max(runs, key=lambda r: r.t[-1]).t
     for col, comp, e0 in ((0, "x", e0_x), (1, "phi", e0_phi)):
         top, bottom = axes[0, col], axes[1, col]
-        top.plot(t_ref * 1e3, critically_damped(t_ref, 1.0, w), "k--", lw=1.0,
+        top.plot(t_ref * 1e3, decay(t_ref, w), "k--", lw=1.0,
                  label="(1 + w t) exp(-w t)")  # fmt: skip
         for r in runs:
             e = r.error_x if comp == "x" else r.error_phi
             top.plot(r.t * 1e3, e / e0, label=r.controller)
-            bottom.plot(r.t * 1e3, 100 * (e - critically_damped(r.t, e0, w)) / e0,
+            bottom.plot(r.t * 1e3, 100 * (e - e0 * decay(r.t, w)) / e0,
                         label=r.controller)  # fmt: skip
-        for lim in (-DECAY_TARGET, DECAY_TARGET):
+        for lim in (-DECAY_TOL, DECAY_TOL):
             bottom.axhline(100 * lim, color="C3", ls=":", lw=0.8,
-                           label=f"+-{100 * DECAY_TARGET:g} %" if lim > 0 else None)  # fmt: skip
+                           label=f"+-{100 * DECAY_TOL:g} %" if lim > 0 else None)  # fmt: skip
         top.set_title(f"{comp} - {comp}_ref, e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
         bottom.set_xlabel("t (ms)")
         for ax in (top, bottom):
@@ -90,14 +86,14 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
     fig.tight_layout()
     rows = []
     for r in runs:
-        dev_x = np.max(np.abs(r.error_x - critically_damped(r.t, e0_x, w))) / abs(e0_x)
-        dev_phi = np.max(np.abs(r.error_phi - critically_damped(r.t, e0_phi, w))) / abs(e0_phi)
+        dev_x = np.max(np.abs(r.error_x - e0_x * decay(r.t, w))) / abs(e0_x)
+        dev_phi = np.max(np.abs(r.error_phi - e0_phi * decay(r.t, w))) / abs(e0_phi)
         rows.append(
             [
                 r.controller,
                 f"{100 * dev_x:.3g} %",
                 f"{100 * dev_phi:.3g} %",
-                "yes" if max(dev_x, dev_phi) <= DECAY_TARGET else "no",
+                "yes" if max(dev_x, dev_phi) <= DECAY_TOL else "no",
             ]
         )
     return [
@@ -112,10 +108,14 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
                 "controller",
                 "max |e_x - closed form| / e0",
                 "max |e_phi - closed form| / e0",
-                f"within {100 * DECAY_TARGET:g} %",
+                f"within {100 * DECAY_TOL:g} %",
             ],
             rows,
-            caption="Largest deviation from the closed form over every step, relative to e0.",
+            caption="Largest deviation from the closed form over every step, relative to e0. "
+            f"The check sim-ct-decay holds computed-torque within {100 * DECAY_TOL:g} %; "
+            "feedforward-pd, drawn for comparison, keeps the plan's inverse dynamics and a PD "
+            "scaled by the planned inertia, so its error follows the closed form only "
+            "approximately.",
         ),
     ]
 
@@ -132,7 +132,7 @@ def plot_preload_deviation(ax, pl: dict) -> float:
     ax.plot(pl["t"], (np.asarray(pl["mu_plan"]) - mu_min) / k, label="planned mu")
     ax.plot(pl["t"], (np.asarray(pl["mu"]) - mu_min) / k, "--", label="commanded: B(x)^T u")
     ax.plot(pl["t"], (np.asarray(pl["mu_reaction"]) - mu_min) / k, ":",
-            label="rebuilt from Drake's joint reactions")  # fmt: skip
+            label="rebuilt: B(x)^T tau_r, Drake's joint reactions")  # fmt: skip
     ax.ticklabel_format(axis="y", useOffset=False)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"mu - {mu_min:.6g} N m (nN m)")
@@ -148,11 +148,9 @@ def _preload_figure(pl: dict) -> Figure:
         "sim_preload.png",
         figure_png(fig),
         f"Preload trajectory, power allocation: the preload in the simulation against the "
-        f"plan, as mu - mu_min with mu_min = {mu_min:.6g} N m, in nN m. 'Commanded' is "
-        "B(x)^T u at the simulated pose. The measured one is rebuilt from Drake's joint "
-        "reactions: from the reaction force at each passive joint i2 and Drake's generalized "
-        "accelerations, the torque each motor must give link i1, then mu = B^T tau (the "
-        f"joint-reaction consistency check). Motor sign changes {plain(pl['sign_changes'])} "
+        f"plan, as mu - mu_min with mu_min = {mu_min:.6g} N m, in nN m. Commanded: "
+        f"{pl['mu_how']}. Rebuilt: {pl['mu_reaction_how']} (the joint-reaction consistency "
+        f"check). Motor sign changes {plain(pl['sign_changes'])} "
         f"(planned {plain(pl['plan_sign_changes'])}).",
     )
 
@@ -186,7 +184,7 @@ def section_simulation(
     entry (t, e0 (m, m, rad), w (rad/s) and per controller ``error``, see :func:`decay_runs`),
     the decay of that offset start is drawn against the closed form after the disturbance.
     """
-    from rrr_drake.sim_studies import study_data
+    from rrr_drake.sim_studies import LOOP_GAP_MAX, LOOP_PREDICTION_TOL, study_data
 
     plt = pyplot()
     s = Section("simulation", "Simulated runs in Drake")
@@ -201,19 +199,25 @@ def section_simulation(
         )
     )
     fig, axes = plt.subplots(1, 2, figsize=(13, 3.5))
-    axes[0].plot(tr["t"] * 1e3, tr["error"] * 1e3, label=f"{ctrl}, position error")
-    axes[0].plot(tr["t"] * 1e3, np.full_like(tr["t"], tr["predicted_error"]) * 1e3, "--",
-                 label="predicted a h / w")  # fmt: skip
+    t_ms = tr["t"] * 1e3
+    axes[0].plot(t_ms, tr["error"] * 1e3, color="C0", label=f"{ctrl}")
+    axes[0].axhline(tr["predicted_peak"] * 1e3, color="C0", ls="--", lw=1.0,
+                    label=f"{ctrl}: predicted start peak")  # fmt: skip
+    axes[0].plot(t_ms, tr["pd_error"] * 1e3, color="C1", label="feedforward-pd")
+    axes[0].axhline(tr["predicted_error"] * 1e3, color="C1", ls="--", lw=1.0,
+                    label="feedforward-pd: predicted lag a h / w")  # fmt: skip
     axes[0].set_xlabel("t (ms)")
     axes[0].set_ylabel("|p - p_ref| (mm)")
-    axes[0].set_title(f"tracking at h = {tr['h']:g} s")
+    axes[0].set_title(f"position error at h = {tr['h']:g} s")
     axes[0].grid(alpha=0.3)
     legend_outside(axes[0])
-    axes[1].plot(tr["t"] * 1e3, tr["loop_gap"] * 1e6, label="largest loop gap")
-    axes[1].plot(tr["t"] * 1e3, tr["predicted_gap"] * 1e6, "--", label="predicted h^2 |a_rel|")
-    axes[1].axhline(1.0, color="red", lw=0.8, label="1 um target")
+    axes[1].plot(t_ms, tr["loop_gap"] * 1e6, label=f"{ctrl}: largest loop gap")
+    axes[1].plot(t_ms, tr["predicted_gap"] * 1e6, "--", label="predicted h^2 |a_rel|")
+    axes[1].axhline(LOOP_GAP_MAX * 1e6, color="C3", ls=":", lw=0.8,
+                    label=f"check bound {LOOP_GAP_MAX * 1e6:g} um")  # fmt: skip
     axes[1].set_xlabel("t (ms)")
     axes[1].set_ylabel("gap (um)")
+    axes[1].set_title("loop-closure gap")
     axes[1].grid(alpha=0.3)
     legend_outside(axes[1])
     fig.tight_layout()
@@ -221,7 +225,9 @@ def section_simulation(
         Figure(
             "sim_tracking.png",
             figure_png(fig),
-            f"{ctrl} run: tracking error and loop-closure gap.",
+            f"Position error of {ctrl} and feedforward-pd on the same move, each against its "
+            "prediction: computed-torque's start transient (|a(t0)| h / 2) / (e w), "
+            "feedforward-pd's steady lag a h / w; and computed-torque's loop-closure gap.",
         )
     )
     gap = float(np.max(tr["loop_gap"]))
@@ -229,15 +235,26 @@ def section_simulation(
         Table(
             ["measure", "value"],
             [
-                ["max position error (mm)", fmt(float(np.max(tr["error"])) * 1e3)],
-                ["max orientation error (rad)", fmt(np.max(np.abs(tr["orientation_error"])))],
-                ["max loop gap (um)", fmt(gap * 1e6)],
-                ["real-time factor", fmt(tr["realtime_factor"], 3)],
+                [f"{ctrl}: max position error (mm)", fmt(float(np.max(tr["error"])) * 1e3)],
+                [f"{ctrl}: predicted start peak (mm)", fmt(tr["predicted_peak"] * 1e3)],
+                [
+                    f"{ctrl}: max orientation error (rad)",
+                    fmt(np.max(np.abs(tr["orientation_error"]))),
+                ],
+                ["feedforward-pd: final position error (mm)", fmt(tr["pd_error"][-1] * 1e3)],
+                ["feedforward-pd: predicted lag a h / w (mm)", fmt(tr["predicted_error"] * 1e3)],
+                [f"{ctrl}: max loop gap (um)", fmt(gap * 1e6)],
+                [
+                    "predicted h^2 |a_rel|, largest (um)",
+                    fmt(float(np.max(tr["predicted_gap"])) * 1e6),
+                ],
+                [f"{ctrl}: real-time factor", fmt(tr["realtime_factor"], 3)],
             ],
-            caption=f"{ctrl} at h = {tr['h']:g} s. The gap is SAP's constraint compliance, "
-            "h^2 times the relative tip acceleration (Drake 1.51 fixes the ball constraint's "
-            "relaxation time at one step)"
-            + ("; it exceeds the 1 um target." if gap > 1e-6 else "."),
+            caption=f"At h = {tr['h']:g} s. The gap is SAP's constraint compliance, h^2 times "
+            "the relative tip acceleration (Drake 1.51 fixes the ball constraint's relaxation "
+            "time at one step); the check sim-ct-loop-gap holds it within "
+            f"{100 * LOOP_PREDICTION_TOL:g} % of that prediction and at most "
+            f"{LOOP_GAP_MAX * 1e6:g} um.",
         )
     )
     fig, ax = plt.subplots(figsize=(7, 4))

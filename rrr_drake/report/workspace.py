@@ -17,14 +17,11 @@ def capability_figures(mechs: dict[str, Mechanism], *, resolution: int) -> list[
     """Acceleration-capability maps of the 3-RRR and the 4-RRR on one colour scale.
 
     From :func:`rrr_drake.capability.capability_map` over the conditioning map's grid, drawn by
-    :func:`rrr_drake.capability_plots.compare_figure`; an empty list where that capability
-    module is not part of the installed package.
+    :func:`rrr_drake.capability_plots.compare_figure`.
     """
-    try:
-        from rrr_drake.capability import capability_map
-        from rrr_drake.capability_plots import compare_figure
-    except ImportError:
-        return []
+    from rrr_drake.capability import capability_map
+    from rrr_drake.capability_plots import compare_figure
+
     maps = [
         capability_map(mechs[k], half_width=CONDITIONING_HALF_WIDTH, resolution=resolution)
         for k in ("3rrr", "4rrr")
