@@ -2,7 +2,9 @@
 
 Every :class:`~rrr_drake.errors.RRRError` becomes one line on stderr and exit status 2;
 a failed check (``verify``, infeasible allocation, ...) exits with 1. An output option given
-as ``-`` sends that output to stdout and every summary line to stderr.
+as ``-`` sends that output to stdout and every summary line to stderr. A standard output whose
+reader has gone (``rrr-drake id -o - | head -1``) ends the command quietly with status 141,
+128 + SIGPIPE, what ``cat`` or ``seq`` give in the same pipe.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
 import re
 import sys
 
@@ -97,16 +100,36 @@ def _check_outputs(args: argparse.Namespace) -> bool:
     return bool(to_stdout)
 
 
+#: Exit status when standard output's reader closed the pipe: 128 + SIGPIPE, as a process the
+#: signal ends reports it in the shell.
+EXIT_BROKEN_PIPE = 141
+
+
+def _quiet_stdout() -> None:
+    """Point standard output at /dev/null, so the interpreter's final flush of what is still
+    buffered for a closed pipe raises nothing (the recipe of Python's ``signal`` docs)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if not _check_outputs(args):
-            return int(args._run(args) or 0)
-        # "-o -": the output goes to stdout, so every summary line goes to stderr.
-        from rrr_drake.io import stdout_stream
+            status = int(args._run(args) or 0)
+        else:
+            # "-o -": the output goes to stdout, so every summary line goes to stderr.
+            from rrr_drake.io import stdout_stream
 
-        with stdout_stream(sys.stdout), contextlib.redirect_stdout(sys.stderr):
-            return int(args._run(args) or 0)
+            with stdout_stream(sys.stdout), contextlib.redirect_stdout(sys.stderr):
+                status = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return status
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
     except RRRError as exc:
         print(f"rrr-drake {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -11,7 +11,9 @@ Every file the package writes goes through :func:`atomic_write_text` or
 * anything that is not a regular file (a device such as ``/dev/null``, a FIFO) is written in
   place, never replaced;
 * ``-`` is standard output (see :func:`stdout_stream`);
-* a failed write (``/dev/full``: "No space left on device") raises :class:`InputError`.
+* a failed write (``/dev/full``: "No space left on device") raises :class:`InputError`;
+* a pipe closed by its reader (``rrr-drake id -o - | head -1``) is not an error of ours: its
+  :class:`BrokenPipeError` propagates, and the CLI ends quietly with status 141.
 """
 
 from __future__ import annotations
@@ -111,11 +113,20 @@ def _write_stdout(data: bytes) -> None:
         stream.flush()
         buffer = getattr(stream, "buffer", None)
         if buffer is not None:
-            buffer.write(data)
+            # A reader that closes the pipe mid-write makes BufferedWriter.write return the
+            # part written without raising: write the rest until done or the pipe says so.
+            view = memoryview(data)
+            while view:
+                n = buffer.write(view)
+                if not n:
+                    raise InputError("standard output: cannot write: nothing was accepted")
+                view = view[n:]
             buffer.flush()
         else:
             stream.write(data.decode("utf-8"))
             stream.flush()
+    except BrokenPipeError:
+        raise
     except OSError as exc:
         raise InputError(f"standard output: cannot write: {exc.strerror or exc}") from None
 
@@ -142,6 +153,8 @@ def _write_fd(fd: int, data: bytes, shown: Path) -> None:
         view = memoryview(data)
         while view:
             view = view[os.write(fd, view) :]
+    except BrokenPipeError:
+        raise
     except OSError as exc:
         raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
 
@@ -170,6 +183,8 @@ def _write(path: str | Path, data: bytes) -> None:
         try:
             with open(shown, "wb") as f:
                 f.write(data)
+        except BrokenPipeError:
+            raise
         except OSError as exc:
             raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
         return
@@ -211,6 +226,8 @@ class StreamedFile:
     def write(self, text: str) -> None:
         try:
             self.file.write(text)
+        except BrokenPipeError:
+            raise
         except OSError as exc:
             raise InputError(f"{self._shown}: cannot write: {exc.strerror or exc}") from None
 
@@ -225,6 +242,8 @@ class StreamedFile:
                 return
             if keep:
                 os.fsync(self.file.fileno())
+        except BrokenPipeError:
+            raise
         except OSError as exc:
             self._close_discard()
             raise InputError(f"{self._shown}: cannot write: {exc.strerror or exc}") from None

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from rrr_drake.cli import main
+from rrr_drake.cli import EXIT_BROKEN_PIPE, main
 from rrr_drake.mechanism import load_mechanism, mechanism_to_toml
 from rrr_drake.screw import inverse_dynamics, min_norm_torques
 from rrr_drake.trajectory import preset, trajectory_to_csv
@@ -224,6 +224,25 @@ def test_subprocess_exit_status_and_stderr(tmp_path):
     assert len(proc.stderr.splitlines()) == 1 and "Traceback" not in proc.stderr
     assert "not valid TOML" in proc.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("out", ["-", "/dev/stdout"])
+def test_a_reader_closing_the_pipe_ends_the_command_quietly(out):
+    """``rrr-drake id -o - | head -1``: the reader takes one line and closes the pipe while the
+    CSV (~150 kB on the preload move, more than a pipe holds) is still being written. The
+    command ends with 141 (128 + SIGPIPE, as ``cat`` would), no error line, no traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rrr_drake", "id", "-t", "preload", "-o", out],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout.readline().startswith("t,theta_1,")
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == EXIT_BROKEN_PIPE
+    assert "Traceback" not in err and "error" not in err.lower() and "pipe" not in err.lower()
+    assert "wrote" not in err  # the write did not complete, so it is not announced
 
 
 def test_small_torques_keep_their_significant_digits(tmp_path):
