@@ -194,4 +194,4 @@ def test_cli_out_dash_writes_the_csv_to_stdout(capsys):
     captured = capsys.readouterr()
     lines = captured.out.strip().splitlines()
     assert lines[0].split(",") == _columns(4) and len(lines) == 1 + 11
-    assert "position error" in captured.err and "wrote stdout (11 rows)" in captured.err
+    assert "position error" in captured.err and "wrote standard output (11 rows)" in captured.err

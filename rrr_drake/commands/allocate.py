@@ -200,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
         if traj.n_samples >= LARGE_N:
             print(speed_hint(result.certificate, traj.n_samples))
     if args.out:
-        print(f"  wrote {args.out} ({traj.n_samples} rows)")
+        _common.wrote(args.out, f"{traj.n_samples} rows")
     if args.json:
         doc = {
             "mechanism": mech.name,
@@ -209,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
             "summary": s,
         }
         atomic_write_text(args.json, json.dumps(doc, indent=2) + "\n")
-        print(f"  wrote {args.json}")
+        _common.wrote(args.json, "the summary as JSON")
     if result.n_infeasible:
         runs = allocation.infeasible_ranges(result)
         print(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from rrr_drake.commands._common import wrote
 from rrr_drake.io import atomic_write_text
 
 HELP = "benchmark the screw ID, the Drake reference, the allocations and the simulation"
@@ -22,5 +23,5 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(res))
     if args.json:
         atomic_write_text(args.json, json.dumps(res, indent=2) + "\n")
-        print(f"wrote {args.json}")
+        wrote(args.json, "the figures as JSON", indent="")
     return 0

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from rrr_drake.allocation import BACKENDS
+from rrr_drake.commands._common import wrote
 from rrr_drake.errors import InputError
 
 #: ``--out`` names a directory.
@@ -36,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{out}: cannot create directory: {exc.strerror}") from None
     paths, findings = write_figures(out, backend=args.backend)
     for p in paths:
-        print(f"wrote {p}")
+        wrote(p, indent="")
     for f in findings:
         print(f"  [{f['id']}] reproduced: {f['reproduced']}: {f['ours']}")
     return 0

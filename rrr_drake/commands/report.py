@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from rrr_drake.commands._common import wrote
+
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
 
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         animations=not args.no_html_runs,
     )
     for f in res.files:
-        print(f"wrote {f}")
+        wrote(f, indent="")
     if not res.passed:
         print(f"{len(res.failures)} check(s) failed:")
         for f in res.failures:

@@ -295,15 +295,15 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{args.html}: the page would load {bad[0]}; not written")
         atomic_write_text(args.html, html)
         html_note = (
-            f"  wrote {args.html}: a Meshcat replay of the run in one HTML page (no server; "
-            f"plays offline, {slowdown:g}x slower than real time)"
+            f"a Meshcat replay of the run in one HTML page, no server; plays offline, "
+            f"{slowdown:g}x slower than real time"
         )
     for line in summary_lines(res, gains=gains):
         print(line, file=out)
-    where = "stdout" if args.out == "-" else args.out
-    print(f"  wrote {where} ({res.rows} rows{'' if res.completed else ', partial'})", file=out)
+    where = "standard output" if args.out == "-" else args.out
+    _common.wrote(args.out, f"{res.rows} rows{'' if res.completed else ', partial'}")
     if html_note:
-        print(html_note, file=out)
+        _common.wrote(args.html, html_note)
     if not res.completed:
         raise SimulationError(
             f"{res.stopped}; the {res.rows} rows logged up to then are in {where}"

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from rrr_drake.commands._common import wrote
+
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
 
@@ -84,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
         f"({rate:.1f} designs/s)"
     )
     print(text, end="")
-    for p in (out / "results.parquet", out / "results.csv", out / "summary.txt", pareto):
-        print(f"wrote {p}")
+    from rrr_drake.sweep.store import RESULTS, RESULTS_CSV, SPEC_JSON
+
+    for p in (out / SPEC_JSON, out / RESULTS, out / RESULTS_CSV, out / "summary.txt", pareto):
+        wrote(p, indent="")
     return 0

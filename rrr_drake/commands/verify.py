@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from rrr_drake.commands._common import wrote
 from rrr_drake.io import atomic_write_text
 
 HELP = "run the verification suite (screw theory vs the Drake reference); exit 1 on a failure"
@@ -33,5 +34,5 @@ def run(args: argparse.Namespace) -> int:
     print(format_summary(report))
     if args.json:
         atomic_write_text(args.json, report.to_json())
-        print(f"wrote {args.json}")
+        wrote(args.json, "the check rows as JSON", indent="")
     return 0 if report.passed else 1

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr_drake.commands._common import add_mechanism, finite_float
+from rrr_drake.commands._common import add_mechanism, finite_float, wrote
 from rrr_drake.errors import InputError
 
 #: ``--out`` names a directory.
@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out}: cannot create directory: {exc.strerror}") from None
-    maps, summary = [], {}
+    maps, summary, written = [], {}, []
     for mech, name in zip(mechs, names):
         m = capability_map(
             mech, half_width=args.half_width, resolution=args.resolution, phi=args.phi,
@@ -95,15 +95,16 @@ def run(args: argparse.Namespace) -> int:
         maps.append(m)
         X, Y = np.meshgrid(m.xs, m.ys)
         cols = [X, Y, m.cond, m.sigma_min_Jx, m.capability, m.capability_preload]
-        atomic_write_text(
-            out / f"{name}_workspace.csv", csv_text(CSV_HEADER, [c.ravel() for c in cols])
-        )
+        csv_path = out / f"{name}_workspace.csv"
+        atomic_write_text(csv_path, csv_text(CSV_HEADER, [c.ravel() for c in cols]))
+        written.append(csv_path)
         summary[name] = _summary(m)
         if args.lp_check:
             summary[name]["lp_check"] = lp_check(mech, m, points=args.lp_check)
     paths = write_workspace_figures(maps, out)
     clean = {k: {kk: _nan_to_none(v) for kk, v in s.items()} for k, s in summary.items()}
     atomic_write_text(out / "workspace.json", json.dumps(clean, indent=2) + "\n")
+    written += [*paths, out / "workspace.json"]
     for name, s in summary.items():
         print(
             f"{name}: reachable {s['reachable_fraction']:.3f} of the grid, "
@@ -119,8 +120,8 @@ def run(args: argparse.Namespace) -> int:
                 f"direction: max relative difference {c['max_rel_diff']:.2g}"
                 + ("" if pre is None else f" (with preload {pre:.2g})")
             )
-    for p in paths:
-        print(f"wrote {p}")
+    for p in written:
+        wrote(p, indent="")
     return 0
 
 
