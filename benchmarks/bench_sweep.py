@@ -21,49 +21,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from rrr_drake.bench import machine_info, versions
-from rrr_drake.sweep import parse_spec, run_sweep
+from rrr_drake.bench import machine_info, sweep_spec, versions
+from rrr_drake.sweep import run_sweep
 
 TARGET_S = 60.0  # 1000 designs x paper, screw metrics, 2 cores
 
-SPEC = """
-base = "4rrr"
-trajectories = ["paper"]
-samples = {samples}
-seed = 0
-simulate = {simulate}
-
-[[parameters]]
-name = "l1"
-path = "chains.*.link1.length"
-range = [0.17, 0.23]
-
-[[parameters]]
-name = "l2"
-path = "chains.*.link2.length"
-range = [0.17, 0.23]
-
-[[parameters]]
-name = "mp"
-path = "platform.mass"
-range = [0.3, 0.8]
-
-[[parameters]]
-name = "rb"
-path = "base_radius"
-range = [0.23, 0.28]
-
-[[parameters]]
-name = "rp"
-path = "platform_radius"
-range = [0.04, 0.06]
-"""
-
 
 def run_case(samples: int, simulate: bool, workers: int) -> tuple[float, int]:
-    spec = parse_spec(
-        SPEC.format(samples=samples, simulate=str(simulate).lower()), source="bench_sweep"
-    )
+    spec = sweep_spec(samples, simulate=simulate)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = run_sweep(spec, Path(tmp) / "out", workers=workers)

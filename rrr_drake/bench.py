@@ -4,7 +4,8 @@ Figures are measured, never asserted in tests. ``run_benchmarks`` returns a dict
 include a contract read by other tools:
 ``screw_id_samples_per_s``, ``drake_reference_us_per_sample``, ``mp_allocation_us_per_sample``,
 ``closed_form_allocation_us_per_sample``, ``sim_realtime_factor_h1e-3``,
-``sim_realtime_factor_h1e-4``, ``peak_memory_mb_n1e5``, ``machine``, ``versions``.
+``sim_realtime_factor_h1e-4``, ``peak_memory_mb_n1e5``, ``sweep_designs_per_s``, ``machine``,
+``versions``.
 """
 
 from __future__ import annotations
@@ -167,6 +168,60 @@ def allocation_certificates() -> dict:
     return out
 
 
+#: The screw-only design sweep of the benchmarks (``rrr-drake bench`` and
+#: benchmarks/bench_sweep.py): Sobol designs of the 4-RRR (link lengths, platform mass, base
+#: and platform radii) x the ``paper`` trajectory, screw metrics and workspace maps.
+SWEEP_SPEC = """
+base = "4rrr"
+trajectories = ["paper"]
+samples = {samples}
+seed = 0
+simulate = {simulate}
+
+[[parameters]]
+name = "l1"
+path = "chains.*.link1.length"
+range = [0.17, 0.23]
+
+[[parameters]]
+name = "l2"
+path = "chains.*.link2.length"
+range = [0.17, 0.23]
+
+[[parameters]]
+name = "mp"
+path = "platform.mass"
+range = [0.3, 0.8]
+
+[[parameters]]
+name = "rb"
+path = "base_radius"
+range = [0.23, 0.28]
+
+[[parameters]]
+name = "rp"
+path = "platform_radius"
+range = [0.04, 0.06]
+"""
+
+
+def sweep_spec(samples: int, *, simulate: bool = False):
+    """:data:`SWEEP_SPEC` with ``samples`` designs, parsed."""
+    from rrr_drake.sweep import parse_spec
+
+    text = SWEEP_SPEC.format(samples=samples, simulate=str(simulate).lower())
+    return parse_spec(text, source="bench sweep")
+
+
+def bench_sweep(samples: int = 64) -> float:
+    """Designs per second of the screw-only :func:`sweep_spec` computed in this process
+    (:func:`rrr_drake.sweep.sweep_rows`, no Dask cluster: one core's rate, no cluster start)."""
+    from rrr_drake.sweep import sweep_rows
+
+    spec = sweep_spec(samples)
+    return samples / _best_time(lambda: sweep_rows(spec), repeats=3)
+
+
 def bench_simulation(time_step: float, duration: float) -> float:
     """Real-time factor of computed-torque (the inverse dynamics at the measured state every
     step) on the circle, with the per-step measurements and the CSV row of ``simulate``."""
@@ -183,7 +238,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
     from rrr_drake.progress import Progress
 
     sizes = (1_000, 100_000) if quick else (1_000, 10_000, 100_000)  # the key is N = 1e5
-    steps = 6
+    steps = 7
     with Progress(steps, "bench", enabled=progress) as bar:
         screw = bench_screw(sizes)
         bar.update()
@@ -196,6 +251,8 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         rtf3 = bench_simulation(1e-3, 0.04 if quick else 0.2)
         bar.update()
         rtf4 = bench_simulation(1e-4, 0.004 if quick else 0.04)
+        bar.update()
+        sweep_rate = bench_sweep(8 if quick else 64)
         bar.update()
     sps = screw["samples_per_s"]
     top = max(sps)
@@ -217,6 +274,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         "sim_realtime_factor_h1e-3": rtf3,
         "sim_realtime_factor_h1e-4": rtf4,
         "peak_memory_mb_n1e5": screw["peak_memory_mb_n1e5"],
+        "sweep_designs_per_s": sweep_rate,
         "machine": machine_info(),
         "versions": versions(),
         "quick": quick,
@@ -271,6 +329,7 @@ def format_table(res: dict) -> str:
         ),
         ("sim_realtime_factor_h1e-4 (computed-torque)", res["sim_realtime_factor_h1e-4"], ""),
         ("peak_memory_mb_n1e5 (screw ID)", res["peak_memory_mb_n1e5"], ""),
+        ("sweep_designs_per_s (screw metrics, one process)", res["sweep_designs_per_s"], ""),
     ]
     w = max(len(r[0]) for r in rows)
     lines = [f"{'benchmark':<{w}}  {'measured':>12}  target"]

@@ -15,6 +15,7 @@ CONTRACT_KEYS = (
     "sim_realtime_factor_h1e-3",
     "sim_realtime_factor_h1e-4",
     "peak_memory_mb_n1e5",
+    "sweep_designs_per_s",
 )
 
 
