@@ -49,17 +49,50 @@ SECTIONS = (
 )
 
 
+#: The terminal the report runs in (rows, columns): wide enough for the bar's sub-description.
+TERMINAL_SIZE = (24, 120)
+
+
+def _run_in_terminal(argv: list[str]) -> tuple[int, str]:
+    """Run ``argv`` with stdout and stderr on a pseudo-terminal; (exit status, what it wrote)."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", *TERMINAL_SIZE, 0, 0))
+    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=slave, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the child's side is closed
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    return proc.wait(timeout=600), b"".join(chunks).decode("utf-8", "replace")
+
+
+def _screen_lines(raw: str) -> list[str]:
+    """The lines left on the terminal: each line's text after its last carriage return."""
+    return [line.rsplit("\r", 1)[-1] for line in raw.replace("\r\n", "\n").split("\n")]
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    """``rrr-drake report --quick`` run as a user runs it: a subprocess; (out dir, stdout)."""
+    """``rrr-drake report --quick`` run as a user runs it, in a terminal: a subprocess on a
+    pseudo-terminal; (out dir, the lines left on the screen, the raw terminal output)."""
     out = tmp_path_factory.mktemp("report") / "rep"
-    proc = subprocess.run(
-        [sys.executable, "-m", "rrr_drake", "report", "--out", str(out), "--quick"],
-        capture_output=True,
-        text=True,
+    rc, raw = _run_in_terminal(
+        [sys.executable, "-m", "rrr_drake", "report", "--out", str(out), "--quick"]
     )
-    assert proc.returncode == 0, proc.stderr
-    return out, proc.stdout
+    assert rc == 0, raw
+    return out, "\n".join(_screen_lines(raw)), raw
 
 
 def _row(check: str, kind: str, passed: bool = True) -> dict:
@@ -67,7 +100,7 @@ def _row(check: str, kind: str, passed: bool = True) -> dict:
 
 
 def test_every_section_present(report):
-    out, _ = report
+    out, *_ = report
     html = (out / "index.html").read_text()
     md = (out / "report.md").read_text()
     for sid in SECTIONS:
@@ -85,16 +118,30 @@ def test_every_section_present(report):
 
 
 def test_every_written_file_is_named(report):
-    out, stdout = report
-    named = {Path(m) for m in re.findall(r"^wrote (.+)$", stdout, flags=re.M)}
+    out, screen, _ = report
+    named = {Path(m) for m in re.findall(r"^wrote (.+)$", screen, flags=re.M)}
     on_disk = {p for p in out.iterdir()}
     assert named == on_disk
     assert {p.name for p in on_disk} >= {"index.html", "report.md"}
     assert any(re.fullmatch(r"run_.+\.html", p.name) for p in on_disk)  # the replays too
 
 
+def test_a_terminal_shows_one_bar_and_no_log_lines(report):
+    # The bar redraws one line (carriage returns) and clears it; what stays on the screen is
+    # the files written and the verdict. Nothing else reaches the terminal: no Drake or
+    # Meshcat log line, no second bar, no warning.
+    _, screen, raw = report
+    left = [line for line in screen.splitlines() if line.strip()]
+    assert left[-1].startswith("all checks passed")
+    assert all(line.startswith("wrote ") for line in left[:-1]), left
+    draws = [d for line in raw.replace("\r\n", "\n").split("\n") for d in line.split("\r")]
+    bars = [d for d in draws if "|" in d and "%" in d]
+    assert bars and all(d.startswith("report") for d in bars)
+    assert not re.search(r"\x1b\[\d*A", raw)  # no cursor moves up to a second bar
+
+
 def test_every_image_decodes(report):
-    out, _ = report
+    out, *_ = report
     html = (out / "index.html").read_text()
     uris = re.findall(r"src='data:image/png;base64,([^']+)'", html)
     pngs = sorted(out.glob("*.png"))
@@ -109,7 +156,7 @@ def test_every_image_decodes(report):
 
 
 def test_page_is_self_contained(report):
-    out, _ = report
+    out, *_ = report
     html = (out / "index.html").read_text()
     assert "<script" not in html
     assert not re.findall(r"(?:src|href)=['\"]https?://", html)
@@ -119,7 +166,7 @@ def test_page_is_self_contained(report):
 
 
 def test_no_numpy_reprs_or_float_noise_in_the_text(report):
-    out, _ = report
+    out, *_ = report
     md = (out / "report.md").read_text()
     assert not re.findall(r"np\.(?:int|float)\d+\(", md)
     tables = [line for line in md.split("## Formulation agreement")[0].splitlines() if "|" in line]
