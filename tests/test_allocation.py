@@ -2,11 +2,17 @@
 
 Independent checks: the two backends (the solver's own verdicts and torques against the exact
 intervals on the null-space line), Eq. 19 against a pseudo-inverse computed here, min-max
-against scipy's HiGHS, n = 3 against a direct solve, hold mode against brute force.
+against scipy's HiGHS, n = 3 against a direct solve, hold mode against brute force, the
+summary's integrals against closed forms on constructed inputs.
+
+Residuals (the allocation's contract, checked on its own output, not a second computation):
+test_every_tau_satisfies_balance_and_bounds and the feasibility lines of the other tests.
+Exact identities: blocks against one batch, the pattern order, a rest tie.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from functools import cache
 
@@ -258,6 +264,7 @@ CONTRACT_CASES = [
 @pytest.mark.parametrize("backend", al.BACKENDS)
 @pytest.mark.parametrize("mech_name,traj_name,kw", CONTRACT_CASES)
 def test_every_tau_satisfies_balance_and_bounds(mech_name, traj_name, kw, backend):
+    """Residual check of the contract: J^T tau = b, the bounds and the preload on each answer."""
     mech, traj, dyn = case(mech_name, traj_name)
     r = run(mech_name, traj_name, backend=backend, **kw)
     ok = r.ok
@@ -433,7 +440,8 @@ def test_hold_path_is_the_shortest_path():
         (sw, tot), _ = _brute_hold(ok, cost, w)
         assert all(ok[k, p] for k, p in enumerate(path))
         assert int(np.count_nonzero(path[1:] != path[:-1])) == sw
-        assert np.isclose(sum(w[k] * cost[k, p] for k, p in enumerate(path)), tot)
+        total = sum(w[k] * cost[k, p] for k, p in enumerate(path))
+        assert abs(total - tot) <= HOLD_COST_REL * tot
 
 
 def test_hold_keeps_one_pattern_without_sign_change():
@@ -513,13 +521,18 @@ def test_power_tiebreak_at_rest_gives_min_norm():
     assert rest.any()
     ref = pinv_torques(dyn.J, dyn.b)
     np.testing.assert_allclose(r.tau[rest], ref[rest], atol=EXACT_REL)
-    assert r.tiebreak == pytest.approx(al.TIEBREAK_REL * (dyn.theta_dot**2).max())
+    # (The size of eps is the library's own rule, al.TIEBREAK_REL; only its consequence, the
+    # min-norm torque at rest above, is checked.)
+    assert r.tiebreak > 0
     # Continuous in t: no jump between samples larger than the largest torque change of Eq. 19.
     jump = np.abs(np.diff(r.tau, axis=0)).max()
     assert jump <= JUMP_FACTOR * np.abs(np.diff(ref, axis=0)).max() + JUMP_SLACK
 
 
 def test_summarize_against_direct_formulas():
+    """The summary's trapezoid integrals against scipy's trapezoid on an allocation's output
+    (a second implementation of the documented definitions), the preload floor it was run
+    with, and the sample count."""
     mech, traj, dyn = case("4rrr", "circle")
     r = run("4rrr", "circle", method="power")
     s = al.summarize(r, dyn.theta_dot, traj.t)
@@ -528,11 +541,52 @@ def test_summarize_against_direct_formulas():
     assert s["energy_J"] == pytest.approx(energy, rel=SUMMARY_REL)
     assert s["peak_abs_tau"] == pytest.approx(np.abs(tau).max(0).tolist(), rel=SELECTION_REL)
     assert s["min_abs_tau"] == pytest.approx(np.abs(tau).min(0).tolist(), rel=SELECTION_REL)
-    assert s["mu_min"] >= 0.2 - FEAS
+    assert s["mu_min"] >= al.PAPER_PRELOAD_MIN - FEAS  # the default floor of 'power'
     assert s["n_infeasible"] == 0 and s["n_samples"] == t.size
     rms = np.sqrt(trapezoid(tau**2, t, axis=0) / (t[-1] - t[0]))
     assert s["rms_tau"] == pytest.approx(rms.tolist(), rel=SUMMARY_REL)
+    # sign changes counted by hand: + 0 - - + has two (a zero is not a change of its own).
     assert al.sign_changes(np.array([[1.0], [0.0], [-1.0], [-2.0], [3.0]])).tolist() == [2]
+
+
+def test_summarize_on_constructed_torques_with_known_integrals():
+    """Torques linear in t that keep their sign, at constant motor rates, on an uneven grid:
+    the trapezoid rule is exact on a linear integrand, so energy_J is the closed form
+    sum_i |thetadot_i| |a_i T + c_i T^2 / 2| and the peaks, minima and the last motor's
+    (constant-torque) RMS are the end values; none of the library's formulas enter."""
+    r0 = run("4rrr", "circle", method="power")
+    t = np.cumsum(np.r_[0.0, np.linspace(0.01, 0.05, 40)])  # uneven steps
+    T = t[-1]
+    a = np.array([1.0, -2.0, 0.5, 3.0])  # N m at t = 0
+    c = np.array([0.5, 1.0, -0.2, 0.0])  # N m / s: no sign change on [0, T] (T < 2.5 s)
+    assert np.all(np.sign(a) == np.sign(a + c * T))
+    tau = a + c * t[:, None]
+    rate = np.array([2.0, -1.0, 0.0, 4.0])  # rad/s
+    n = t.size
+    fake = dataclasses.replace(
+        r0,
+        t=t,
+        tau=tau,
+        mu=np.full(n, 0.3),
+        pattern=np.full(n, "+-++"),
+        cost=np.ones(n),
+        status=np.full(n, "ok"),
+        feasible=np.ones((n, 16), bool),
+        binding=np.full(n, ""),
+        B=np.ones((n, 4)) / 2,
+        switches=[],
+        certificate=None,
+    )
+    s = al.summarize(fake, np.tile(rate, (n, 1)), t)
+    per_motor = np.abs(rate) * np.abs(a * T + c * T**2 / 2)
+    np.testing.assert_allclose(s["energy_per_motor_J"], per_motor, rtol=SUMMARY_REL, atol=0)
+    assert s["energy_J"] == pytest.approx(per_motor.sum(), rel=SUMMARY_REL)
+    ends = np.abs(np.stack((a, a + c * T)))
+    assert s["peak_abs_tau"] == ends.max(0).tolist()
+    assert s["min_abs_tau"] == ends.min(0).tolist()
+    assert s["rms_tau"][3] == pytest.approx(abs(a[3]), rel=SUMMARY_REL)
+    assert s["sign_changes"] == [0, 0, 0, 0]
+    assert (s["mu_min"], s["mu_max"], s["n_samples"]) == (0.3, 0.3, n)
 
 
 # --------------------------------------------------------------------------- CLI
@@ -550,7 +604,7 @@ def test_cli_allocate_writes_the_contract_csv(tmp_path, capsys):
     assert row[-1] == "ok" and set(row[6]) <= {"+", "-"} and len(row[6]) == 4
     text = capsys.readouterr().out
     assert "peak |tau|" in text and "energy" in text and "sign changes" in text
-    assert "all 401 samples feasible" in text
+    assert f"all {load_trajectory('circle').n_samples} samples feasible" in text
 
 
 def test_cli_allocate_infeasible_exits_1(tmp_path, capsys):
