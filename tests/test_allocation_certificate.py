@@ -22,8 +22,9 @@ from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import load_trajectory
 
-#: A torque moved by DELTA N m must come out of the certificate as DELTA: the difference of two
-#: floats of size <= 20 N m is exact to ~4e-15 N m, so 1e-12 relative of DELTA is ample.
+#: A torque moved by DELTA N m must come out of the certificate as DELTA: adding 1e-3 to a float
+#: of size <= 20 N m and subtracting it back loses at most one ulp of 20 (3.6e-15 N m), i.e.
+#: ~4e-12 of DELTA; 1e-9 relative keeps a wide margin and still fails on any other gap.
 DELTA = 1.0e-3
 DELTA_REL = 1.0e-9
 
@@ -51,6 +52,7 @@ def chosen(sol: al.PatternSolutions):
 
 
 def test_certificate_of_identical_answers_is_zero():
+    """Exact identity: the closed form certified against itself has every gap exactly 0."""
     pr = problem(method="power")
     cf = al.solve_problem(pr, "closed-form")
     cert = al.certify(pr, cf, cf, chosen(cf), chosen(cf), residual=0, violation=0, cf_seconds=0)
@@ -151,12 +153,14 @@ def test_cli_allocate_prints_the_certificate_and_writes_json(tmp_path, capsys):
     rc = main(["allocate", "-m", "4rrr", "-t", "paper", "--method", "power", "--json", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
+    n = load_trajectory("paper").n_samples
     assert "certificate, Clarabel vs the closed form: agree" in text
-    assert "feasibility disagreements: 0 of 6416 (pattern x sample)" in text
+    assert f"feasibility disagreements: 0 of {16 * n} (pattern x sample)" in text
     assert "torque gap max" in text and "cost gap max" in text
-    assert "closed-form gives the same answer" not in text  # 401 samples: below LARGE_N
+    assert n < allocate_cmd.LARGE_N  # so no hint to use the closed form
+    assert "closed-form gives the same answer" not in text
     doc = json.loads(out.read_text())
-    assert doc["backend"] == "mp" and doc["summary"]["n_samples"] == 401
+    assert doc["backend"] == "mp" and doc["summary"]["n_samples"] == n
     cert = doc["summary"]["certificate"]
     for key in ("max_tau_gap_N_m", "max_cost_gap", "n_disagreements", "disagreements", "agrees"):
         assert key in cert
