@@ -1,8 +1,13 @@
 """Property tests over random valid mechanisms (3 to 6 chains, both working modes, asymmetric
 bases and attachments, unequal links) and random reachable, well-conditioned states.
 
-Seeded (derandomized) and bounded so the suite stays fast. Each property compares two
-independent computations.
+Seeded (derandomized, deadline=None, at most 15 examples each) so CI is deterministic and the
+suite stays fast.
+
+Independent comparisons: FK after IK (a round trip through Newton's method), J against finite
+differences of the closed-form IK, b against Lagrange's equations with finite-difference mass
+matrices, the power balance, b and J against Drake. Residuals (the code's own answer put back
+into its equation): test_min_norm_solves_the_projection, test_allocation_constraints_hold.
 """
 
 from __future__ import annotations
@@ -37,7 +42,8 @@ J_FD_TOL = 1.0e-8
 LAGRANGE_TOL = 1.0e-7
 #: Power balance with dT/dt by a 5-point stencil of step 1e-3 s: ~1e-7 relative measured.
 POWER_TOL = 1.0e-6
-#: J^T tau = b is a linear solve of a 3x3 system with cond(J)^2 <= 1e6: 1e-9 relative.
+#: Residual J^T tau = b of the min-norm solve (normal equations on cond(J) < 1e3): rounding
+#: eps cond(J)^2 <= 2e-10 relative at worst; 1e-9.
 SOLVE_TOL = 1.0e-9
 
 
@@ -109,8 +115,9 @@ def test_min_norm_solves_the_projection(data, mech):
 #: Screw b against the Drake reference: two exact formulations in floating point; measured
 #: agreement is a few 1e-15 relative on the presets and 4e-14 on awkward random geometry.
 DRAKE_TOL = 1.0e-11
-#: Allocation contract: J^T tau = b and every bound to 1e-9.
-ALLOCATION_TOL = 1.0e-9
+#: The allocation's contracts on its own answers (residuals): the closed form meets J^T tau = b
+#: and every bound to al.FEAS_TOL (N, N m); the MathematicalProgram to al.MP_FEAS_REL of the
+#: sample's torque scale (Clarabel stops at 1e-10 in scaled units).
 
 
 @settings(SETTINGS, max_examples=8)
@@ -135,29 +142,29 @@ def test_b_matches_drake(data, mech):
     method=st.sampled_from(("power", "min-max", "weighted")),
 )
 def test_allocation_constraints_hold(data, mech, method):
+    """Residual check: each allocation's answer meets its own contract on random mechanisms."""
+    from rrr_drake import allocation as al
     from rrr_drake.allocation import allocate
 
     x, xi, xi_dot, wrench = data.draw(states(mech, n_samples=4))
     dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)
     tau_max = 1.5 * np.abs(min_norm_torques(dyn.J, dyn.b)).max() + 1.0
     kw = {"weights": (1.0, 2.0, 3.0, 4.0)} if method == "weighted" else {}
-    res = allocate(
-        mech,
-        dyn.J,
-        dyn.b,
-        dyn.theta_dot,
-        method=method,
-        tau_max=tau_max,
-        backend="closed-form" if method == "power" else "mp",
-        **kw,
-    )
+    backend = "closed-form" if method == "power" else "mp"
+    args = (mech, dyn.J, dyn.b, dyn.theta_dot)
+    res = allocate(*args, method=method, tau_max=tau_max, backend=backend, **kw)
     ok = res.status == "ok"
     assert ok.any()
+    if backend == "closed-form":
+        tol = np.full(int(ok.sum()), al.FEAS_TOL)
+    else:
+        scale = al.prepare_problem(*args, method=method, tau_max=tau_max, **kw).scale
+        tol = al.MP_FEAS_REL * scale[ok]
     tau = res.tau[ok]
     res_b = np.einsum("nij,ni->nj", dyn.J[ok], tau) - dyn.b[ok]
-    assert np.abs(res_b).max() <= ALLOCATION_TOL * max(1.0, np.abs(dyn.b).max())
-    assert np.abs(tau).max() <= tau_max + ALLOCATION_TOL
+    assert np.all(np.abs(res_b).max(axis=1) <= tol)
+    assert np.all(np.abs(tau).max(axis=1) <= tau_max + tol)
     signs = np.array([[1.0 if c == "+" else -1.0 for c in p] for p in res.pattern[ok]])
-    assert (signs * tau).min() >= -ALLOCATION_TOL
+    assert np.all((signs * tau).min(axis=1) >= -tol)
     if method == "power":
-        assert res.mu[ok].min() >= 0.2 - ALLOCATION_TOL
+        assert np.all(res.mu[ok] >= al.PAPER_PRELOAD_MIN - tol)  # the default floor of 'power'
