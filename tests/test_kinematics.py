@@ -51,6 +51,19 @@ UNWRAP_TOL = 1e-12
 #: is <= 5e-6 relative.
 MESSAGE_RTOL = 1e-5
 
+#: cond(J) of J = U diag(sigma) V^T against max(sigma) / min(sigma). The library's closed form
+#: on J^T J is accurate to ~eps cond^2 relative (CLOSED_FORM_COND_EPS, a few eps rounded up);
+#: above cond 1e3 it falls back to the SVD, accurate to ~eps cond (SVD_COND_EPS); never asked
+#: for better than COND_FLOOR_RTOL, the rounding of U, V and sigma themselves.
+CLOSED_FORM_COND_EPS = 1e-14
+SVD_COND_EPS = 1e-15
+COND_FLOOR_RTOL = 1e-13
+#: Above this cond the library uses the SVD (kinematics.condition_number).
+SVD_FALLBACK_COND = 1e3
+#: A rank-2 J (sigma_min = 0 exactly) is computed with a sigma_min of rounding size,
+#: ~eps sigma_max, so cond > 1e14 (1 / (100 eps)) at least.
+RANK_DEFICIENT_COND = 1e14
+
 #: Sampled poses keep cond(J) below this so that the finite differences above are meaningful.
 WELL_CONDITIONED = 300.0
 
@@ -158,6 +171,7 @@ def test_ik_continuous_unwraps_along_a_trajectory():
     x = np.column_stack((0.02 * np.cos(5 * phi), 0.02 * np.sin(5 * phi), phi))
     cont = inverse_kinematics(mech, x, continuous=True)
     wrapped = inverse_kinematics(mech, x, continuous=False)
+    # 200 samples over phi in [0, 0.5]: true steps are ~0.01 rad, a 2 pi jump is not
     assert np.all(np.abs(np.diff(cont.theta1, axis=0)) < 0.1)
     np.testing.assert_allclose(_wrap(cont.theta1 - wrapped.theta1), 0, atol=UNWRAP_TOL)
     assert np.all(np.abs(wrapped.theta1) <= np.pi)
@@ -284,7 +298,9 @@ def test_reciprocity_and_j_theta(name):
     v = jac.xi_1[..., :2]
     np.testing.assert_allclose(jac.xi_1[..., 2], 1.0, rtol=0, atol=0)
     np.testing.assert_allclose(np.sum(v * r, -1), 0.0, rtol=0, atol=IDENTITY_TOL)
-    np.testing.assert_allclose(np.linalg.norm(v, axis=-1), np.linalg.norm(r, axis=-1), rtol=1e-14)
+    np.testing.assert_allclose(
+        np.linalg.norm(v, axis=-1), np.linalg.norm(r, axis=-1), rtol=IDENTITY_TOL
+    )
     assert np.all(r[..., 0] * v[..., 1] - r[..., 1] * v[..., 0] > 0)
     # J_theta = zeta_ia o xi_i1 against its closed form l1 sin(theta2 - theta1).
     np.testing.assert_allclose(
@@ -322,13 +338,14 @@ def test_condition_number_of_prescribed_singular_values(sigma, n):
     expected = max(sigma) / min(sigma) if min(sigma) > 0 else np.inf
     cond = condition_number(J)
     if np.isfinite(expected):
-        # The closed form on J^T J is accurate to ~eps cond^2 relative; above cond 1e3 the
-        # library falls back to the SVD, accurate to ~eps cond.
-        rtol = max(1e-13, 1e-14 * expected**2 if expected <= 1e3 else 1e-15 * expected)
+        if expected <= SVD_FALLBACK_COND:
+            rtol = max(COND_FLOOR_RTOL, CLOSED_FORM_COND_EPS * expected**2)
+        else:
+            rtol = max(COND_FLOOR_RTOL, SVD_COND_EPS * expected)
         np.testing.assert_allclose(cond, expected, rtol=rtol)
         np.testing.assert_allclose(cond, [np.linalg.cond(j) for j in J], rtol=rtol)
     else:
-        assert np.all(cond > 1e14)
+        assert np.all(cond > RANK_DEFICIENT_COND)
 
 
 def test_condition_number_and_singularity_check():
