@@ -42,6 +42,11 @@ DX = 1e-5
 #: 0.1 % change of one link's inertia moves b by 5e-6, a 0.1 mm com shift by 1e-4.
 B_RTOL = 1e-8
 
+#: Motor and link rates (theta_dot, omega2, theta_ddot, alpha2) against the FD of the IK angles,
+#: relative to each quantity's largest magnitude: the same two FD stages as b without the body
+#: Jacobians, 3.3e-11 measured over the cases; the B_RTOL bound of 1e-8 leaves a 300x margin.
+RATE_RTOL = B_RTOL
+
 #: Power balance: dT/dt by 8th-order central differences of T (itself from FD velocities),
 #: relative to the largest of |dT/dt|, |P_ext|, |P_gravity| along the trajectory: 1e-11
 #: measured, 1e-9 allowed.
@@ -254,7 +259,7 @@ def test_rates_match_finite_differences(name):
         (dyn.theta_ddot, al[:, :n]),
         (dyn.alpha2, al[:, n : 2 * n]),
     ):
-        assert np.max(np.abs(got - ref)) <= B_RTOL * np.max(np.abs(ref))
+        assert np.max(np.abs(got - ref)) <= RATE_RTOL * np.max(np.abs(ref))
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -367,14 +372,18 @@ def test_weighted_torques_minimise_tau_w_tau(name):
 
 
 def test_batched_torques_equal_per_sample():
-    """The batched solve gives what one sample at a time gives (no cross-talk in the batch)."""
+    """Exact identity: the batched solve gives what one sample at a time gives (no cross-talk
+    in the batch); and the batch's cond(J) against numpy (independent)."""
     mech, x, xi, xi_dot, wrench, dyn = _run("asym4-wrench")
     tau = min_norm_torques(dyn.J, dyn.b)
     one = np.concatenate([min_norm_torques(dyn.J[k : k + 1], dyn.b[k : k + 1]) for k in range(5)])
     np.testing.assert_allclose(tau[:5], one, rtol=BATCH_RTOL, atol=0)
     single = inverse_dynamics(mech, x[7], xi[7], xi_dot[7], None if wrench is None else wrench[7])
     np.testing.assert_allclose(single.b[0], dyn.b[7], rtol=BATCH_RTOL, atol=BATCH_ATOL)
-    assert condition_number(dyn.J).shape == (len(TIMES),)
+    # The batch's cond(J) against numpy's SVD, sample by sample (cond < 300 here).
+    np.testing.assert_allclose(
+        condition_number(dyn.J), [np.linalg.cond(j) for j in dyn.J], rtol=LINALG_RTOL
+    )
 
 
 @pytest.mark.parametrize("name", ["3rrr", "asym4-wrench"])
@@ -389,7 +398,9 @@ def test_singular_jacobian_is_a_typed_error(name):
 
 #: Two implementations of the same Jacobian: the paper-form screw_jacobian (twists, wrenches,
 #: reciprocal products) and the fused kernel inside inverse_dynamics. Same formulas, different
-#: order of floating-point operations: they agree to a few eps.
+#: order of floating-point operations: they agree to a few eps. This is a consistency check of
+#: the two code paths, not an independent one; J itself is held to finite differences of the
+#: IK in test_kinematics and to Drake in test_drake_reference.
 KERNEL_TOL = 1.0e-13
 
 
