@@ -38,8 +38,12 @@ FD_RTOL = 1e-9
 #: rad/s): truncation (60 h)^4 / 30 ~ 4e-10, rounding eps / h ~ 2e-12, relative to |vdot|.
 DT = 1e-4
 VDOT_RTOL = 1e-8
-#: Two exact formulations of the same quantity, relative per sample (as the verify J, b rows).
+#: Two exact formulations of the same quantity, relative per sample (as the verify J, b rows):
+#: J and b agree to ~1e-15 (1.1e-15 measured), far inside.
 EXACT_RTOL = 1e-12
+#: tau = (J^T)^+ b from each side: the J, b differences amplified by up to cond(J) (<= ~30 on
+#: these samples), 1.4e-15 measured; EXACT_RTOL times that amplification, rounded up.
+TAU_RTOL = 1e-11
 #: cond(J) from Drake's J against the screw module's: the same closed form on J's that agree to
 #: EXACT_RTOL, amplified by up to ~cond (<= ~30 here): 3.6e-14 relative measured.
 COND_RTOL = 1e-10
@@ -146,11 +150,13 @@ def test_b_and_tau_against_the_screw_formulation(spec, gravity):
     assert _rel(dyn.J, res.J) < EXACT_RTOL
     assert _rel(dyn.b, res.b) < EXACT_RTOL
     assert _rel(dyn.theta_dot, res.theta_dot) < EXACT_RTOL
-    assert _rel(min_norm_torques(dyn.J, dyn.b), res.tau) < EXACT_RTOL * 10
+    assert _rel(min_norm_torques(dyn.J, dyn.b), res.tau) < TAU_RTOL
     np.testing.assert_allclose(res.cond, dyn.cond, rtol=COND_RTOL)
 
 
 def test_tau_solves_the_projected_equation_with_minimum_norm(ref4):
+    """Residuals of the reference's own solve: J^T tau = b, and tau orthogonal to null(J^T)
+    (from numpy's SVD, an independent null space)."""
     x, xi, xi_dot, wrench = _random_samples(_rng(), N_RANDOM)
     res = ref4.solve(x, xi, xi_dot, wrench)
     Jt_tau = np.einsum("nij,ni->nj", res.J, res.tau)
@@ -191,6 +197,7 @@ def test_kinetic_energy_against_the_screw_module():
 
 
 def test_residuals_are_at_rounding_level(ref4):
+    """Residuals of Drake's kinematics and force balance at the reference's own states."""
     x, xi, xi_dot, wrench = _random_samples(_rng(), N_RANDOM)
     res = ref4.solve(x, xi, xi_dot, wrench)
     assert isinstance(res, DrakeIDResult) and res.n_samples == N_RANDOM
@@ -254,7 +261,7 @@ def test_chain_points_against_the_closed_form_ik():
     pts = ref.chain_points(res.q, res.v, res.vdot)
     ik = inverse_kinematics(mech, x, continuous=False)
     np.testing.assert_allclose(
-        pts.p_WO[..., :2], np.broadcast_to(mech.base, ik.p_WB.shape), atol=1e-15
+        pts.p_WO[..., :2], np.broadcast_to(mech.base, ik.p_WB.shape), atol=LOOP_POSITION_TOL
     )
     for got in (pts.p_WB, pts.p_Wtip, pts.p_WC):
         assert np.all(got[..., 2] == 0.0)  # the plane of motion
@@ -272,6 +279,7 @@ def test_chain_points_against_the_closed_form_ik():
 def test_theta1_is_unwrapped_along_the_samples(ref4):
     traj = circle(phi_amplitude=0.6, n_samples=201)  # chain 4 crosses theta = +-pi
     res = ref4.solve_trajectory(traj)
+    # steps of the true angles are <= 0.011 rad at 201 samples; a wrap would be a 2 pi step
     assert np.abs(np.diff(res.theta1, axis=0)).max() < 0.1
     dyn = inverse_dynamics(ref4.mech, traj.x, traj.xi, traj.xi_dot, continuous=False)
     wrapped = np.angle(np.exp(1j * (res.theta1 - dyn.poses.theta1)))

@@ -171,7 +171,7 @@ def test_ik_continuous_unwraps_along_a_trajectory():
     x = np.column_stack((0.02 * np.cos(5 * phi), 0.02 * np.sin(5 * phi), phi))
     cont = inverse_kinematics(mech, x, continuous=True)
     wrapped = inverse_kinematics(mech, x, continuous=False)
-    # 200 samples over phi in [0, 0.5]: true steps are ~0.01 rad, a 2 pi jump is not
+    # 200 samples over phi in [0, 0.5]: true steps are <= 0.0023 rad, a wrap would be 2 pi
     assert np.all(np.abs(np.diff(cont.theta1, axis=0)) < 0.1)
     np.testing.assert_allclose(_wrap(cont.theta1 - wrapped.theta1), 0, atol=UNWRAP_TOL)
     assert np.all(np.abs(wrapped.theta1) <= np.pi)
