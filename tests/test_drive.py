@@ -29,18 +29,27 @@ from rrr_drake.mechanism import (
 )
 from rrr_drake.trajectory import preset
 
-#: The CSV holds 12 significant digits (%.12g): 5e-12 of each column's largest magnitude.
-CSV_RTOL = 5e-12
-#: Step of the 5-point central second difference of the IK angles, s. Truncation
-#: h^4 theta^(6) / 90: the paper move's 40 ms quintic has theta^(6) ~ thetaddot (2 pi / 40 ms)^4
-#: ~ 1e11 rad/s^6 (thetaddot ~ 100 rad/s^2), so ~1e-7 rad/s^2; rounding ~(64 / 12) eps |theta|
-#: / h^2 ~ 4e-7 rad/s^2 (|theta| <= 3 rad). Both ~1e-9 of the peak thetaddot.
-FD_STEP = 1.0e-4
-#: tau_motor from the FD acceleration against the CSV, relative to the peak |tau_motor|: the FD
-#: error (<~1e-6 rad/s^2) times I_r N (3.5e-4 N m s^2) is ~1e-10 N m, below the CSV's 12
-#: digits (5e-12 of ~0.6 N m per column, times a few columns' worth of rounding in tau / N).
-#: Measured 1.3e-10 on the 3-RRR; 1e-9 leaves a margin of ~8.
-TAU_MOTOR_RTOL = 1.0e-9
+#: Steps of the central differences of the IK angles, s: theta -> thetadot (5 points, FD_STEP)
+#: and the rotor's kinetic energy E_r(t) -> dE_r/dt (5 points, FD_OUTER_STEP, each E_r from
+#: FD thetadot). Truncation h^4 theta^(5) / 30 with theta^(5) ~ 1e9 rad/s^5 on the 40 ms move
+#: is ~1e-8 rad/s for the inner stage; rounding eps |theta| / h ~ 1e-11 rad/s; the outer stage
+#: divides E_r's errors by h again; against peak motor powers of ~400-800 W.
+FD_STEP = 1.0e-5
+FD_OUTER_STEP = 1.0e-4
+#: The power balance at each motor shaft, relative to the largest motor power of the run: the
+#: FD stages above and the CSV's 12 digits on tau, tau_motor and thetadot; 1.2e-9 measured
+#: (3-RRR), 1e-8 allowed. The rotor's share is ~0.5 of the peak power, so a misplaced gear
+#: ratio or inertia fails by orders of magnitude.
+POWER_RTOL = 1.0e-8
+#: Hand-derived values of a few products of short decimals: rounding only.
+HAND_RTOL = 1.0e-14
+#: The geared presets state 12 arcmin of play and 1 N m/arcmin in 5 significant digits.
+PRESET_DIGITS_RTOL = 1.0e-4
+#: Motor torque at an output bound against the motor limit: the bound is the limit carried
+#: through the drive's affine map and back, rounding of ~1 N m numbers times N = 10.
+BOUND_ATOL = 1.0e-13  # N m
+#: A step just outside an output bound, N m: far above BOUND_ATOL, far below any real margin.
+OUTSIDE_STEP = 1.0e-6
 #: id --formulation drake against screw: both agree to ~1e-14 relative on b and tau (the
 #: verify suite); tau_motor adds the acceleration from each formulation's own kinematics.
 FORMULATION_RTOL = 1.0e-9
@@ -86,7 +95,8 @@ def test_drive_table_parses_to_the_stated_values():
         coulomb=0.01,
         viscous=1.0e-5,
     )
-    assert mech.chains[1].drive.reflected_inertia == pytest.approx(50.0**2 * 2.0e-5, rel=1e-15)
+    # N^2 I_r by hand: 2500 x 2e-5 = 0.05 kg m^2
+    assert mech.chains[1].drive.reflected_inertia == pytest.approx(0.05, rel=HAND_RTOL)
     # Round trip through the writer, and the optional keys default to 0.
     assert parse_mechanism_toml(mechanism_to_toml(mech)) == mech
     short = (
@@ -107,8 +117,9 @@ def test_geared_presets_are_the_presets_plus_a_drive(name):
         assert replace(c, drive=None, motor_torque_limit=None) == p
         assert c.drive is not None and c.motor_torque_limit is not None
         # 12 arcmin of play and 1 N m/arcmin, as the preset's comments state.
-        assert c.drive.backlash == pytest.approx(math.radians(12 / 60), rel=1e-4)
-        assert c.drive.mesh_stiffness == pytest.approx(1 / math.radians(1 / 60), rel=1e-4)
+        assert c.drive.backlash == pytest.approx(math.radians(12 / 60), rel=PRESET_DIGITS_RTOL)
+        stiffness = 1 / math.radians(1 / 60)
+        assert c.drive.mesh_stiffness == pytest.approx(stiffness, rel=PRESET_DIGITS_RTOL)
 
 
 @pytest.mark.parametrize(
@@ -168,18 +179,20 @@ def _read(path):
     return rows[0], np.array(rows[1:], dtype=float)
 
 
-def _fd_theta_ddot(mech, traj) -> np.ndarray:
-    """thetaddot of the actuated joints by the 5-point central difference of the IK angles at
-    t + m h, m = -2..2, along the analytic trajectory (independent of the screw kinematics)."""
-    th = {}
-    for m in (-2, -1, 0, 1, 2):
-        x, _, _ = traj.at(traj.t + m * FD_STEP)
-        th[m] = inverse_kinematics(mech, x).theta1
-    return (-th[2] + 16 * th[1] - 30 * th[0] + 16 * th[-1] - th[-2]) / (12 * FD_STEP**2)
+def _fd_theta_dot(mech, traj, t) -> np.ndarray:
+    """thetadot of the actuated joints at times t by the 5-point central difference of the IK
+    angles along the analytic trajectory (independent of the screw kinematics)."""
+    th = {m: inverse_kinematics(mech, traj.at(t + m * FD_STEP)[0]).theta1 for m in (-2, -1, 1, 2)}
+    return (8 * (th[1] - th[-1]) - (th[2] - th[-2])) / (12 * FD_STEP)
 
 
 @pytest.mark.parametrize("name", ["4rrr-geared", "3rrr-geared"])
-def test_id_tau_motor_matches_the_formula_with_a_finite_difference_thetaddot(tmp_path, name):
+def test_id_tau_motor_balances_the_power_at_each_motor_shaft(tmp_path, name):
+    """Energy balance per drive, from the CSV: the motor's power tau_motor N thetadot goes into
+    the link (tau thetadot), into the rotor's kinetic energy E_r = I_r (N thetadot)^2 / 2
+    (its rate by finite differences in time of FD rates of the IK angles) and into friction
+    at the motor shaft (Coulomb c |N thetadot|, viscous d (N thetadot)^2). No part of the
+    library's motor-torque formula enters."""
     out = tmp_path / "id.csv"
     assert main(["id", "-m", name, "-t", "paper", "-o", str(out)]) == 0
     header, data = _read(out)
@@ -191,16 +204,23 @@ def test_id_tau_motor_matches_the_formula_with_a_finite_difference_thetaddot(tmp
     theta_dot = data[:, [col[f"theta_dot_{i}"] for i in range(1, n + 1)]]
     tau_motor = data[:, -n:]
 
-    theta_ddot = _fd_theta_ddot(mech, preset("paper"))
+    traj = preset("paper")
     d = mech.chains[0].drive  # the presets carry one drive on every chain
     N, I_r, c, visc = d.gear_ratio, d.rotor_inertia, d.coulomb, d.viscous
-    expected = tau / N + I_r * N * theta_ddot + c * np.sign(theta_dot) + visc * N * theta_dot
-    scale = np.abs(tau_motor).max()
-    np.testing.assert_allclose(tau_motor, expected, rtol=0, atol=TAU_MOTOR_RTOL * scale)
-    # The move starts at rest: sign(0) = 0, no Coulomb term in the first row.
+    E_r = {
+        m: 0.5 * I_r * (N * _fd_theta_dot(mech, traj, traj.t + m * FD_OUTER_STEP)) ** 2
+        for m in (-2, -1, 1, 2)
+    }
+    dE_r = (8 * (E_r[1] - E_r[-1]) - (E_r[2] - E_r[-2])) / (12 * FD_OUTER_STEP)
+    omega_m = N * theta_dot  # motor shaft speed
+    P_motor = tau_motor * omega_m
+    P_parts = tau * theta_dot + dE_r + c * np.abs(omega_m) + visc * omega_m**2
+    scale = np.abs(P_motor).max()
+    np.testing.assert_allclose(P_motor, P_parts, rtol=0, atol=POWER_RTOL * scale)
+    # The rotor's share is not negligible (else the balance would not test it).
+    assert np.abs(dE_r).max() > 1e3 * POWER_RTOL * scale
+    # The move starts at rest: sign(0) = 0, no Coulomb term, and no power, in the first row.
     assert np.all(theta_dot[0] == 0.0)
-    # The rotor term is not negligible here (else the FD comparison would test nothing).
-    assert np.abs(I_r * N * theta_ddot).max() > 1e3 * TAU_MOTOR_RTOL * scale
 
 
 def test_id_drake_formulation_gives_the_same_motor_torques(tmp_path):
@@ -242,7 +262,7 @@ def test_motor_torque_by_hand_and_the_limit_check():
     tau = np.array([[5.0, 1.0, 1.0, 1.0]])
     rate, acc = np.array([[2.0, 0.0, 0.0, 0.0]]), np.array([[3.0, 0.0, 0.0, 0.0]])
     tm = motor_torques(_one_chain_drive_mech(1.0), tau, rate, acc)
-    assert tm[0, 0] == pytest.approx(0.83, rel=1e-14)
+    assert tm[0, 0] == pytest.approx(0.83, rel=HAND_RTOL)
     assert list(tm[0, 1:]) == [1.0, 1.0, 1.0]  # direct drives: tau_motor = tau
     ok = motor_torque_violations(_one_chain_drive_mech(0.84), tau, rate, acc)
     bad = motor_torque_violations(_one_chain_drive_mech(0.82), tau, rate, acc)
@@ -262,9 +282,9 @@ def test_output_bounds_are_the_motor_limit_on_the_output_side():
     for bound, sign in ((lo, -1.0), (hi, 1.0)):
         tau = np.where(np.isfinite(bound), bound, 0.0)
         tm = motor_torques(mech, tau, rate, acc)[:, 0]
-        np.testing.assert_allclose(tm, sign * 0.5, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(tm, sign * 0.5, rtol=0, atol=BOUND_ATOL)
     # Inside the box no violation; just outside, the violation the check reports.
     mid = np.where(np.isfinite(lo), 0.5 * (np.where(np.isfinite(lo), lo, 0.0) + hi), 0.0)
     assert not motor_torque_violations(mech, mid, rate, acc).any
-    out = np.where(np.isfinite(hi), hi + 1e-6, 0.0)
+    out = np.where(np.isfinite(hi), hi + OUTSIDE_STEP, 0.0)
     assert motor_torque_violations(mech, out, rate, acc).mask[:, 0].all()

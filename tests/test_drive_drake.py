@@ -35,6 +35,13 @@ from rrr_drake.verification import B_TOL, DEFAULT_CASES_DIR, run_verification
 MASS_MATRIX_ATOL = 1.0e-15
 #: One revolute joint: vdot = u / (I + rho^2 I_r) from Drake's forward dynamics, rounding only.
 FORWARD_RTOL = 1.0e-14
+#: J^T (tau + N^2 I_r thetaddot) against Drake's b with rotors, relative to max |b|: two exact
+#: formulations (1.2e-15 measured, the null-space move of 3 N m included); the verify suite's
+#: B_TOL (1e-12) applies as it does to b itself.
+WRENCH_RTOL = B_TOL
+#: Drake's actuated accelerations (from its v-dot) against the screw's thetaddot, relative to
+#: the largest: 8e-16 measured; B_TOL again.
+ACCELERATION_RTOL = B_TOL
 #: The drive cases of verify/cases.
 DRIVE_CASES = ("4rrr-geared-circle", "3rrr-geared-paper", "asym4-geared-mixed")
 
@@ -105,15 +112,15 @@ def test_any_output_allocation_plus_reflected_inertia_balances_drakes_wrench(nam
     scale = np.abs(res.b).max()
     for t in candidates:
         lhs = np.einsum("kij,ki->kj", res.J, joint_torques(mech, t, dyn.theta_ddot))
-        np.testing.assert_allclose(lhs, res.b, rtol=0, atol=B_TOL * 10 * scale)
+        np.testing.assert_allclose(lhs, res.b, rtol=0, atol=WRENCH_RTOL * scale)
     # The rotors matter here: without them the wrenches differ by far more than the tolerance.
-    assert np.abs(rotor_wrench(mech, dyn.J, dyn.theta_ddot)).max() > 1e6 * B_TOL * scale
+    assert np.abs(rotor_wrench(mech, dyn.J, dyn.theta_ddot)).max() > 1e6 * WRENCH_RTOL * scale
     # Drake's own actuated accelerations are the screw's.
     np.testing.assert_allclose(
         drake_actuated_accelerations(ref, res),
         dyn.theta_ddot,
         rtol=0,
-        atol=1e-11 * np.abs(dyn.theta_ddot).max(),
+        atol=ACCELERATION_RTOL * np.abs(dyn.theta_ddot).max(),
     )
 
 
