@@ -44,6 +44,20 @@ FRICTIONLESS = replace(DRIVE, mesh_damping=0.0, coulomb=0.0, viscous=0.0)
 #: Free motion inside the gap: both bodies coast; the positions after n steps of h are
 #: theta0 + omega n h with n roundings of a sum, ~n eps |theta| ~ 1e-12 rad over 2000 steps.
 FREE_MOTION_ATOL = 1.0e-11
+#: Energy of the undamped mesh: the error stays bounded, so the last tenth of a run may differ
+#: from the start by at most DRIFT_FACTOR times what the first tenth does (a drift grows
+#: ~10x between them), plus ENERGY_FLOOR_J for a first tenth spent entirely in the gap.
+DRIFT_FACTOR = 2.0
+ENERGY_FLOOR_J = 1.0e-15
+#: Momentum against the impulse of the logged torques: n additions of ~1e-6 N m s terms over
+#: 1000 steps, ~n eps of the momentum; 1e-12 of the largest momentum or motor impulse.
+MOMENTUM_RTOL = 1.0e-12
+#: Coulomb deceleration while omega_r > 10 omega_s: 1 - tanh(omega_r / omega_s) <= 2 e^-20 =
+#: 4e-9 only at the edge of that range and falls off exponentially above it, so the integrated
+#: speed keeps only rounding (2.5e-12 of omega0 measured); 1e-9 of omega0.
+COULOMB_SPEED_RTOL = 1.0e-9
+#: After the stop the speed decays below this fraction of the smoothing speed omega_s.
+AT_REST_SHARE = 1.0e-3
 
 
 def _simulate(drive, *, h, T, delta0=0.0, omega_l0=0.0, delta_dot0=0.0, u=0.0, J_l=J_LINK):
@@ -134,7 +148,8 @@ def test_energy_is_conserved_without_damping_across_flank_impacts(h):
     assert np.abs(E - E[0]).max() <= 0.5 * h_omega * E[0]
     # ... and the error is not drift: the last tenth is no worse than the first tenth.
     k = len(E) // 10
-    assert np.abs(E[-k:] - E[0]).max() <= 2.0 * np.abs(E[:k] - E[0]).max() + 1e-15
+    drift_end = np.abs(E[-k:] - E[0]).max()
+    assert drift_end <= DRIFT_FACTOR * np.abs(E[:k] - E[0]).max() + ENERGY_FLOOR_J
 
 
 def test_contact_torque_never_pulls_when_the_teeth_separate():
@@ -173,7 +188,7 @@ def test_positive_motor_torque_loads_flank_plus_one_and_momentum_balances():
     assert flank[-1] == 1.0 and tau_mesh[-1] > 0.0
     impulse = h * np.concatenate(([0.0], np.cumsum(tau_mesh[:-1])))
     p_link, p_rotor = J_LINK * x[3], damped.rotor_inertia * x[2]
-    tol = 1e-12 * max(np.abs(p_link).max(), u * t[-1])
+    tol = MOMENTUM_RTOL * max(np.abs(p_link).max(), u * t[-1])
     np.testing.assert_allclose(p_link, impulse, rtol=0, atol=tol)
     np.testing.assert_allclose(p_rotor, u * t - impulse / damped.gear_ratio, rtol=0, atol=tol)
 
@@ -229,10 +244,12 @@ def test_coulomb_friction_stops_the_rotor_in_the_analytic_time_without_chatter()
     # While omega_r >> omega_s, tanh(omega_r / omega_s) = 1 to below 1e-8 (omega_r > 10 omega_s)
     # and an explicit step integrates a constant deceleration exactly: rounding only.
     fast = omega0 - decel * t > 10.0 * w_s
-    np.testing.assert_allclose(w[fast], omega0 - decel * t[fast], rtol=0, atol=1e-9 * omega0)
+    np.testing.assert_allclose(
+        w[fast], omega0 - decel * t[fast], rtol=0, atol=COULOMB_SPEED_RTOL * omega0
+    )
     # After the stop: no sign change (no chatter), decaying to rest within a few steps.
     assert np.all(w >= 0.0)
-    assert np.all(w[t > t_stop + 20 * h] < 1.0e-3 * w_s)
+    assert np.all(w[t > t_stop + 20 * h] < AT_REST_SHARE * w_s)
 
 
 def test_viscous_friction_decays_the_rotor_exponentially():
