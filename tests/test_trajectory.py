@@ -36,6 +36,17 @@ EXACT_TOL = 1e-15
 FD_STEP = 1e-4
 FD_RTOL = 1e-8
 
+#: Closed forms involving sqrt(3), pi or sin (peak acceleration, circle radius): the library and
+#: the test round differently, a few ulps relative.
+CLOSED_FORM_RTOL = 1e-14
+
+#: Cubic Hermite interpolation of the sampled circle (h = 5 ms) between its samples: h^4 / 384
+#: max|x^(4)| with r w^4 = 0.03 pi^4 ~ 2.9 m/s^4 gives ~5e-12 m, and 0.3 pi^4 ~ 29 rad/s^4 on
+#: phi ~5e-11 rad (4.4e-11 measured); velocities one order of h less accurate (1.4e-10 rad/s
+#: measured). Bounds 20x and 70x above.
+HERMITE_POS_ATOL = 1e-9  # m (and rad)
+HERMITE_VEL_ATOL = 1e-8  # m/s (and rad/s)
+
 
 def _d1(f, t, h=FD_STEP):
     return (8 * (f(t + h) - f(t - h)) - (f(t + 2 * h) - f(t - 2 * h))) / (12 * h)
@@ -83,9 +94,9 @@ def test_point_to_point_is_rest_to_rest():
     np.testing.assert_allclose(mid[1][0], [15 / 8 * 0.08 / 6, 0, 0], atol=EXACT_TOL)
     s_peak = (3 - np.sqrt(3)) / 6
     acc = traj.at(np.array([6 * s_peak]))[2][0, 0]
-    assert acc == pytest.approx(10 / np.sqrt(3) * 0.08 / 36, rel=1e-14)
+    assert acc == pytest.approx(10 / np.sqrt(3) * 0.08 / 36, rel=CLOSED_FORM_RTOL)
     assert np.all(np.diff(traj.x[:, 0]) > 0)  # monotone
-    assert np.max(np.abs(traj.xi_dot[:, 0])) <= acc * (1 + 1e-12)
+    assert np.max(np.abs(traj.xi_dot[:, 0])) <= acc * (1 + CLOSED_FORM_RTOL)
 
 
 def test_point_to_point_general():
@@ -104,7 +115,7 @@ def test_point_to_point_general():
 def test_circle_geometry_and_rotation():
     traj = circle(radius=0.03, period=2.0, phi_amplitude=0.3, center=(0.01, -0.02))
     r = np.hypot(traj.x[:, 0] - 0.01, traj.x[:, 1] + 0.02)
-    np.testing.assert_allclose(r, 0.03, rtol=EXACT_TOL * 10)
+    np.testing.assert_allclose(r, 0.03, rtol=CLOSED_FORM_RTOL)
     np.testing.assert_allclose(traj.x[:, 2], 0.3 * np.sin(np.pi * traj.t), atol=EXACT_TOL)
     np.testing.assert_allclose(traj.x[0], traj.x[-1], atol=EXACT_TOL)  # one closed turn
     np.testing.assert_allclose(traj.xi[0], traj.xi[-1], atol=EXACT_TOL)
@@ -131,7 +142,8 @@ def test_sampled_trajectory_derivatives_match_finite_differences_of_x():
     x = traj.x
     v_fd = (x[2:] - x[:-2]) / (2 * h)
     a_fd = (x[2:] - 2 * x[1:-1] + x[:-2]) / h**2
-    # Second-order central differences: error h^2 |x'''| / 6 with h = 5e-4 s, w = pi rad/s.
+    # Second-order central differences: error h^2 |x^(3)| / 6 with h = 5e-4 s and |x^(3)| <=
+    # 0.3 pi^3 (phi's amplitude at w = pi rad/s, the largest); twice that bound (rounding).
     tol = h**2 * np.pi**3 * 0.3 / 6 * 2
     np.testing.assert_allclose(v_fd, traj.xi[1:-1], rtol=0, atol=tol)
     np.testing.assert_allclose(a_fd, traj.xi_dot[1:-1], rtol=0, atol=tol * np.pi)
@@ -415,18 +427,17 @@ def test_trapezoid_bound_covers_the_true_error(n_samples):
 
 
 def test_resample_sampled_csv_matches_the_analytic_motion():
-    """Hermite interpolation of a sampled circle against the circle's own evaluator.
-
-    Cubic Hermite errs by h^4 / 384 max|f''''|: h = 5 ms, r w^4 = 0.03 pi^4 ~ 2.9 m/s^4
-    gives ~5e-12 m; velocities likewise with w^5; 1e-9 is a safe bound for both."""
+    """Hermite interpolation of a sampled circle against the circle's own evaluator (errors: see
+    HERMITE_POS_ATOL)."""
     exact = preset("circle")
     sampled = parse_trajectory_csv(trajectory_to_csv(exact))
     assert sampled.evaluator is None
-    r = resample(sampled, dt=0.01)
+    r = resample(sampled, dt=0.008)  # not a multiple of the 5 ms samples: interpolated
+    assert not np.isin(r.t[1:-1], exact.t).all()
     x, xi, _ = exact.at(r.t)
-    np.testing.assert_allclose(r.x, x, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(r.xi, xi, rtol=0, atol=1e-8)
-    assert r.t[-1] == exact.t[-1] and r.n_samples == 201
+    np.testing.assert_allclose(r.x, x, rtol=0, atol=HERMITE_POS_ATOL)
+    np.testing.assert_allclose(r.xi, xi, rtol=0, atol=HERMITE_VEL_ATOL)
+    assert r.t[-1] == exact.t[-1] and r.n_samples == 251  # 2 s / 8 ms + 1
     check_consistency(r)
 
 

@@ -334,6 +334,12 @@ def test_counts_keep_the_kinds_apart(monkeypatch):
     )
 
 
+#: Stencil weights applied to t^m at h = 1/8: the weights are rational numbers rounded once
+#: (~eps of |w| <= ~10 for these stencils) and the powers of h are exact, so the sums are off
+#: by ~1e-14 of h^(m - k); 1e-12 of that.
+FD_WEIGHTS_RTOL = 1e-12
+
+
 def test_fd_weights_differentiate_polynomials_exactly():
     """The stencil weights against the derivatives of t^m, known in closed form."""
     h = 0.125  # a power of two: the sums below are exact but for the weights' own rounding
@@ -343,7 +349,8 @@ def test_fd_weights_differentiate_polynomials_exactly():
             w = fd_weights(offsets, order)
             for m in range(len(offsets)):
                 exact = (m == order) * float(np.prod(range(1, order + 1)))  # d^k t^m at t = 0
-                assert abs(w @ (o * h) ** m / h**order - exact) <= 1e-12 * max(1, h ** (m - order))
+                err = abs(w @ (o * h) ** m / h**order - exact)
+                assert err <= FD_WEIGHTS_RTOL * max(1, h ** (m - order))
 
 
 def test_a_flipped_working_mode_fails_the_working_mode_row():
