@@ -18,6 +18,14 @@ from rrr_drake.trajectory import ALLOWED_COLUMNS, PRESETS, load_trajectory, pres
 #: preset's bit for bit and id on it agrees to rounding: 1e-12 of each quantity's scale.
 ID_RTOL = 1e-12
 
+#: The id CSVs print 12 significant digits: 1e-11 of a value, or of its column's scale for
+#: values that pass through zero.
+CSV_RTOL = 1e-11
+
+#: Cubic Hermite on the preload quintic (d = 0.08 m over T = 6 s, samples every 10 ms):
+#: h^4 / 384 max|x^(4)| = 1e-8 / 384 x 360 d / T^4 = 5.7e-13 m (5.2e-13 m measured); 1e-11 m.
+HERMITE_ATOL = 1e-11  # m
+
 
 def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(
@@ -49,15 +57,14 @@ def test_preset_file_gives_the_presets_id_numbers(name, tmp_path):
     for g, w in zip(got, want):
         scale = max(np.abs(w).max(), 1e-300)
         np.testing.assert_allclose(g, w, rtol=0, atol=ID_RTOL * scale)
-    # and through the CLI: the two id CSVs agree to their print precision (12 digits, so
-    # 1e-11 of a value, or of its column's scale for values that pass through zero)
+    # and through the CLI: the two id CSVs agree to their print precision
     assert _cli("id", "-t", name, "-o", "a.csv", cwd=tmp_path).returncode == 0
     assert _cli("id", "-t", "p.csv", "-o", "b.csv", cwd=tmp_path).returncode == 0
     ha, a = _csv(tmp_path / "a.csv")
     hb, b = _csv(tmp_path / "b.csv")
     assert ha == hb
     scale = np.abs(a).max(axis=0)  # per column
-    assert np.all(np.abs(b - a) <= 1e-11 * (np.abs(a) + scale)), np.abs(b - a).max(axis=0)
+    assert np.all(np.abs(b - a) <= CSV_RTOL * (np.abs(a) + scale)), np.abs(b - a).max(axis=0)
 
 
 def test_dt_resamples_and_the_file_passes_the_check(tmp_path):
@@ -71,12 +78,12 @@ def test_dt_resamples_and_the_file_passes_the_check(tmp_path):
 
 def test_csv_input_is_resampled(tmp_path):
     assert _cli("trajectory", "preload", "-o", "p.csv", cwd=tmp_path).returncode == 0
-    proc = _cli("trajectory", "p.csv", "--dt", "0.05", "-o", "q.csv", cwd=tmp_path)
+    # 48 ms is not a multiple of the file's 10 ms: the new samples are interpolated
+    proc = _cli("trajectory", "p.csv", "--dt", "0.048", "-o", "q.csv", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     traj = load_trajectory(tmp_path / "q.csv")
-    assert traj.n_samples == 121
-    # cubic Hermite on the quintic (degree 5) at h = 10 ms: error ~ h^4/384 max|x''''| < 1e-9 m
-    np.testing.assert_allclose(traj.x, preset("preload").at(traj.t)[0], rtol=0, atol=1e-9)
+    assert traj.n_samples == 126  # 6 s / 48 ms + 1
+    np.testing.assert_allclose(traj.x, preset("preload").at(traj.t)[0], rtol=0, atol=HERMITE_ATOL)
 
 
 def test_default_output_is_stdout(tmp_path):
