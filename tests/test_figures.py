@@ -29,6 +29,10 @@ EQ19_RTOL = 1e-12
 #: the samples is within half a step of the true one, 0.02 s allows the finder two samples.
 PEAK_T_TOL = 0.02  # s
 
+#: The peak reduction in percent from peaks that agree to EQ19_RTOL: 100 (p3 - p4) / p3 with
+#: p3 - p4 ~ 0.1 p3 loses one decade, so 1e-10 relative; 1e-9 allowed.
+PERCENT_RTOL = 1e-9
+
 #: The preload floor of the figures' power allocation (Fig. 4-5), N m.
 MU_FLOOR = 0.2
 
@@ -112,7 +116,7 @@ def test_findings_peak_reduction_is_the_presets_and_its_number():
     p3 = np.abs(_pinv_tau("3rrr", "paper")[0]).max()
     assert p4 < p3
     assert f["reproduced"] == "yes"
-    assert f["value"] == pytest.approx(100 * (p3 - p4) / p3, rel=1e-9)
+    assert f["value"] == pytest.approx(100 * (p3 - p4) / p3, rel=PERCENT_RTOL)
     assert f"{p4:.4g} N m" in f["ours"] and f"{p3:.4g} N m" in f["ours"]
 
 
@@ -137,7 +141,9 @@ def test_findings_signs_and_swing_are_the_presets_and_their_numbers():
     # Motors 1 and 3 swing most (the paper has 2 and 4): not reproduced.
     swing = np.ptp(tau, axis=0)
     assert set(np.argsort(-swing)[:2]) == {0, 2}
-    assert f["swing"]["value"] == pytest.approx(swing.tolist(), abs=2 * EQ19_RTOL)
+    # a range of two torques, each within EQ19_RTOL of the torque scale
+    swing_tol = 2 * EQ19_RTOL * np.abs(tau).max()
+    assert f["swing"]["value"] == pytest.approx(swing.tolist(), abs=swing_tol)
     assert f["swing"]["reproduced"] == "no"
 
 

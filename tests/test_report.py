@@ -233,6 +233,10 @@ def test_mp_certificate_cells_read_what_the_summary_has():
     assert mp_certificate_cells({"certificate": cert})[1] == "1.5e-09 W"
 
 
+#: e0 (1 + w t) exp(-w t) at w t = 1 against 2 / e: one exp and a few products, a few ulps.
+CLOSED_FORM_RTOL = 1e-15
+
+
 def test_decay_against_the_closed_form():
     # Synthetic runs: one on the closed form, one 10 % of e0 above it at every step.
     w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
@@ -253,7 +257,7 @@ def test_decay_against_the_closed_form():
     assert np.array_equal(runs[0].error_phi, exact.error_phi)
     # The closed form itself: e0 at t = 0, zero slope there, e0 2 / e at t = 1 / w.
     assert critically_damped(0.0, e0x, w) == e0x
-    assert critically_damped(1 / w, 1.0, w) == pytest.approx(2 / np.e, rel=1e-15)
+    assert critically_damped(1 / w, 1.0, w) == pytest.approx(2 / np.e, rel=CLOSED_FORM_RTOL)
 
 
 def test_capability_maps_join_the_conditioning_section_when_available():
