@@ -21,8 +21,10 @@ from rrr_drake.mechanism import (
 )
 
 #: The presets store base/attach points as 17-digit decimals of r (cos a, sin a); reading them
-#: back, radius and angle agree with the nominal values to a few ulps of 0.25 m and of pi.
+#: back, the radius agrees with the nominal value to a few ulps of 0.25 m (m) ...
 PRESET_GEOMETRY_TOL = 1e-15
+#: ... and atan2 of the point with the nominal angle to a few ulps of ~4 rad (rad).
+PRESET_ANGLE_TOL = 1e-14
 
 #: A valid 3-chain file; each bad-input case below edits one line of it.
 GOOD = """\
@@ -119,7 +121,7 @@ def test_presets_are_identical_chain_by_chain():
             for p, r in ((chain.base, 0.25), (chain.attach, 0.05)):
                 assert math.hypot(*p) == pytest.approx(r, abs=PRESET_GEOMETRY_TOL)
                 da = math.remainder(math.atan2(p[1], p[0]) - a, 2 * math.pi)
-                assert abs(da) <= PRESET_GEOMETRY_TOL * 10
+                assert abs(da) <= PRESET_ANGLE_TOL
 
 
 @pytest.mark.parametrize("name", PRESETS)
@@ -321,7 +323,7 @@ def test_proximal_inertia_is_the_rod_about_its_end(name):
     mech = load_mechanism(name)
     for c in mech.chains:
         for ln in (c.link1, c.link2):
-            assert ln.com == pytest.approx(ln.length / 2)  # the presets' links are rods
+            assert ln.com == pytest.approx(ln.length / 2, rel=ROD_TOL)  # the presets' are rods
             end = ln.mass * ln.length**2 / 3
             assert ln.inertia_proximal == pytest.approx(end, rel=ROD_TOL)
     ends = [c.link1.mass * c.link1.length**2 / 3 for c in mech.chains]
@@ -372,4 +374,6 @@ def test_a_common_attach_point_makes_J_rank_2():
         m = replace(mech, chains=chains)
         J = screw_jacobian(m, inverse_kinematics(m, np.zeros(3))).J
         conds.append(float(condition_number(J)[0]))
+    # The moment arm of the chains' forces scales with the attach radius, so cond(J) grows
+    # like 1 / shrink (27, 3.9e4, 3.9e7 here); each 1e-3 step must multiply it by >= 1e2.
     assert conds[0] < 100 and conds[1] > 1e2 * conds[0] and conds[2] > 1e2 * conds[1], conds
