@@ -15,6 +15,10 @@ import pytest
 
 from rrr_drake.errors import InputError
 from rrr_drake.io import atomic_write_bytes, atomic_write_text, check_output_file, streamed_write
+from rrr_drake.trajectory import preset
+
+#: Rows of ``id`` on its default trajectory (the paper's move).
+N_ROWS = preset("paper").n_samples
 
 
 def test_regular_file_is_replaced_and_keeps_its_mode(tmp_path):
@@ -123,9 +127,9 @@ def test_cli_dash_writes_the_csv_to_stdout_and_the_summary_to_stderr(tmp_path):
     proc = _cli("id", "-o", "-", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
-    assert lines[0].startswith("t,theta_1,") and len(lines) == 1 + 401
+    assert lines[0].startswith("t,theta_1,") and len(lines) == 1 + N_ROWS
     assert "peak single-motor |tau|" in proc.stderr
-    assert "wrote standard output (401 rows)" in proc.stderr
+    assert f"wrote standard output ({N_ROWS} rows)" in proc.stderr
     assert list(tmp_path.iterdir()) == []
 
 
@@ -157,7 +161,7 @@ def test_cli_dev_stdout_writes_into_the_pipe_and_keeps_the_link(tmp_path):
     proc = _cli("id", "-o", "/dev/stdout", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("t,theta_1,")
-    assert "wrote /dev/stdout (401 rows)" in proc.stdout
+    assert f"wrote /dev/stdout ({N_ROWS} rows)" in proc.stdout
     assert Path("/dev/stdout").is_symlink()
 
 
@@ -179,7 +183,7 @@ def test_cli_dev_stdout_onto_a_file_writes_through_the_shells_descriptor(tmp_pat
     assert proc.returncode == 0, proc.stderr
     assert out.stat().st_ino == inode
     text = out.read_text()
-    assert text.startswith("t,theta_1,") and "wrote /dev/stdout (401 rows)" in text
+    assert text.startswith("t,theta_1,") and f"wrote /dev/stdout ({N_ROWS} rows)" in text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
 
 
