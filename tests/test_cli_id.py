@@ -62,14 +62,16 @@ def test_id_writes_the_contract_csv(tmp_path, capsys, mech):
     assert header == _header(m.n)
     traj = preset("paper")
     assert data.shape == (traj.n_samples, len(header))
-    # Every column is where the header says: compare with a direct library call.
+    # Every column is where the header says: compare with a direct library call (a check of
+    # the command's plumbing; the numbers themselves are held to independent references in
+    # test_screw and test_drake_reference).
     dyn = inverse_dynamics(m, traj.x, traj.xi, traj.xi_dot, t=traj.t)
     tau = min_norm_torques(dyn.J, dyn.b)
     n = m.n
     expected = np.column_stack((traj.t, dyn.poses.theta1, dyn.theta_dot, dyn.b, tau, dyn.cond))
     scale = np.abs(expected).max(axis=0)
     assert np.all(np.abs(data - expected) <= CSV_RTOL * scale)
-    # J^T tau = b holds in the file (to the 12 digits written).
+    # J^T tau = b holds in the file (to the 12 digits written): a residual.
     J = dyn.J
     resid = (
         np.einsum("nij,ni->nj", J, data[:, 1 + 2 * n + 3 : 1 + 3 * n + 3])

@@ -1,6 +1,12 @@
 """Sweep specs and metrics: validation before any work, and the rows of a Dask run against the
 same metrics computed directly (hand-built mechanisms, the MathematicalProgram allocation, the
-report's conditioning map), without Dask."""
+report's conditioning map), without Dask.
+
+These are checks of the sweep's plumbing (spec paths, workers, the stored table), not of the
+metrics themselves: those are held to independent computations in test_screw,
+test_allocation, test_capability and test_simulation. Only the mechanisms (built by hand with
+dataclasses) and the allocation backend (the MathematicalProgram here, the closed form in the
+sweep) differ between the two sides."""
 
 from __future__ import annotations
 
