@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
@@ -514,17 +515,31 @@ def test_min_max_matches_linprog():
 
 def test_power_tiebreak_at_rest_gives_min_norm():
     # At the rest-to-rest ends thetadot = 0, Theta^2 = 0: only the tie-break eps tau^T tau is
-    # left, so the unbounded power optimum is the min-norm torque (Eq. 19) there.
-    mech, traj, dyn = case("4rrr", "preload")
-    r = run("4rrr", "preload", method="power-unbounded")
+    # left, so the unbounded power optimum is the min-norm torque (Eq. 19) there. Under gravity
+    # (the plane stood upright) the motors hold a static load at rest, so b != 0 there and the
+    # comparison is not one of zeros.
+    mech = replace(load_mechanism("4rrr"), gravity=(0.0, -9.81))
+    traj = load_trajectory("preload").subsample(SUB["preload"])
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    r = al.allocate(
+        mech, dyn.J, dyn.b, dyn.theta_dot, method="power-unbounded", backend="closed-form"
+    )
     rest = np.abs(dyn.theta_dot).max(axis=1) == 0
-    assert rest.any()
+    assert rest.sum() == 2  # both ends
     ref = pinv_torques(dyn.J, dyn.b)
-    np.testing.assert_allclose(r.tau[rest], ref[rest], atol=EXACT_REL)
+    scale = np.abs(ref[rest]).max()
+    assert scale > 1.0  # N m: the static load is carried
+    np.testing.assert_allclose(r.tau[rest], ref[rest], rtol=0, atol=EXACT_REL * scale)
     # (The size of eps is the library's own rule, al.TIEBREAK_REL; only its consequence, the
     # min-norm torque at rest above, is checked.)
     assert r.tiebreak > 0
-    # Continuous in t: no jump between samples larger than the largest torque change of Eq. 19.
+
+
+def test_unbounded_power_torques_are_continuous_in_t():
+    # No jump between samples larger than JUMP_FACTOR times the largest torque change of Eq. 19.
+    mech, traj, dyn = case("4rrr", "preload")
+    r = run("4rrr", "preload", method="power-unbounded")
+    ref = pinv_torques(dyn.J, dyn.b)
     jump = np.abs(np.diff(r.tau, axis=0)).max()
     assert jump <= JUMP_FACTOR * np.abs(np.diff(ref, axis=0)).max() + JUMP_SLACK
 
