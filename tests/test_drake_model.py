@@ -22,6 +22,7 @@ from rrr_drake.verification import REPO_ROOT
 #: Mass properties parsed back from the SDF against the mechanism: the generator writes
 #: repr() of every float, which round-trips exactly; Drake stores unit inertias (I / m) and
 #: multiplies back, so a few eps of rounding remain.
+#: Coordinates that are zero in the mechanism come back exactly zero (atol = 0).
 MASS_RTOL = 1e-14
 
 #: Joint positions from Drake's poses against the closed-form IK points, m: both are a few
@@ -103,13 +104,13 @@ def test_mass_properties_and_geometry_match_the_mechanism(spec):
     m, com, izz = _body_mass_properties(plant, model, names.platform)
     p = mech.platform
     assert m == pytest.approx(p.mass, rel=MASS_RTOL)
-    np.testing.assert_allclose(com[:2], p.com, rtol=MASS_RTOL, atol=1e-300)
+    np.testing.assert_allclose(com[:2], p.com, rtol=MASS_RTOL, atol=0)
     assert izz == pytest.approx(p.inertia, rel=MASS_RTOL)
     for i, c in enumerate(mech.chains, start=1):
         for j, ln in ((1, c.link1), (2, c.link2)):
             m, com, izz = _body_mass_properties(plant, model, names.link(i, j))
             assert m == pytest.approx(ln.mass, rel=MASS_RTOL)
-            np.testing.assert_allclose(com, [ln.com, 0.0, 0.0], rtol=MASS_RTOL, atol=1e-300)
+            np.testing.assert_allclose(com, [ln.com, 0.0, 0.0], rtol=MASS_RTOL, atol=0)
             assert izz == pytest.approx(ln.inertia, rel=MASS_RTOL)
     # Joint placement: at the IK configuration, joint i1 sits at O_i, joint i2 at B_i.
     x = np.array([[0.01, -0.02, 0.1]])
