@@ -70,7 +70,7 @@ def test_paper_move_covers_78_4_mm_at_10_g():
     # From rest at the origin with constant 98 m/s^2 along +x: s = a t^2 / 2, v = a t.
     np.testing.assert_array_equal(traj.x[0], 0.0)
     np.testing.assert_array_equal(traj.xi[0], 0.0)
-    np.testing.assert_allclose(traj.xi_dot, np.tile([98.0, 0.0, 0.0], (traj.n_samples, 1)))
+    np.testing.assert_array_equal(traj.xi_dot, np.tile([98.0, 0.0, 0.0], (traj.n_samples, 1)))
     assert traj.x[-1, 0] == pytest.approx(0.5 * 98.0 * 0.04**2, abs=EXACT_TOL)
     assert traj.x[-1, 0] == pytest.approx(0.0784, abs=EXACT_TOL)  # not the 80 mm of the text
     assert traj.xi[-1, 0] == pytest.approx(3.92, abs=EXACT_TOL)

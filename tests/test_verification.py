@@ -365,7 +365,7 @@ def test_a_flipped_working_mode_fails_the_working_mode_row():
     assert working_mode_row("t", flipped, points).passed
     row = working_mode_row("t", mech, points)
     assert not row.passed and row.max_abs == traj.n_samples and row.tol_on == "abs"
-    assert row.unit == "count" and row.max_rel == pytest.approx(1 / mech.n)
+    assert row.unit == "count" and row.max_rel == 1 / mech.n  # one chain of n, exactly
 
 
 def test_a_twist_inconsistent_with_the_poses_fails_the_fd_rows():
