@@ -75,6 +75,7 @@ def test_committed_sdfs_parse_in_a_plain_pydrake_session():
         text=True,
         check=True,
         cwd=REPO_ROOT,
+        timeout=120,  # s: a bound, so a hung parse fails instead of stalling the suite
     )
     out = json.loads(res.stdout.strip().splitlines()[-1])
     for path, n in zip(paths, (4, 3)):

@@ -355,7 +355,9 @@ def test_the_module_does_not_use_the_screw_code():
         "DrakeReference(load_mechanism('3rrr')).solve_trajectory(preset('paper', n_samples=3))\n"
         "print('rrr_drake.screw' in sys.modules)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )  # the timeout (s) only bounds a hang
     assert out.stdout.strip() == "False"
 
 

@@ -57,6 +57,7 @@ def report(tmp_path_factory):
         [sys.executable, "-m", "rrr_drake", "report", "--out", str(out), "--quick"],
         capture_output=True,
         text=True,
+        timeout=900,  # s: a bound, so a hung run fails instead of stalling the suite
     )
     assert proc.returncode == 0, proc.stderr
     return out, proc.stdout
