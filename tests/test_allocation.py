@@ -29,8 +29,9 @@ from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.trajectory import load_trajectory
 
-#: The closed form's contract: J^T tau = b and every bound hold to 1e-9 (N, N m).
-FEAS = 1e-9
+#: The closed form's contract: J^T tau = b and every bound hold to al.FEAS_TOL = 1e-9 (N, N m);
+#: it meets it to rounding (~1e-14).
+FEAS = al.FEAS_TOL
 
 #: The MathematicalProgram's contract, relative to the sample's torque scale: Clarabel stops at
 #: al.SOLVER_TOL (1e-10) in scaled units, so 1e-8 (al.MP_FEAS_REL) bounds its residuals.
