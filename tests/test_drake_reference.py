@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
-from rrr_drake.drake_model import make_sdf
+from rrr_drake.drake_model import ModelNames, make_sdf
 from rrr_drake.drake_reference import LOOP_CLOSURE_TOLERANCE, DrakeIDResult, DrakeReference
 from rrr_drake.errors import DrakeModelError, UnreachablePoseError
 from rrr_drake.kinematics import cross2, perp, rotation
@@ -112,7 +112,13 @@ def test_velocity_map_against_finite_differences_of_positions(spec):
         V_fd[:, j] = (8 * (q[1] - q[-1]) - (q[2] - q[-2])) / (12 * DX)
     scale = np.abs(V_fd).max()
     assert np.abs(res.V[0] - V_fd).max() / scale < FD_RTOL
-    J_fd = V_fd[ref._v1]
+    # rows of the actuated joints i1, found by name in Drake's plant
+    names = ModelNames(ref.mech.n)
+    v1 = [
+        ref.plant.GetJointByName(names.joint(i, 1)).velocity_start()
+        for i in range(1, 1 + ref.mech.n)
+    ]
+    J_fd = V_fd[v1]
     assert np.abs(res.J[0] - J_fd).max() / np.abs(J_fd).max() < FD_RTOL
 
 
