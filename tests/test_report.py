@@ -51,6 +51,8 @@ SECTIONS = (
 
 #: The terminal the report runs in (rows, columns): wide enough for the bar's sub-description.
 TERMINAL_SIZE = (24, 120)
+#: s: a bound on the run, so a hung one fails instead of stalling the suite.
+TERMINAL_TIMEOUT = 900
 
 
 def _run_in_terminal(argv: list[str]) -> tuple[int, str]:
@@ -58,15 +60,22 @@ def _run_in_terminal(argv: list[str]) -> tuple[int, str]:
     import fcntl
     import os
     import pty
+    import select
     import struct
     import termios
+    import time
 
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", *TERMINAL_SIZE, 0, 0))
     proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=slave, stderr=slave)
     os.close(slave)
     chunks = []
+    deadline = time.monotonic() + TERMINAL_TIMEOUT
     while True:
+        ready, _, _ = select.select([master], [], [], max(deadline - time.monotonic(), 0.0))
+        if not ready:  # a hung run fails instead of stalling the suite
+            proc.kill()
+            break
         try:
             data = os.read(master, 65536)
         except OSError:  # EIO: the child's side is closed
@@ -75,7 +84,7 @@ def _run_in_terminal(argv: list[str]) -> tuple[int, str]:
             break
         chunks.append(data)
     os.close(master)
-    return proc.wait(timeout=600), b"".join(chunks).decode("utf-8", "replace")
+    return proc.wait(timeout=60), b"".join(chunks).decode("utf-8", "replace")
 
 
 def _screen_lines(raw: str) -> list[str]:
