@@ -34,8 +34,8 @@ def _panel(fig, ax, m: CapabilityMap, data, title, label, *, vmin=None, vmax=Non
         data, origin="lower", extent=_extent(m), vmin=vmin, vmax=vmax, norm=norm, cmap="viridis"
     )
     ax.set_title(title, fontsize=9)
-    ax.set_xlabel("x, mm")
-    ax.set_ylabel("y, mm")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
     fig.colorbar(im, ax=ax, label=label)
     return im
 
@@ -54,17 +54,17 @@ def maps_figure(m: CapabilityMap):
     phi = f"phi = {m.phi:g} rad"
     cond = np.where(np.isfinite(m.cond), m.cond, np.nan)
     hi = float(np.nanmax(cond)) if np.any(np.isfinite(cond)) else 10.0
-    _panel(fig, axes[0, 0], m, cond, f"{m.mechanism}: cond(J), {phi}", "cond(J), 1",
+    _panel(fig, axes[0, 0], m, cond, f"{m.mechanism}: cond(J), {phi}", "cond(J) (1)",
            norm=LogNorm(vmin=1.0, vmax=max(hi, 10.0)))  # fmt: skip
     _panel(fig, axes[0, 1], m, m.sigma_min_Jx, f"{m.mechanism}: smallest singular value of J_x",
-           "sigma_min(J_x), 1 (unit wrench rows)")  # fmt: skip
+           "sigma_min(J_x) (1, unit wrench rows)")  # fmt: skip
     vmax = _finite_max([m.capability])
     _panel(fig, axes[1, 0], m, m.capability, f"{m.mechanism}: acceleration capability (at rest)",
-           "a_max, m/s^2", vmin=0.0, vmax=vmax)  # fmt: skip
+           "a_max (m/s^2)", vmin=0.0, vmax=vmax)  # fmt: skip
     if np.any(np.isfinite(m.capability_preload)):
         _panel(fig, axes[1, 1], m, m.capability_preload,
                f"{m.mechanism}: capability with preload mu >= {m.mu_min:g} N m",
-               "a_max, m/s^2", vmin=0.0, vmax=vmax)  # fmt: skip
+               "a_max (m/s^2)", vmin=0.0, vmax=vmax)  # fmt: skip
     else:
         axes[1, 1].set_axis_off()
         axes[1, 1].text(0.5, 0.5, "no preload: 3 chains,\nno actuation redundancy",
@@ -85,11 +85,11 @@ def compare_figure(maps: Sequence[CapabilityMap]):
     for row, m in zip(axes, maps):
         _panel(fig, row[0], m, m.capability,
                f"{m.mechanism}: acceleration capability, phi = {m.phi:g} rad",
-               "a_max, m/s^2", vmin=0.0, vmax=vmax)  # fmt: skip
+               "a_max (m/s^2)", vmin=0.0, vmax=vmax)  # fmt: skip
         if np.any(np.isfinite(m.capability_preload)):
             _panel(fig, row[1], m, m.capability_preload,
                    f"{m.mechanism}: with preload mu >= {m.mu_min:g} N m",
-                   "a_max, m/s^2", vmin=0.0, vmax=vmax)  # fmt: skip
+                   "a_max (m/s^2)", vmin=0.0, vmax=vmax)  # fmt: skip
         else:
             row[1].set_axis_off()
             row[1].text(0.5, 0.5, f"{m.mechanism}: no preload (3 chains)",

@@ -196,7 +196,7 @@ def test_comparison_figure_shares_one_scale_and_labels_units():
     assert images[0].get_clim() == (0.0, top)
     for ax in fig.axes:
         if ax.get_images():
-            assert ax.get_xlabel() == "x, mm" and ax.get_ylabel() == "y, mm"
+            assert ax.get_xlabel() == "x (mm)" and ax.get_ylabel() == "y (mm)"
         elif ax.axison:  # a colour bar
             assert "m/s^2" in ax.get_ylabel()
     import matplotlib.pyplot as plt
