@@ -13,6 +13,7 @@ The SDF is generated from a :class:`~rrr_drake.mechanism.Mechanism`; the committ
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import escape
@@ -86,8 +87,15 @@ class ModelNames:
 
 
 def _f(v: float) -> str:
-    r = repr(float(v))
-    return "0" if r in ("0.0", "-0.0") else r
+    """A number as SDFormat reads it back exactly (shortest round-trip repr).
+
+    SDFormat refuses subnormal numbers (|v| < 2.2e-308, "out of range"), so those are written
+    as 0: a change below 2.3e-308 in metres or kilograms, far under any physical precision.
+    """
+    v = float(v)
+    if abs(v) < sys.float_info.min:
+        return "0"
+    return repr(v)
 
 
 def _inertial(mass: float, izz: float, com=(0.0, 0.0)) -> str:

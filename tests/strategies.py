@@ -18,14 +18,17 @@ WELL_CONDITIONED = 1.0e3
 #: a 5-point stencil erred by 4e-4 relative while screw and Drake agreed to 4e-14), although
 #: cond(J) stays moderate there.
 REACH_MARGIN = 0.02
+#: Physical numbers only: a subnormal float (say a centre of mass 5.6e-314 m from its joint) is
+#: no geometry anyone builds, and SDFormat refuses to parse one.
+REAL = {"allow_subnormal": False}
 
 
 @st.composite
 def links(draw) -> Link:
-    length = draw(st.floats(0.14, 0.26))
-    mass = draw(st.floats(0.05, 0.6))
-    inertia = mass * length**2 / 12 * draw(st.floats(0.5, 1.5))
-    com = length * draw(st.floats(0.0, 1.0))
+    length = draw(st.floats(0.14, 0.26, **REAL))
+    mass = draw(st.floats(0.05, 0.6, **REAL))
+    inertia = mass * length**2 / 12 * draw(st.floats(0.5, 1.5, **REAL))
+    com = length * draw(st.floats(0.0, 1.0, **REAL))
     return Link(length=length, mass=mass, inertia=inertia, com=com)
 
 
@@ -33,14 +36,14 @@ def links(draw) -> Link:
 def mechanisms(draw, n_min: int = 3, n_max: int = 6) -> Mechanism:
     n = draw(st.integers(n_min, n_max))
     # Base angles: evenly spaced with a random jitter, so chains never coincide.
-    jitter = draw(st.lists(st.floats(-0.25, 0.25), min_size=n, max_size=n))
-    rot = draw(st.floats(0, 2 * np.pi))
+    jitter = draw(st.lists(st.floats(-0.25, 0.25, **REAL), min_size=n, max_size=n))
+    rot = draw(st.floats(0, 2 * np.pi, **REAL))
     chains = []
     for i in range(n):
         a = rot + 2 * np.pi * i / n + jitter[i] * 2 * np.pi / n
-        R = draw(st.floats(0.2, 0.3))
-        r = draw(st.floats(0.03, 0.07))
-        b = a + draw(st.floats(-0.3, 0.3))
+        R = draw(st.floats(0.2, 0.3, **REAL))
+        r = draw(st.floats(0.03, 0.07, **REAL))
+        b = a + draw(st.floats(-0.3, 0.3, **REAL))
         chains.append(
             Chain(
                 base=(R * np.cos(a), R * np.sin(a)),
@@ -51,11 +54,11 @@ def mechanisms(draw, n_min: int = 3, n_max: int = 6) -> Mechanism:
             )
         )
     platform = Platform(
-        mass=draw(st.floats(0.1, 1.0)),
-        inertia=draw(st.floats(1e-4, 2e-3)),
-        com=(draw(st.floats(-0.02, 0.02)), draw(st.floats(-0.02, 0.02))),
+        mass=draw(st.floats(0.1, 1.0, **REAL)),
+        inertia=draw(st.floats(1e-4, 2e-3, **REAL)),
+        com=(draw(st.floats(-0.02, 0.02, **REAL)), draw(st.floats(-0.02, 0.02, **REAL))),
     )
-    gravity = (draw(st.floats(-5, 5)), draw(st.floats(-10, 10)))
+    gravity = (draw(st.floats(-5, 5, **REAL)), draw(st.floats(-10, 10, **REAL)))
     return Mechanism(chains=tuple(chains), platform=platform, gravity=gravity, name=f"random-{n}")
 
 

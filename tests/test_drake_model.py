@@ -189,3 +189,15 @@ def test_cli_sdf_prints_the_committed_model_and_checks_it(capsys, tmp_path):
     assert main(["sdf", "-m", "4rrr", "--check", "-o", str(out)]) == 0
     assert "4 actuators, 4 constraints" in capsys.readouterr().err
     assert out.read_text() == committed_sdf_path("4rrr").read_text()
+
+
+def test_a_subnormal_coordinate_still_gives_a_model_drake_parses():
+    """SDFormat refuses subnormal numbers; the generator writes them as 0 (a change < 3e-308 m)."""
+    mech = load_mechanism("4rrr")
+    c0 = mech.chains[0]
+    tiny = 1.165e-308  # below the smallest normal double, 2.2e-308
+    odd = replace(mech, chains=(replace(c0, base=(c0.base[0], tiny)), *mech.chains[1:]))
+    plant, _ = make_plant(odd, time_step=1e-3)
+    link = plant.GetBodyByName(ModelNames(odd.n).link(1, 1))
+    p_WO = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), link).translation()
+    assert p_WO[0] == c0.base[0] and p_WO[1] == 0.0
