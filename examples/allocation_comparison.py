@@ -33,9 +33,9 @@ def main() -> None:
         summary = rd.summarize(res, prof.theta_dot, traj.t)
         residual = np.abs(np.einsum("kij,ki->kj", prof.J, res.tau) - prof.b).max()
         print(
-            f"{label}: peak |tau| {max(summary['peak_abs_tau']):.3f} N m, "
+            f"{label}: peak |tau| {max(summary['peak_abs_tau']):.4g} N m, "
             f"sign changes per motor {summary['sign_changes']}, "
-            f"energy {summary['energy_J']:.3f} J, {summary['n_infeasible']} infeasible samples, "
+            f"energy {summary['energy_J']:.4g} J, {summary['n_infeasible']} infeasible samples, "
             f"|J^T tau - b| <= {residual:.1e} N"
         )
 

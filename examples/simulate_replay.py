@@ -22,6 +22,7 @@ def main(out_dir: Path) -> None:
         f"of the plan, loops closed within {result.loop_gap.max() * 1e6:.2f} um"
     )
     html, _ = rd.export_html(mech, result)
+    out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / "replay.html"
     out.write_text(html)
     print(f"wrote {out}")

@@ -24,7 +24,7 @@ def test_there_are_examples():
 def test_example_runs(script: Path, tmp_path: Path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     proc = subprocess.run(
-        [sys.executable, str(script), str(tmp_path)],
+        [sys.executable, str(script)],  # as the docstrings say; outputs go to the cwd
         capture_output=True,
         text=True,
         cwd=tmp_path,
