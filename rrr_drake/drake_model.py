@@ -187,8 +187,14 @@ def _check_expressible(mech: Mechanism) -> None:
             )
 
 
-def make_sdf(mech: Mechanism, *, spec: str | None = None) -> str:
+def make_sdf(mech: Mechanism, *, spec: str | None = None, explicit_rotors: bool = False) -> str:
     """SDFormat 1.7 text of ``mech`` with one ``drake:ball_constraint`` per chain.
+
+    Args:
+        explicit_rotors: the drives are modelled by the caller as explicit rotor bodies
+            (the simulation's gear meshes): every joint{i}1 is then passive (no actuator, no
+            reflected inertia), and the caller adds the actuators. By default a chain's drive
+            is Drake's reflected inertia on its actuated joint.
 
     Raises:
         DrakeModelError: a mechanism this model cannot express (a non-finite number, which a
@@ -251,7 +257,10 @@ def make_sdf(mech: Mechanism, *, spec: str | None = None) -> str:
         )
         out.append(_link_xml(names.link(i, 1), (c.base[0], c.base[1]), l1, "0.2 0.4 0.8 1"))
         out.append(
-            _revolute_xml(names.joint(i, 1), names.ground, names.link(i, 1), extra=_rotor(c.drive))
+            _revolute_xml(
+                names.joint(i, 1), names.ground, names.link(i, 1), passive=explicit_rotors,
+                extra="" if explicit_rotors else _rotor(c.drive),
+            )  # fmt: skip
         )
         out.append(_link_xml(names.link(i, 2), (bx, c.base[1]), l2, "0.3 0.7 0.4 1"))
         out.append(
@@ -277,8 +286,12 @@ def committed_sdf_path(preset: str) -> Path:
     return Path(__file__).resolve().parent.parent / "sdf" / f"{preset}.sdf"
 
 
-def add_mechanism_to_plant(plant, mech: Mechanism, *, sdf_text: str | None = None):
+def add_mechanism_to_plant(
+    plant, mech: Mechanism, *, sdf_text: str | None = None, explicit_rotors: bool = False
+):
     """Parse the mechanism's SDF into ``plant`` (not finalized) with Drake's own Parser.
+
+    ``explicit_rotors``: see :func:`make_sdf`.
 
     Also sets the plant's gravity to the mechanism's in-plane gravity.
 
@@ -290,7 +303,7 @@ def add_mechanism_to_plant(plant, mech: Mechanism, *, sdf_text: str | None = Non
     """
     from pydrake.multibody.parsing import Parser
 
-    text = make_sdf(mech) if sdf_text is None else sdf_text
+    text = make_sdf(mech, explicit_rotors=explicit_rotors) if sdf_text is None else sdf_text
     try:
         (model,) = Parser(plant).AddModelsFromString(text, "sdf")
     except RuntimeError as exc:

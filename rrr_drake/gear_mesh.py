@@ -112,9 +112,19 @@ def default_coulomb_speed(drive: Drive, time_step: float) -> float:
     return time_step * drive.coulomb / (COULOMB_STEP_FRACTION * drive.rotor_inertia)
 
 
+def mesh_inertia(drive: Drive, link_inertia: float) -> float:
+    """J_eff of the mesh mode, 1 / (1 / (N^2 I_r) + 1 / J_link), kg m^2 (output side)."""
+    return 1.0 / (1.0 / drive.reflected_inertia + 1.0 / link_inertia)
+
+
+def mesh_frequency(drive: Drive, link_inertia: float) -> float:
+    """omega = sqrt(k / J_eff) of the mesh mode in contact, rad/s."""
+    return math.sqrt(drive.mesh_stiffness / mesh_inertia(drive, link_inertia))
+
+
 def mesh_critical_step(drive: Drive, link_inertia: float) -> float:
     """The explicit mesh's critical time step, s: the root of h^2 k / J + 2 h c / J = 4."""
-    J_eff = 1.0 / (1.0 / drive.reflected_inertia + 1.0 / link_inertia)
+    J_eff = mesh_inertia(drive, link_inertia)
     a, bc = drive.mesh_stiffness / J_eff, drive.mesh_damping / J_eff
     return (-bc + math.sqrt(bc * bc + 4.0 * a)) / a
 
@@ -136,7 +146,7 @@ def check_time_step(
             raise SimulationError(f"drive {i}: link inertia must be positive, got {J_l!r}")
         h_max = MESH_STEP_SAFETY * mesh_critical_step(d, J_l)
         if time_step > h_max:
-            J_eff = 1.0 / (1.0 / d.reflected_inertia + 1.0 / J_l)
+            J_eff = mesh_inertia(d, J_l)
             h_omega = time_step * math.sqrt(d.mesh_stiffness / J_eff)
             raise SimulationError(
                 f"drive {i}: time step h = {time_step:.3g} s is above the explicit gear mesh's "
@@ -289,11 +299,15 @@ def gear_drives_for(
     )
 
 
-def add_rotor(plant, *, name: str, drive: Drive, frame, p_FO=(0.0, 0.0, 0.0)):
+def add_rotor(
+    plant, *, name: str, drive: Drive, frame, p_FO=(0.0, 0.0, 0.0), model_instance=None
+):
     """Add a rotor body on its own actuated revolute joint about z through ``p_FO`` of ``frame``.
 
     The rotor has inertia I_r about z (mass :data:`ROTOR_MASS` on the axis); its joint angle is
-    the motor angle (N times the output angle when the mesh is centred).
+    the motor angle (N times the output angle when the mesh is centred). ``model_instance``:
+    where the body goes (needed once the plant holds a parsed model; default the plant's
+    default instance).
 
     Returns:
         (body, joint, actuator), named ``name``, ``name + "_joint"``, ``name + "_motor"``.
@@ -304,11 +318,13 @@ def add_rotor(plant, *, name: str, drive: Drive, frame, p_FO=(0.0, 0.0, 0.0)):
     if not (drive.rotor_inertia > 0.0):
         raise SimulationError(f"{name}: a simulated drive needs rotor_inertia > 0")
     g = drive.rotor_inertia / ROTOR_MASS
-    body = plant.AddRigidBody(
-        name,
-        SpatialInertia(
-            ROTOR_MASS, np.zeros(3), UnitInertia(_ROTOR_OFF_AXIS * g, _ROTOR_OFF_AXIS * g, g)
-        ),
+    M = SpatialInertia(
+        ROTOR_MASS, np.zeros(3), UnitInertia(_ROTOR_OFF_AXIS * g, _ROTOR_OFF_AXIS * g, g)
+    )
+    body = (
+        plant.AddRigidBody(name, M)
+        if model_instance is None
+        else plant.AddRigidBody(name, model_instance, M)
     )
     axis_frame = plant.AddFrame(
         FixedOffsetFrame(f"{name}_axis", frame, RigidTransform(np.asarray(p_FO, dtype=float)))

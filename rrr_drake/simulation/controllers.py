@@ -1,7 +1,11 @@
 """The Diagram's LeafSystems: the plan as a source, the controllers, the platform wrench.
 
 Every port is named; a controller reads the plan through the :class:`PlanSource` ports and the
-measured state through ``plant_state``, and writes ``actuation`` (the n motor torques, N m).
+measured state through ``plant_state``, and writes ``tau`` (the n output-side torques tau_i,
+N m, at joints i1) and ``actuation`` (the n motor torques, N m). Without drives the two are the
+same. With drives (:mod:`rrr_drake.drive`) the actuation is the motor-shaft torque of the
+controller's model, ``u_m = tau / N + I_r N thetaddot + c sign(thetadot) + d N thetadot``
+(:func:`rrr_drake.drive.motor_torques`): the reflected inertia and the friction included.
 
 * ``feedforward``: ``u = tau_plan(t_k)`` (the plan source's ``tau_plan`` drives the plant).
 * ``feedforward-pd`` (:class:`FeedforwardPDController`): ``u = tau_plan(t_k) + (J(x)^T)^+
@@ -24,6 +28,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
+from rrr_drake.drive import gear_ratios, motor_torques
 from rrr_drake.errors import SimulationError
 from rrr_drake.screw import inverse_dynamics
 from rrr_drake.simulation.plan import Plan
@@ -57,11 +62,12 @@ class PlanSource(LeafSystem):
     """The plan's samples at step k = round(t / h), one named output port per quantity.
 
     Output ports: ``x_ref``, ``xi_ref``, ``xi_step_ref`` (mean twist over the step that ends
-    at t_k), ``xi_dot_ref`` (3 each), ``tau_plan`` (n), ``mu_plan`` (1), ``wrench_plan`` (3,
+    at t_k), ``xi_dot_ref`` (3 each), ``tau_plan`` (n), ``tau_motor_plan`` (n: the plan's
+    motor torques, ``tau_motor`` or tau_plan itself), ``mu_plan`` (1), ``wrench_plan`` (3,
     zeros without a planned wrench) and, when the plan has it, ``Lam_ref`` (9, row-major).
     """
 
-    def __init__(self, plan: Plan) -> None:
+    def __init__(self, plan: Plan, *, tau_motor: np.ndarray | None = None) -> None:
         super().__init__()
         self.set_name("plan")
         self.plan = plan
@@ -73,6 +79,7 @@ class PlanSource(LeafSystem):
             "xi_step_ref": p.xi_step,
             "xi_dot_ref": p.xi_dot,
             "tau_plan": p.tau,
+            "tau_motor_plan": p.tau if tau_motor is None else np.asarray(tau_motor, float),
             "mu_plan": p.mu[:, None],
             "wrench_plan": wrench,
         }
@@ -90,39 +97,104 @@ class PlanSource(LeafSystem):
         return calc
 
 
-class FeedforwardPDController(LeafSystem):
-    """u = tau_plan + (J(x)^T)^+ Lam_ref (Kp e + Kd de), J at Drake's joint angles.
+class MotorRates:
+    """The velocity the feedback damps: the platform's twist, or with drives the twist the
+    motor encoders give, xi_m = (J^T J)^-1 J^T thetadot_m with thetadot_m,i = omega_r,i / N_i
+    (the link rate on a direct chain), J at Drake's joint angles.
 
-    Input ports: ``plant_state``, ``x_ref``, ``xi_ref``, ``tau_plan``, ``Lam_ref``.
-    Output port: ``actuation``.
+    A gear mesh is a spring between the motor that acts and the link that is measured. A PD
+    on the link's position and rate through it is unstable unless Kd < c / J_eff (two-inertia
+    model: the closed loop's s^3 coefficient c (J_r + J_l) must exceed J_r J_l Kd); for the
+    presets c / J_eff = 113 1/s, i.e. below 9 Hz at zeta = 1. Damping the motor's rate
+    (collocated) and correcting the link's position is stable up to Kp < k / (J_r + J_l)
+    (Routh on the same model): about 64 Hz for the presets with link i1 alone.
+
+    Args:
+        motor_v: per chain, the plant's v index of the joint its actuator turns, or None
+            (no drives: the platform's twist itself).
     """
 
-    def __init__(self, kinematics: ActualKinematics, gains: Gains) -> None:
+    def __init__(self, mech, motor_v: np.ndarray | None) -> None:
+        self.motor_v = None if motor_v is None else np.asarray(motor_v, dtype=int)
+        self._N = gear_ratios(mech)
+
+    def twist(self, v: np.ndarray, xi: np.ndarray, J: np.ndarray) -> np.ndarray:
+        """The damped twist from the plant's velocities ``v``, the platform's ``xi`` and J."""
+        if self.motor_v is None:
+            return xi
+        theta_dot = v[self.motor_v] / self._N
+        return np.linalg.solve(J.T @ J, J.T @ theta_dot)
+
+
+class _Memo:
+    """The last (key, value) of a controller's output: ``tau`` and ``actuation`` are one
+    evaluation (the plant reads one, the monitor the other, at the same context)."""
+
+    def __init__(self) -> None:
+        self.key, self.value = None, None
+
+    def get(self, context, state: np.ndarray, calc):
+        key = (context.get_time(), state.tobytes())
+        if key != self.key:
+            self.key, self.value = key, calc(context, state)
+        return self.value
+
+
+class FeedforwardPDController(LeafSystem):
+    """tau = tau_plan + (J(x)^T)^+ Lam_ref (Kp e + Kd de), J at Drake's joint angles.
+
+    The actuation is the plan's motor torques plus the feedback through the gears,
+    ``tau_motor_plan + (tau - tau_plan) / N`` (motor torques are affine in tau with slope
+    1/N; the rotor and friction terms are the plan's). Lam_ref is that of the links and the
+    platform: the rotors' reflected inertia makes the feedback softer than designed.
+
+    Input ports: ``plant_state``, ``x_ref``, ``xi_ref``, ``tau_plan``, ``tau_motor_plan``,
+    ``Lam_ref``. Output ports: ``tau``, ``actuation``.
+    """
+
+    def __init__(
+        self, kinematics: ActualKinematics, gains: Gains, *, motor_v: np.ndarray | None = None
+    ) -> None:
         super().__init__()
         self.set_name("feedforward-pd_controller")
+        self._rates = MotorRates(kinematics.mech, motor_v)
         s = kinematics.smap
         n = kinematics.mech.n
         self.kinematics, self.smap = kinematics, s
         self.kp, self.kd = gains.kp, gains.kd
+        self._N = gear_ratios(kinematics.mech)
+        self._memo = _Memo()
         self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
         self.DeclareVectorInputPort("x_ref", 3)
         self.DeclareVectorInputPort("xi_ref", 3)
         self.DeclareVectorInputPort("tau_plan", n)
+        self.DeclareVectorInputPort("tau_motor_plan", n)
         self.DeclareVectorInputPort("Lam_ref", 9)
-        self.DeclareVectorOutputPort("actuation", n, self._calc)
+        self.DeclareVectorOutputPort("tau", n, self._calc_tau)
+        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
 
-    def _calc(self, context, output) -> None:
-        s = self.smap
+    def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
         state = self.GetInputPort("plant_state").Eval(context)
+        return self._memo.get(context, state, self._compute)
+
+    def _calc_tau(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[0])
+
+    def _calc_actuation(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[1])
+
+    def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray]:
+        s = self.smap
         q, v = state[: s.nq], state[s.nq :]
         e = self.GetInputPort("x_ref").Eval(context) - s.pose(q)
         e[2] = wrap_angle(e[2])
-        de = self.GetInputPort("xi_ref").Eval(context) - s.twist(v)
-        Lam = self.GetInputPort("Lam_ref").Eval(context).reshape(3, 3)
         J = self.kinematics(q)[0]
+        de = self.GetInputPort("xi_ref").Eval(context) - self._rates.twist(v, s.twist(v), J)
+        Lam = self.GetInputPort("Lam_ref").Eval(context).reshape(3, 3)
         w = Lam @ (self.kp * e + self.kd * de)
-        tau = self.GetInputPort("tau_plan").Eval(context) + J @ np.linalg.solve(J.T @ J, w)
-        output.SetFromVector(tau)
+        fb = J @ np.linalg.solve(J.T @ J, w)
+        tau = self.GetInputPort("tau_plan").Eval(context) + fb
+        return tau, self.GetInputPort("tau_motor_plan").Eval(context) + fb / self._N
 
 
 class ComputedTorqueController(LeafSystem):
@@ -135,45 +207,71 @@ class ComputedTorqueController(LeafSystem):
     preload at the simulated pose: B(x)^T u = mu_plan exactly, whatever the tracking error,
     since range(J(x)) is orthogonal to B(x); the range part realises the commanded wrench.
     The planned external wrench is part of b (it is known); a disturbance is not.
+    With drives the actuation is :func:`rrr_drake.drive.motor_torques` of tau at the measured
+    link rates thetadot_i and the commanded accelerations thetaddot_i (those of a_cmd).
 
     Input ports: ``plant_state``, ``x_ref``, ``xi_ref`` (connected to the plan's
     ``xi_step_ref``: the plant's velocity state is the mean over the step just taken),
-    ``xi_dot_ref``, ``mu_plan``, ``wrench_plan``. Output port: ``actuation``.
+    ``xi_dot_ref``, ``mu_plan``, ``wrench_plan``. Output ports: ``tau``, ``actuation``.
     """
 
-    def __init__(self, kinematics: ActualKinematics, gains: Gains, *, wrench: bool) -> None:
+    def __init__(
+        self,
+        kinematics: ActualKinematics,
+        gains: Gains,
+        *,
+        wrench: bool,
+        motor_v: np.ndarray | None = None,
+    ) -> None:
         super().__init__()
         self.set_name("computed-torque_controller")
+        self._rates = MotorRates(kinematics.mech, motor_v)
         mech, smap = kinematics.mech, kinematics.smap
         self.kinematics, self.mech, self.smap = kinematics, mech, smap
         self.kp, self.kd = gains.kp, gains.kd
         self.wrench = wrench
+        self.drives = any(c.drive is not None for c in mech.chains)
+        self._memo = _Memo()
         self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)
         self.DeclareVectorInputPort("mu_plan", 1)
         self.DeclareVectorInputPort("wrench_plan", 3)
-        self.DeclareVectorOutputPort("actuation", mech.n, self._calc)
+        self.DeclareVectorOutputPort("tau", mech.n, self._calc_tau)
+        self.DeclareVectorOutputPort("actuation", mech.n, self._calc_actuation)
 
-    def _calc(self, context, output) -> None:
-        s = self.smap
+    def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
         state = self.GetInputPort("plant_state").Eval(context)
+        return self._memo.get(context, state, self._compute)
+
+    def _calc_tau(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[0])
+
+    def _calc_actuation(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[1])
+
+    def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray]:
+        s = self.smap
         q = state[: s.nq]
         x, xi = s.pose(q), s.twist(state[s.nq :])
         e = self.GetInputPort("x_ref").Eval(context) - x
         e[2] = wrap_angle(e[2])
-        de = self.GetInputPort("xi_ref").Eval(context) - xi
+        J, _, B = self.kinematics(q)
+        de = self.GetInputPort("xi_ref").Eval(context) - self._rates.twist(state[s.nq :], xi, J)
         a_cmd = self.GetInputPort("xi_dot_ref").Eval(context) + self.kd * de + self.kp * e
         w = self.GetInputPort("wrench_plan").Eval(context)[None, :] if self.wrench else None
-        b = inverse_dynamics(
+        dyn = inverse_dynamics(
             self.mech, x[None, :], xi[None, :], a_cmd[None, :], w, continuous=False,
             with_cond=False,
-        ).b[0]  # fmt: skip
-        J, _, B = self.kinematics(q)
-        tau = J @ np.linalg.solve(J.T @ J, b)
+        )  # fmt: skip
+        tau = J @ np.linalg.solve(J.T @ J, dyn.b[0])
         if B is not None:
             tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
-        output.SetFromVector(tau)
+        if not self.drives:
+            return tau, tau
+        theta_dot = state[s.nq :][s.v1]
+        u = motor_torques(self.mech, tau[None], theta_dot[None], dyn.theta_ddot[:1])[0]
+        return tau, u
 
 
 class PlatformWrenchSource(LeafSystem):

@@ -8,22 +8,36 @@
     PlatformWrenchSource (planned wrench + disturbance) --spatial_forces--> applied spatial force
 
 plus a Simulator whose :class:`RunMonitor` logs every step and stops a run that goes singular.
-The plant is built by :func:`add_plant`, apart from the controller wiring, so that a model with
-more bodies (rotors, gears) only replaces that function.
+The plant is built by :func:`add_plant`, apart from the controller wiring. With drives
+(:mod:`.drives`) it also holds a rotor per drive, and a :class:`~rrr_drake.gear_mesh.GearDrives`
+couples each rotor to its link i1 (plant state in, generalized forces out)::
+
+    MultibodyPlant --state--> GearDrives --generalized_force--> applied generalized force
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from rrr_drake.drive import has_drives, motor_torques
 from rrr_drake.errors import SimulationError
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT
 from rrr_drake.mechanism import Mechanism
+from rrr_drake.simulation.backlash import BacklashSummary
 from rrr_drake.simulation.controllers import (
     ComputedTorqueController,
     FeedforwardPDController,
     PlanSource,
     PlatformWrenchSource,
+)
+from rrr_drake.simulation.drives import (
+    DriveBodies,
+    add_drive_bodies,
+    make_gear_drives,
+    set_loaded_start,
+    set_rotor_rates,
 )
 from rrr_drake.simulation.log import RunLog
 from rrr_drake.simulation.measure import StepMeasurements
@@ -49,6 +63,8 @@ class SimulationSetup:
     cross_check: bool
     log: RunLog
     monitor: RunMonitor
+    drives: DriveBodies | None = None
+    gear: object = None
 
 
 def add_plant(builder, mech: Mechanism, *, time_step: float, reactions: bool):
@@ -58,6 +74,10 @@ def add_plant(builder, mech: Mechanism, *, time_step: float, reactions: bool):
         reactions: the plant computes its output ports (reaction forces, accelerations) from
             the current state and input (``use_sampled_output_ports=False``), for the
             per-step joint-reaction check.
+
+    Returns:
+        (plant, drive bodies or None): with drives, joints i1 are passive, each drive is a
+        rotor body on its own actuated joint, and the actuators are in chain order.
     """
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 
@@ -69,9 +89,13 @@ def add_plant(builder, mech: Mechanism, *, time_step: float, reactions: bool):
         use_sampled_output_ports=not reactions,
     )
     plant, _scene_graph = AddMultibodyPlant(config, builder)
-    add_mechanism_to_plant(plant, mech)
+    bodies = None
+    if has_drives(mech):
+        bodies = add_drive_bodies(plant, mech)
+    else:
+        add_mechanism_to_plant(plant, mech)
     plant.Finalize()
-    return plant
+    return plant, bodies
 
 
 def build_simulation(
@@ -113,21 +137,33 @@ def build_simulation(
     gains = gains or Gains()
     offset = initial_offset(offset)
     builder = DiagramBuilder()
-    plant = add_plant(builder, mech, time_step=plan.h, reactions=cross_check)
+    plant, bodies = add_plant(builder, mech, time_step=plan.h, reactions=cross_check)
     smap = StateMap.of(plant, mech.n)
     kin = ActualKinematics(mech, smap)
-
-    source = builder.AddSystem(PlanSource(plan))
+    gear = tau_motor = motor_v = None
+    if bodies is not None:
+        motor_v = np.array([j.velocity_start() for j in bodies.motor_joints], dtype=int)
+        gear = builder.AddSystem(make_gear_drives(plant, mech, bodies))
+        builder.Connect(plant.get_state_output_port(), gear.GetInputPort("state"))
+        builder.Connect(
+            gear.GetOutputPort("generalized_force"),
+            plant.get_applied_generalized_force_input_port(),
+        )
+        tau_motor = motor_torques(mech, plan.tau, plan.theta_dot, plan.theta_ddot)
+    source = builder.AddSystem(PlanSource(plan, tau_motor=tau_motor))
     ctrl = None
     if controller == "feedforward":
-        actuation = source.GetOutputPort("tau_plan")
+        actuation = source.GetOutputPort("tau_motor_plan")
+        tau_port = source.GetOutputPort("tau_plan")
     elif controller == "feedforward-pd":
-        ctrl = builder.AddSystem(FeedforwardPDController(kin, gains))
-        for name in ("x_ref", "xi_ref", "tau_plan", "Lam_ref"):
+        ctrl = builder.AddSystem(FeedforwardPDController(kin, gains, motor_v=motor_v))
+        for name in ("x_ref", "xi_ref", "tau_plan", "tau_motor_plan", "Lam_ref"):
             builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
     else:
         ctrl = builder.AddSystem(
-            ComputedTorqueController(kin, gains, wrench=plan.wrench is not None)
+            ComputedTorqueController(
+                kin, gains, wrench=plan.wrench is not None, motor_v=motor_v
+            )
         )
         builder.Connect(source.GetOutputPort("xi_step_ref"), ctrl.GetInputPort("xi_ref"))
         for name in ("x_ref", "xi_dot_ref", "mu_plan", "wrench_plan"):
@@ -135,6 +171,7 @@ def build_simulation(
     if ctrl is not None:
         builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
         actuation = ctrl.GetOutputPort("actuation")
+        tau_port = ctrl.GetOutputPort("tau")
     builder.Connect(actuation, plant.get_actuation_input_port())
     wrench_port = None
     if plan.wrench is not None or disturbance is not None:
@@ -153,11 +190,25 @@ def build_simulation(
     q0, v0 = smap.assembled_state(mech, plan.x[0] + offset, plan.xi[0])
     plant.SetPositions(pc, q0)
     plant.SetVelocities(pc, v0)
-    log = RunLog(plan, smap.nq, stream=stream, keep_series=keep_series, replay_stride=replay_stride)
+    backlash = None
+    if bodies is not None:
+        set_rotor_rates(plant, pc, bodies)
+        root = simulator.get_mutable_context()
+        tau0 = tau_port.Eval(tau_port.get_system().GetMyContextFromRoot(root))
+        set_loaded_start(plant, pc, bodies, np.array(tau0), plan.tau)
+        backlash = BacklashSummary(
+            geared=np.array([c.drive is not None for c in mech.chains]),
+            impact_steps=impact_window_steps(mech, plan.h),
+            h=plan.h,
+        )
+    log = RunLog(
+        plan, smap.nq, stream=stream, keep_series=keep_series, replay_stride=replay_stride,
+        backlash=backlash,
+    )  # fmt: skip
     measurements = StepMeasurements(plant, mech, kin, reactions=cross_check)
     monitor = RunMonitor(
         plant, measurements, log, wrench_port=wrench_port, cond_limit=cond_limit,
-        label=controller, progress=progress,
+        label=controller, progress=progress, tau_port=tau_port, drives=bodies, gear=gear,
     )  # fmt: skip
     simulator.set_monitor(monitor)
     return SimulationSetup(
@@ -173,4 +224,18 @@ def build_simulation(
         cross_check=cross_check,
         log=log,
         monitor=monitor,
+        drives=bodies,
+        gear=gear,
     )
+
+
+def impact_window_steps(mech: Mechanism, h: float) -> np.ndarray:
+    """Per chain, one period 2 pi / omega of its mesh mode in steps (0 for a direct drive)."""
+    from rrr_drake.gear_mesh import mesh_frequency
+
+    out = np.zeros(mech.n, dtype=int)
+    for i, c in enumerate(mech.chains):
+        if c.drive is not None:
+            w = mesh_frequency(c.drive, float(mech.I1_proximal[i]))
+            out[i] = int(np.ceil(2 * np.pi / w / h))
+    return out

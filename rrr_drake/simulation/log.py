@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rrr_drake.errors import SimulationError
+from rrr_drake.simulation.backlash import BacklashSummary
 from rrr_drake.simulation.measure import StepMeasurement
 from rrr_drake.simulation.plan import Plan
 
@@ -19,14 +20,38 @@ from rrr_drake.simulation.plan import Plan
 CSV_FORMAT = "%.12g"
 
 
-def csv_columns(n: int) -> list[str]:
+def csv_columns(n: int, *, drives: bool = False) -> list[str]:
     """The ``simulate`` CSV header (a contract): t, the planned and simulated pose, the
-    applied torques, the largest loop gap and the preload present."""
-    return (
+    applied torques, the largest loop gap and the preload present; with drives also
+    ``play_1..n``, ``flank_1..n`` and ``tau_mesh_1..n``."""
+    cols = (
         ["t", "x_ref", "y_ref", "phi_ref", "x", "y", "phi"]
         + [f"tau_{i}" for i in range(1, n + 1)]
         + ["loop_gap", "mu"]
     )
+    if drives:
+        for name in ("play", "flank", "tau_mesh"):
+            cols += [f"{name}_{i}" for i in range(1, n + 1)]
+    return cols
+
+
+@dataclass(frozen=True)
+class MeshRow:
+    """One step of the drive trains, per chain (n,) each.
+
+    Attributes:
+        u_motor: the actuation, motor-shaft torques (tau_i for a direct chain), N m.
+        theta_motor: the angles the actuators turn (rotor or joint i1), rad.
+        play: delta = theta_r / N - theta_l, rad (0 for a direct chain).
+        flank: +1, -1, 0 inside the gap (sign(tau_i) for a direct chain, which has no gap).
+        tau_mesh: the torque delivered to link i1 (the applied tau_i for a direct chain), N m.
+    """
+
+    u_motor: np.ndarray
+    theta_motor: np.ndarray
+    play: np.ndarray
+    flank: np.ndarray
+    tau_mesh: np.ndarray
 
 
 @dataclass
@@ -62,6 +87,7 @@ class RunSummary:
     kinetic_last: float = math.nan
     potential_first: float = math.nan
     potential_last: float = math.nan
+    backlash: BacklashSummary | None = None
 
     @property
     def rms_position_error(self) -> float:
@@ -99,6 +125,8 @@ class SimulationResult:
         energy: motor work up to t[k], (K,), J; kinetic, potential: the plant's, (K,), J;
         external_work: work of the wrench on the platform up to t[k], (K,), J.
         cond: cond(J) at the simulated pose, (K,).
+        play, flank, tau_mesh: with drives, per step and chain (K, n) (see :class:`MeshRow`);
+            (K, 0) without drives.
         summary: the running figures (:class:`RunSummary`).
         replay: states for :func:`rrr_drake.simulation.export_html`.
         controller, time_step, allocation: settings.
@@ -122,6 +150,9 @@ class SimulationResult:
     potential: np.ndarray
     external_work: np.ndarray
     cond: np.ndarray
+    play: np.ndarray
+    flank: np.ndarray
+    tau_mesh: np.ndarray
     summary: RunSummary
     replay: Replay
     controller: str
@@ -226,6 +257,8 @@ class RunLog:
         stream: a text file to write the CSV to, or None.
         keep_series: keep every row in memory (for the studies and the tests).
         replay_stride: keep every this-many-th state for a replay (without the series).
+        backlash: the running backlash figures of a run with drives (its rows then carry a
+            :class:`MeshRow` and the CSV the drive columns), or None.
     """
 
     def __init__(
@@ -236,15 +269,18 @@ class RunLog:
         stream=None,
         keep_series: bool = True,
         replay_stride: int | None = None,
+        backlash: BacklashSummary | None = None,
     ) -> None:
         self.plan = plan
         self.n, self.nq = plan.n, nq
         self.stream = stream
         self.keep_series = keep_series
         self.replay_stride = replay_stride
-        self.summary = RunSummary()
+        self.summary = RunSummary(backlash=backlash)
+        self.drives = backlash is not None
         K = plan.steps + 1 if keep_series else 0
         n = self.n
+        nd = n if self.drives else 0
         self._s = {
             "q": np.full((K, nq), np.nan),
             "x": np.full((K, 3), np.nan),
@@ -259,26 +295,48 @@ class RunLog:
             "potential": np.full(K, np.nan),
             "external_work": np.full(K, np.nan),
             "cond": np.full(K, np.nan),
+            "play": np.full((K, nd), np.nan),
+            "flank": np.full((K, nd), np.nan),
+            "tau_mesh": np.full((K, nd), np.nan),
         }
         self._replay: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._last = None  # the last row's state: the replay ends there
         self._prev = None  # (theta, x, u, wrench) of the previous row
-        self._line = ",".join([CSV_FORMAT] * len(csv_columns(n))) + "\n"
+        cols = csv_columns(n, drives=self.drives)
+        self._line = ",".join([CSV_FORMAT] * len(cols)) + "\n"
         if stream is not None:
-            stream.write(",".join(csv_columns(n)) + "\n")
+            stream.write(",".join(cols) + "\n")
 
     @property
     def rows(self) -> int:
         return self.summary.rows
 
-    def add(self, k: int, m: StepMeasurement, u: np.ndarray, wrench: np.ndarray, theta) -> None:
+    def add(
+        self,
+        k: int,
+        m: StepMeasurement,
+        u: np.ndarray,
+        wrench: np.ndarray,
+        theta,
+        mesh: MeshRow | None = None,
+    ) -> None:
         """Log step ``k`` (which must be the next row): measurement ``m``, torques ``u`` held
-        over the step, the platform wrench ``wrench`` over the step, motor angles ``theta``."""
+        over the step, the platform wrench ``wrench`` over the step, motor angles ``theta``.
+
+        With drives, ``u`` is the commanded output-side torque and ``mesh`` the drive trains'
+        row: the motor work is then u_motor . (theta_motor step), and the joint reactions are
+        compared with the torques delivered to links i1 (tau_mesh)."""
         s = self.summary
         if k != s.rows:
             raise SimulationError(f"run log: step {k} logged as row {s.rows}")
+        if self.drives != (mesh is not None):
+            raise SimulationError("run log: a drive row goes with a log of drives, only")
         p = self.plan
         t, x_ref = float(p.t[k]), p.x[k]
+        applied = tau_out = u
+        if mesh is not None:
+            u, theta, applied = mesh.u_motor, mesh.theta_motor, mesh.tau_mesh
+            s.backlash.add(mesh.flank, mesh.tau_mesh)
         if self._prev is not None:
             th0, x0, u0, w0 = self._prev
             s.motor_work += float(u0 @ (theta - th0))
@@ -305,7 +363,7 @@ class RunLog:
         mu_r = math.nan
         if m.tau_reaction is not None:
             s.max_reaction_mismatch = _nanmax(
-                s.max_reaction_mismatch, float(np.abs(u - m.tau_reaction).max())
+                s.max_reaction_mismatch, float(np.abs(applied - m.tau_reaction).max())
             )
             mu_r = m.mu_reaction
             s.max_mu_reaction_mismatch = _nanmax(s.max_mu_reaction_mismatch, abs(m.mu - mu_r))
@@ -314,7 +372,7 @@ class RunLog:
             row = self._s
             row["q"][k] = m.q
             row["x"][k] = m.x
-            row["tau"][k] = u
+            row["tau"][k] = tau_out
             row["loop_gap"][k] = m.gap
             row["mu"][k] = m.mu
             if m.tau_reaction is not None:
@@ -326,12 +384,16 @@ class RunLog:
             row["potential"][k] = m.potential
             row["external_work"][k] = s.external_work
             row["cond"][k] = m.cond
+            if mesh is not None:
+                row["play"][k], row["flank"][k] = mesh.play, mesh.flank
+                row["tau_mesh"][k] = mesh.tau_mesh
         elif self.replay_stride:
             if k % self.replay_stride == 0:
                 self._replay.append((k, m.q.copy(), m.x.copy()))
             self._last = (k, m.q, m.x)
         if self.stream is not None:
-            self.stream.write(self._line % (t, *x_ref, *m.x, *u, m.gap, m.mu))
+            extra = () if mesh is None else (*mesh.play, *mesh.flank, *mesh.tau_mesh)
+            self.stream.write(self._line % (t, *x_ref, *m.x, *tau_out, m.gap, m.mu, *extra))
         s.rows += 1
 
     def result(self, *, wall_time: float, stopped: str | None, **labels) -> SimulationResult:

@@ -13,7 +13,7 @@ import numpy as np
 from pydrake.systems.framework import EventStatus
 
 from rrr_drake.simulation.controllers import step_index
-from rrr_drake.simulation.log import RunLog
+from rrr_drake.simulation.log import MeshRow, RunLog
 from rrr_drake.simulation.measure import StepMeasurement, StepMeasurements
 from rrr_drake.simulation.settings import LOOP_GAP_LIMIT
 
@@ -47,12 +47,22 @@ class RunMonitor:
         cond_limit: stop above this cond(J).
         label: the controller's name, for the stop message.
         progress: a :class:`rrr_drake.progress.Progress` advanced once per step, or None.
+        tau_port: the output port of the commanded output-side torques tau_i (the controller's
+            ``tau``), or None when the actuation is tau itself.
+        drives, gear: with drives, the :class:`~rrr_drake.simulation.drives.DriveBodies` and
+            the :class:`~rrr_drake.gear_mesh.GearDrives` system whose outputs are logged.
     """
 
     def __init__(self, plant, measurements: StepMeasurements, log: RunLog, *, wrench_port,
-                 cond_limit: float, label: str, progress=None) -> None:  # fmt: skip
+                 cond_limit: float, label: str, progress=None, tau_port=None, drives=None,
+                 gear=None) -> None:  # fmt: skip
         self.plant, self.measurements, self.log = plant, measurements, log
         self.wrench_port = wrench_port
+        self.tau_port, self.drives, self.gear = tau_port, drives, gear
+        if drives is not None:
+            self._geared = drives.geared
+            self._direct = np.setdiff1d(np.arange(measurements.mech.n), drives.geared)
+            self._motor_q = drives.motor_positions()
         self.cond_limit, self.label, self.progress = cond_limit, label, progress
         self.stopped: str | None = None
         self._mode0 = None
@@ -64,7 +74,10 @@ class RunMonitor:
         k = step_index(root_context.get_time(), plan.h, plan.steps)
         pc = self.plant.GetMyContextFromRoot(root_context)
         u = self.plant.get_actuation_input_port().Eval(pc)
-        m = self.measurements(pc, u)
+        tau = u
+        if self.tau_port is not None:
+            tau = self.tau_port.Eval(self.tau_port.get_system().GetMyContextFromRoot(root_context))
+        m = self.measurements(pc, tau)
         if self._mode0 is None:
             self._mode0 = m.mode
         why = stop_reason(m, self._mode0, self.cond_limit)
@@ -80,7 +93,24 @@ class RunMonitor:
             w = self.wrench_port.Eval(
                 self.wrench_port.get_system().GetMyContextFromRoot(root_context)
             )
-        self.log.add(k, m, u, w, m.q[self._q1])
+        mesh = None if self.drives is None else self._mesh_row(root_context, m.q, u, tau)
+        self.log.add(k, m, tau, w, m.q[self._q1], mesh)
         if self.progress is not None:
             self.progress.update()
         return EventStatus.Succeeded()
+
+    def _mesh_row(self, root_context, q: np.ndarray, u: np.ndarray, tau: np.ndarray) -> MeshRow:
+        """The drive trains' row, per chain: a direct chain has no play, its flank is the sign
+        of its torque and it delivers tau_i itself."""
+        gc = self.gear.GetMyContextFromRoot(root_context)
+        g, d = self._geared, self._direct
+        n = u.shape[0]
+        play, flank, tau_mesh = np.zeros(n), np.zeros(n), np.zeros(n)
+        play[g] = self.gear.GetOutputPort("play").Eval(gc)
+        flank[g] = self.gear.GetOutputPort("flank").Eval(gc)
+        tau_mesh[g] = self.gear.GetOutputPort("tau_mesh").Eval(gc)
+        flank[d], tau_mesh[d] = np.sign(tau[d]), tau[d]
+        return MeshRow(
+            u_motor=np.array(u), theta_motor=q[self._motor_q], play=play, flank=flank,
+            tau_mesh=tau_mesh,
+        )  # fmt: skip

@@ -49,6 +49,7 @@ class Plan:
             (K+1, 3, 3), or None when not asked for (only ``feedforward-pd`` needs it).
         theta1, theta2: absolute link angles of the plan, (K+1, n), rad (continuous).
         theta_dot, omega2: rates of links i1 and i2, (K+1, n), rad/s.
+        theta_ddot: acceleration of link i1, (K+1, n), rad/s^2 (for the drives' motor torques).
         allocation: a label of the allocation used.
         name: the trajectory's name.
     """
@@ -70,6 +71,7 @@ class Plan:
     omega2: np.ndarray
     allocation: str
     name: str = "plan"
+    theta_ddot: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -268,7 +270,7 @@ def make_plan(
     J = np.empty((N, n, 3))
     b = np.empty((N, 3))
     theta1, theta2 = np.empty((N, n)), np.empty((N, n))
-    theta_dot, omega2 = np.empty((N, n)), np.empty((N, n))
+    theta_dot, omega2, theta_ddot = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
     for j0 in range(0, N, PLAN_BLOCK):
         sl = slice(j0, min(j0 + PLAN_BLOCK, N))
         w = None if wrench is None else wrench[sl]
@@ -276,7 +278,7 @@ def make_plan(
         check_conditioning(dyn.cond, t=t[sl], limit=cond_limit)
         J[sl], b[sl] = dyn.J, dyn.b
         theta1[sl], theta2[sl] = dyn.poses.theta1, dyn.poses.theta2
-        theta_dot[sl], omega2[sl] = dyn.theta_dot, dyn.omega2
+        theta_dot[sl], omega2[sl], theta_ddot[sl] = dyn.theta_dot, dyn.omega2, dyn.theta_ddot
     tau, mu = allocate_plan(mech, J, b, theta_dot, allocation, t=t)
     return Plan(
         h=h,
@@ -296,4 +298,5 @@ def make_plan(
         omega2=omega2,
         allocation=allocation.describe(),
         name=traj.name,
+        theta_ddot=theta_ddot,
     )

@@ -81,6 +81,8 @@ def export_html(mech: Mechanism, result: SimulationResult) -> tuple[str, float]:
     from pydrake.systems.framework import DiagramBuilder
 
     from rrr_drake.drake_model import add_mechanism_to_plant
+    from rrr_drake.drive import has_drives
+    from rrr_drake.simulation.drives import add_drive_bodies
 
     rp = result.replay
     if rp.t.shape[0] < 1:
@@ -94,7 +96,10 @@ def export_html(mech: Mechanism, result: SimulationResult) -> tuple[str, float]:
         plant, scene_graph = AddMultibodyPlant(
             MultibodyPlantConfig(time_step=result.time_step), builder
         )
-        add_mechanism_to_plant(plant, mech)
+        if has_drives(mech):  # the run's plant: rotors on their own joints
+            add_drive_bodies(plant, mech)
+        else:
+            add_mechanism_to_plant(plant, mech)
         plant.Finalize()
         vis = MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1.0 / HTML_FPS)
