@@ -258,7 +258,10 @@ def make_sdf(mech: Mechanism, *, spec: str | None = None, explicit_rotors: bool 
         out.append(_link_xml(names.link(i, 1), (c.base[0], c.base[1]), l1, "0.2 0.4 0.8 1"))
         out.append(
             _revolute_xml(
-                names.joint(i, 1), names.ground, names.link(i, 1), passive=explicit_rotors,
+                names.joint(i, 1),
+                names.ground,
+                names.link(i, 1),
+                passive=explicit_rotors,
                 extra="" if explicit_rotors else _rotor(c.drive),
             )  # fmt: skip
         )

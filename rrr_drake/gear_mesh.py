@@ -299,9 +299,7 @@ def gear_drives_for(
     )
 
 
-def add_rotor(
-    plant, *, name: str, drive: Drive, frame, p_FO=(0.0, 0.0, 0.0), model_instance=None
-):
+def add_rotor(plant, *, name: str, drive: Drive, frame, p_FO=(0.0, 0.0, 0.0), model_instance=None):
     """Add a rotor body on its own actuated revolute joint about z through ``p_FO`` of ``frame``.
 
     The rotor has inertia I_r about z (mass :data:`ROTOR_MASS` on the axis); its joint angle is

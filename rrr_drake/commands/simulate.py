@@ -1,12 +1,13 @@
 """``rrr-drake simulate``: the mechanism in a Drake Diagram, driven by the allocated torques.
 
-Output CSV (a contract): ``t,x_ref,y_ref,phi_ref,x,y,phi,tau_1..tau_n,loop_gap,mu``, one row
-per time step, streamed to a temporary file beside ``--out`` as the run goes and renamed onto
-it at the end. A run that the mechanism stops early (a singular configuration, a chain passing
-through alignment, a torn loop) still writes the complete rows logged up to then, prints their
-summary and exits 2 with one line naming the time; a plan that cannot be simulated at all
-(unreachable or singular planned pose, infeasible allocation, bad options, a time step that
-does not divide the duration or makes too many steps) writes nothing.
+Output CSV (a contract): ``t,x_ref,y_ref,phi_ref,x,y,phi,tau_1..tau_n,loop_gap,mu`` (with drives
+followed by ``play_1..n,flank_1..n,tau_mesh_1..n``), one row per time step, streamed to a
+temporary file beside ``--out`` as the run goes and renamed onto it at the end. A run that the
+mechanism stops early (a singular configuration, a chain passing through alignment, a torn loop)
+still writes the complete rows logged up to then, prints their summary and exits 2 with one line
+naming the time; a plan that cannot be simulated at all (unreachable or singular planned pose,
+infeasible allocation, bad options, a time step that does not divide the duration or makes too
+many steps) writes nothing.
 """
 
 from __future__ import annotations
@@ -164,11 +165,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def simulate_columns(n: int) -> list[str]:
+def simulate_columns(n: int, *, drives: bool = False) -> list[str]:
     """The ``simulate`` CSV header (a contract)."""
     from rrr_drake.simulation import csv_columns
 
-    return csv_columns(n)
+    return csv_columns(n, drives=drives)
 
 
 def _um(v: float) -> str:
@@ -211,16 +212,42 @@ def summary_lines(res, *, gains=None) -> list[str]:
             f"  joint reactions    max |u - tau| {s.max_reaction_mismatch:.2g} N m (motor "
             "torques rebuilt from Drake's joint reactions and accelerations)"
         )
+    if s.backlash is not None:
+        lines += backlash_lines(s.backlash)
     dV = s.potential_last - s.potential_first
     dT = s.kinetic_last - s.kinetic_first
     lines += [
         f"  energy balance     supplied {res.energy_supplied:.6g} J (motors {s.motor_work:.6g}"
         f" J, external wrench {s.external_work:.6g} J) against stored {res.energy_stored:.6g} J"
         f" (kinetic {dT:.6g} J, potential {dV:.6g} J); difference "
-        f"{res.energy_supplied - res.energy_stored:.3g} J (SAP's time stepping dissipates O(h))",
+        f"{res.energy_supplied - res.energy_stored:.3g} J (SAP's time stepping dissipates O(h)"
+        + (
+            "; with drives also friction, mesh damping and the mesh springs' energy)"
+            if s.backlash is not None
+            else ")"
+        ),
         f"  real-time factor   {res.realtime_factor:.3g} ({res.simulated_time:.4g} s simulated "
         f"in {res.wall_time:.3g} s of stepping)",
     ]
+    return lines
+
+
+def backlash_lines(bl) -> list[str]:
+    """Per motor: backlash crossings, time inside the gap, largest mesh impact torque."""
+    lines = [
+        "  backlash           per motor: flank crossings (+1 <-> -1), time inside the gap, "
+        "largest impact torque (within one mesh period of a contact from the gap)"
+    ]
+    for i, (c, t, imp) in enumerate(
+        zip(bl.crossings_per_motor, bl.time_in_gap, bl.impact_torque, strict=True), start=1
+    ):
+        if math.isnan(c):
+            lines.append(f"    motor {i}: direct drive (no play)")
+            continue
+        lines.append(
+            f"    motor {i}: {int(c)} crossings, {t:.4g} s in the gap, impact {imp:.4g} N m"
+        )
+    lines.append(f"    total {bl.total_crossings} crossings")
     return lines
 
 
@@ -231,6 +258,7 @@ def run(args: argparse.Namespace) -> int:
         Gains,
         InfeasiblePlanError,
         build_simulation,
+        check_drive_step,
         export_html,
         external_urls,
         make_plan,
@@ -252,6 +280,7 @@ def run(args: argparse.Namespace) -> int:
         hold_pattern=args.hold_pattern,
         backend=args.allocation_backend,
     )
+    check_drive_step(mech, args.time_step)
     try:
         plan = make_plan(
             mech,

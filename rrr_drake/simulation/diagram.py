@@ -161,9 +161,7 @@ def build_simulation(
             builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
     else:
         ctrl = builder.AddSystem(
-            ComputedTorqueController(
-                kin, gains, wrench=plan.wrench is not None, motor_v=motor_v
-            )
+            ComputedTorqueController(kin, gains, wrench=plan.wrench is not None, motor_v=motor_v)
         )
         builder.Connect(source.GetOutputPort("xi_step_ref"), ctrl.GetInputPort("xi_ref"))
         for name in ("x_ref", "xi_dot_ref", "mu_plan", "wrench_plan"):

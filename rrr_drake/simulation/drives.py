@@ -93,6 +93,24 @@ def add_drive_bodies(plant, mech: Mechanism) -> DriveBodies:
     )
 
 
+def check_drive_step(mech: Mechanism, time_step: float) -> None:
+    """Refuse, before anything is computed, a time step above a gear mesh's stability limit.
+
+    Raises:
+        SimulationError: one line naming the drive (see
+            :func:`rrr_drake.gear_mesh.check_time_step`).
+    """
+    from rrr_drake.gear_mesh import check_time_step
+
+    geared = [i for i, c in enumerate(mech.chains) if c.drive is not None]
+    if geared:
+        check_time_step(
+            [mech.chains[i].drive for i in geared],
+            [float(mech.I1_proximal[i]) for i in geared],
+            float(time_step),
+        )
+
+
 def make_gear_drives(plant, mech: Mechanism, bodies: DriveBodies):
     """The :class:`~rrr_drake.gear_mesh.GearDrives` of a finalized plant (its stability check
     runs here: a time step above a mesh's limit raises SimulationError before any run)."""

@@ -16,6 +16,7 @@ from rrr_drake.errors import (
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.diagram import SimulationSetup, build_simulation
+from rrr_drake.simulation.drives import check_drive_step
 from rrr_drake.simulation.log import SimulationResult
 from rrr_drake.simulation.plan import make_plan
 from rrr_drake.simulation.settings import (
@@ -89,6 +90,7 @@ def simulate(
     A run the monitor stops returns normally with ``result.stopped`` set and the rows logged
     up to then; a bad plan raises before anything is simulated.
     """
+    check_drive_step(mech, time_step)
     plan = make_plan(
         mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
         cond_limit=cond_limit, with_inertia=controller == "feedforward-pd", max_steps=max_steps,
