@@ -4,7 +4,8 @@ Figures are measured, never asserted in tests. ``run_benchmarks`` returns a dict
 include a contract read by other tools:
 ``screw_id_samples_per_s``, ``drake_reference_us_per_sample``, ``mp_allocation_us_per_sample``,
 ``closed_form_allocation_us_per_sample``, ``sim_realtime_factor_h1e-3``,
-``sim_realtime_factor_h1e-4``, ``peak_memory_mb_n1e5``, ``machine``, ``versions``.
+``sim_realtime_factor_h1e-4``, ``sim_realtime_factor_geared_h1e-4``, ``peak_memory_mb_n1e5``,
+``machine``, ``versions``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ TARGETS = {
     "mp_allocation_us_per_sample": ("<=", 1000.0),
     "drake_reference_us_per_sample": ("<=", 200.0),
     "sim_realtime_factor_h1e-3": (">=", 1.0),  # computed-torque, every per-step measurement
+    "sim_realtime_factor_geared_h1e-4": (">=", 0.2),  # the same with rotors and gear meshes
 }
 
 
@@ -178,12 +180,26 @@ def bench_simulation(time_step: float, duration: float) -> float:
     )
 
 
+def bench_simulation_geared(time_step: float, duration: float) -> float:
+    """Real-time factor of computed-torque on ``4rrr-geared`` (rotors, gear meshes, the drive
+    columns of the log) on the circle, allocation power with a held pattern."""
+    from rrr_drake.simulation import AllocationSettings, realtime_factor
+
+    settings = AllocationSettings(
+        method="power", preload_min=0.2, tau_min=0.1, hold_pattern=True
+    )
+    return realtime_factor(
+        load_mechanism("4rrr-geared"), time_step=time_step, duration=duration,
+        controller="computed-torque", allocation=settings,
+    )  # fmt: skip
+
+
 def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
     """Run every benchmark; ``quick`` shrinks sizes (for tests of the plumbing only)."""
     from rrr_drake.progress import Progress
 
     sizes = (1_000, 100_000) if quick else (1_000, 10_000, 100_000)  # the key is N = 1e5
-    steps = 6
+    steps = 7
     with Progress(steps, "bench", enabled=progress) as bar:
         screw = bench_screw(sizes)
         bar.update()
@@ -196,6 +212,8 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         rtf3 = bench_simulation(1e-3, 0.04 if quick else 0.2)
         bar.update()
         rtf4 = bench_simulation(1e-4, 0.004 if quick else 0.04)
+        bar.update()
+        rtf4g = bench_simulation_geared(1e-4, 0.004 if quick else 0.04)
         bar.update()
     sps = screw["samples_per_s"]
     top = max(sps)
@@ -216,6 +234,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         "allocation_certificates": certificates,
         "sim_realtime_factor_h1e-3": rtf3,
         "sim_realtime_factor_h1e-4": rtf4,
+        "sim_realtime_factor_geared_h1e-4": rtf4g,
         "peak_memory_mb_n1e5": screw["peak_memory_mb_n1e5"],
         "machine": machine_info(),
         "versions": versions(),
@@ -270,6 +289,11 @@ def format_table(res: dict) -> str:
             target("sim_realtime_factor_h1e-3"),
         ),
         ("sim_realtime_factor_h1e-4 (computed-torque)", res["sim_realtime_factor_h1e-4"], ""),
+        (
+            "sim_realtime_factor_geared_h1e-4 (computed-torque, 4rrr-geared)",
+            res["sim_realtime_factor_geared_h1e-4"],
+            target("sim_realtime_factor_geared_h1e-4"),
+        ),
         ("peak_memory_mb_n1e5 (screw ID)", res["peak_memory_mb_n1e5"], ""),
     ]
     w = max(len(r[0]) for r in rows)

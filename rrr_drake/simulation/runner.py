@@ -111,6 +111,7 @@ def realtime_factor(
     controller: str = "computed-torque",
     trajectory: str = "circle",
     cross_check: bool = True,
+    allocation: AllocationSettings | None = None,
 ) -> float:
     """Real-time factor of a run of ``duration`` s of a trajectory preset (for the bench).
 
@@ -130,6 +131,7 @@ def realtime_factor(
             cross_check=cross_check,
             stream=sink,
             keep_series=False,
+            allocation=allocation,
         )
     if res.stopped:
         raise SimulationError(res.stopped)
