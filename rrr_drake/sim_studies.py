@@ -461,9 +461,10 @@ def preload_study(
 
 def verification_checks(quick: bool = False) -> list[CheckResult]:
     """Rows for ``rrr-drake verify`` (see :func:`rrr_drake.sim_checks.verification_rows`)."""
+    from rrr_drake import drive_studies
     from rrr_drake.sim_checks import verification_rows
 
-    return verification_rows(quick)
+    return list(verification_rows(quick)) + drive_studies.verification_checks()
 
 
 def study_data(quick: bool = False) -> dict:
