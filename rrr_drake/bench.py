@@ -180,17 +180,22 @@ def bench_simulation(time_step: float, duration: float) -> float:
     )
 
 
+#: The geared bench's servo loop: computed-torque every 1 ms (10 plant steps at h = 1e-4 s),
+#: the rate of a gearmotor's position loop; the meshes need the 1e-4 s step, the control not.
+GEARED_CONTROL_PERIOD = 1.0e-3
+
+
 def bench_simulation_geared(time_step: float, duration: float) -> float:
     """Real-time factor of computed-torque on ``4rrr-geared`` (rotors, gear meshes, the drive
-    columns of the log) on the circle, allocation power with a held pattern."""
+    columns of the log and the joint-reaction check) on the circle, allocation power with a
+    held pattern, the controller at :data:`GEARED_CONTROL_PERIOD`."""
     from rrr_drake.simulation import AllocationSettings, realtime_factor
 
-    settings = AllocationSettings(
-        method="power", preload_min=0.2, tau_min=0.1, hold_pattern=True
-    )
+    settings = AllocationSettings(method="power", preload_min=0.2, tau_min=0.1, hold_pattern=True)
     return realtime_factor(
         load_mechanism("4rrr-geared"), time_step=time_step, duration=duration,
         controller="computed-torque", allocation=settings,
+        control_period=max(GEARED_CONTROL_PERIOD, time_step),
     )  # fmt: skip
 
 
@@ -290,7 +295,7 @@ def format_table(res: dict) -> str:
         ),
         ("sim_realtime_factor_h1e-4 (computed-torque)", res["sim_realtime_factor_h1e-4"], ""),
         (
-            "sim_realtime_factor_geared_h1e-4 (computed-torque, 4rrr-geared)",
+            "sim_realtime_factor_geared_h1e-4 (computed-torque at 1 kHz, 4rrr-geared)",
             res["sim_realtime_factor_geared_h1e-4"],
             target("sim_realtime_factor_geared_h1e-4"),
         ),

@@ -99,9 +99,7 @@ def backlash_run(mechanism: str, move: str, allocation: str) -> BacklashRun:
 def backlash_study() -> tuple[BacklashRun, ...]:
     """Every run of the study (4rrr-geared: 2 moves x 3 allocations; 3rrr-geared: 2 moves,
     min-norm, its only allocation). Cached per process."""
-    runs = [
-        backlash_run("4rrr-geared", move, alloc) for move in MOVES for alloc in ALLOCATIONS
-    ]
+    runs = [backlash_run("4rrr-geared", move, alloc) for move in MOVES for alloc in ALLOCATIONS]
     runs += [backlash_run("3rrr-geared", move, "min-norm") for move in MOVES]
     return tuple(runs)
 

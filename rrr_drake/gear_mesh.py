@@ -229,6 +229,7 @@ class GearDrives(LeafSystem):
         self._iv_l = nq + np.array(link_v, int)
         self._jr, self._jl = np.array(rotor_v, int), np.array(link_v, int)
         self._nv = int(num_velocities)
+        self._key, self._val = None, None
         self.state_port = self.DeclareVectorInputPort("state", nq + self._nv)
         self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc_force)
         self.DeclareVectorOutputPort("tau_mesh", n, self._calc_tau_mesh)
@@ -236,15 +237,27 @@ class GearDrives(LeafSystem):
         self.DeclareVectorOutputPort("flank", n, self._calc_flank)
         self.DeclareVectorOutputPort("tau_friction", n, self._calc_friction)
 
-    def _relative(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _relative(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(delta, delta_dot, omega_r, tau_mesh) at the context's state, memoised on the state
+        (the plant and a logger read several ports of one state)."""
         x = self.state_port.Eval(context)
-        delta = x[self._iq_r] / self._N - x[self._iq_l]
-        omega_r = x[self._iv_r]
-        return delta, omega_r / self._N - x[self._iv_l], omega_r
+        key = x.tobytes()
+        if key != self._key:
+            delta = x[self._iq_r] / self._N - x[self._iq_l]
+            omega_r = x[self._iv_r]
+            delta_dot = omega_r / self._N - x[self._iv_l]
+            tau = mesh_torque(delta, delta_dot, self._b, self._k, self._c)
+            self._key, self._val = key, (delta, delta_dot, omega_r, tau)
+        return self._val
+
+    def readout(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(play, flank, tau_mesh) at the context's state: the three output ports at once."""
+        delta, _, _, tau = self._relative(context)
+        return delta, flank(delta, self._b), tau
 
     def _mesh(self, context) -> tuple[np.ndarray, np.ndarray]:
-        delta, delta_dot, omega_r = self._relative(context)
-        return mesh_torque(delta, delta_dot, self._b, self._k, self._c), omega_r
+        delta, _, omega_r, tau = self._relative(context)
+        return tau, omega_r
 
     def _calc_force(self, context, output: BasicVector) -> None:
         tau_mesh, omega_r = self._mesh(context)

@@ -69,6 +69,12 @@ def pattern_index(pattern: str) -> int:
     return int("".join("1" if c == "-" else "0" for c in pattern), 2)
 
 
+#: Rows of J kept in the minor that gives cofactor i (row i deleted), and the cofactors' signs
+#: (-1)^(i + 3) along the last column of the 4x4 [J B].
+_MINOR_ROWS = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+_COFACTOR_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
+
+
 def null_direction(J: np.ndarray) -> np.ndarray:
     """Unit null direction B of J^T per sample, sign fixed by det([J B]) > 0.
 
@@ -95,10 +101,7 @@ def null_direction(J: np.ndarray) -> np.ndarray:
             f"null_direction: J^T has a one-dimensional null space only for n = 4 chains, "
             f"got n = {n}"
         )
-    C = np.stack(
-        [(-1.0) ** (i + n - 1) * np.linalg.det(np.delete(J, i, axis=1)) for i in range(n)],
-        axis=-1,
-    )
+    C = _COFACTOR_SIGNS * np.linalg.det(J[:, _MINOR_ROWS, :])
     norm = np.linalg.norm(C, axis=1)
     scale = np.abs(J).max(axis=(1, 2)) ** 3
     bad = ~(norm > 1e-12 * scale)

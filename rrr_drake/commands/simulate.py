@@ -132,6 +132,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"task-space PD damping ratio (default {DEFAULT_DAMPING_RATIO:g})",
     )
     p.add_argument(
+        "--control-period",
+        type=_common.finite_float,
+        default=None,
+        metavar="T",
+        help="feedback controllers compute a command every T s (a multiple of the time step) "
+        "and hold it in between, a servo loop slower than the plant's step (default: every "
+        "step)",
+    )
+    p.add_argument(
         "--initial-offset",
         type=_offset,
         default=(0.0, 0.0, 0.0),
@@ -261,6 +270,7 @@ def run(args: argparse.Namespace) -> int:
         check_drive_step,
         export_html,
         external_urls,
+        hold_steps,
         make_plan,
         replay_stride,
     )
@@ -281,6 +291,7 @@ def run(args: argparse.Namespace) -> int:
         backend=args.allocation_backend,
     )
     check_drive_step(mech, args.time_step)
+    hold_steps(args.control_period, args.time_step)
     try:
         plan = make_plan(
             mech,
@@ -311,6 +322,7 @@ def run(args: argparse.Namespace) -> int:
                 stream=stream,
                 keep_series=False,
                 replay_stride=replay_stride(plan.steps, plan.duration) if args.html else None,
+                control_period=args.control_period,
             )
             res = run_simulation(setup)
         if res.rows == 0:

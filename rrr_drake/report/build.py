@@ -18,6 +18,7 @@ from rrr_drake.report.agreement import (
 from rrr_drake.report.allocation import section_allocation
 from rrr_drake.report.comparison import section_3v4
 from rrr_drake.report.conventions import section_conventions
+from rrr_drake.report.drives import section_drives
 from rrr_drake.report.environment import section_environment
 from rrr_drake.report.simulation import section_simulation
 from rrr_drake.report.workspace import section_conditioning
@@ -106,6 +107,7 @@ def build_report(
         allocation,
         lambda: section_conditioning(mechs, resolution=61 if quick else 161),
         simulation,
+        section_drives,
     ]
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for fn in steps:

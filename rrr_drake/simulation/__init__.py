@@ -66,6 +66,7 @@ _LAZY = {
     "check_drive_step": "drives",
     "SimulationSetup": "diagram",
     "add_plant": "diagram",
+    "hold_steps": "diagram",
     "build_simulation": "diagram",
     "run": "runner",
     "simulate": "runner",

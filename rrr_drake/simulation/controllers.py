@@ -126,17 +126,31 @@ class MotorRates:
         return np.linalg.solve(J.T @ J, J.T @ theta_dot)
 
 
-class _Memo:
-    """The last (key, value) of a controller's output: ``tau`` and ``actuation`` are one
-    evaluation (the plant reads one, the monitor the other, at the same context)."""
+class SampleHold:
+    """A controller's last output, held: ``tau`` and ``actuation`` are one evaluation (the
+    plant reads one, the monitor the other, at the same context), and with ``hold_steps`` m > 1
+    the command is computed at steps k = 0, m, 2m, ... from the state there and held over the
+    m plant steps that follow (a servo loop slower than the plant's step, no delay).
 
-    def __init__(self) -> None:
-        self.key, self.value = None, None
+    Args:
+        h: the plant's step, s.
+        hold_steps: m >= 1 (1: a new command every step).
+    """
+
+    def __init__(self, h: float, hold_steps: int = 1) -> None:
+        self.h, self.m = float(h), int(hold_steps)
+        self.key, self.value, self.block = None, None, None
 
     def get(self, context, state: np.ndarray, calc):
-        key = (context.get_time(), state.tobytes())
+        t = context.get_time()
+        if self.m > 1:
+            k = int(round(t / self.h))
+            if k % self.m and self.block == k // self.m and self.value is not None:
+                return self.value
+        key = (t, state.tobytes())
         if key != self.key:
             self.key, self.value = key, calc(context, state)
+            self.block = int(round(t / self.h)) // self.m
         return self.value
 
 
@@ -153,7 +167,12 @@ class FeedforwardPDController(LeafSystem):
     """
 
     def __init__(
-        self, kinematics: ActualKinematics, gains: Gains, *, motor_v: np.ndarray | None = None
+        self,
+        kinematics: ActualKinematics,
+        gains: Gains,
+        *,
+        motor_v: np.ndarray | None = None,
+        hold: SampleHold | None = None,
     ) -> None:
         super().__init__()
         self.set_name("feedforward-pd_controller")
@@ -163,7 +182,7 @@ class FeedforwardPDController(LeafSystem):
         self.kinematics, self.smap = kinematics, s
         self.kp, self.kd = gains.kp, gains.kd
         self._N = gear_ratios(kinematics.mech)
-        self._memo = _Memo()
+        self._memo = hold or SampleHold(1.0)
         self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
         self.DeclareVectorInputPort("x_ref", 3)
         self.DeclareVectorInputPort("xi_ref", 3)
@@ -222,16 +241,18 @@ class ComputedTorqueController(LeafSystem):
         *,
         wrench: bool,
         motor_v: np.ndarray | None = None,
+        hold: SampleHold | None = None,
+        model=None,
     ) -> None:
         super().__init__()
         self.set_name("computed-torque_controller")
         self._rates = MotorRates(kinematics.mech, motor_v)
-        mech, smap = kinematics.mech, kinematics.smap
+        mech, smap = model or kinematics.mech, kinematics.smap
         self.kinematics, self.mech, self.smap = kinematics, mech, smap
         self.kp, self.kd = gains.kp, gains.kd
         self.wrench = wrench
         self.drives = any(c.drive is not None for c in mech.chains)
-        self._memo = _Memo()
+        self._memo = hold or SampleHold(1.0)
         self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)

@@ -31,6 +31,7 @@ from rrr_drake.simulation.controllers import (
     FeedforwardPDController,
     PlanSource,
     PlatformWrenchSource,
+    SampleHold,
 )
 from rrr_drake.simulation.drives import (
     DriveBodies,
@@ -112,6 +113,8 @@ def build_simulation(
     stream=None,
     keep_series: bool = True,
     replay_stride: int | None = None,
+    control_period: float | None = None,
+    model: Mechanism | None = None,
 ) -> SimulationSetup:
     """Build the Diagram and its Simulator, started at the plan's first pose plus ``offset``.
 
@@ -122,6 +125,10 @@ def build_simulation(
         offset: (dx, dy, dphi) added to the plan's first pose, m, m, rad; the mechanism is
             assembled there (IK) with loop-consistent rates for the plan's first twist.
         stream, keep_series, replay_stride: see :class:`RunLog`.
+        control_period: the feedback controllers compute a command every this many seconds
+            (a multiple of h) and hold it in between; None: every step.
+        model: the controllers' model of the mechanism (see :func:`rrr_drake.simulation.simulate`);
+            ``plan`` should be made from it. None: ``mech``.
     """
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -136,10 +143,14 @@ def build_simulation(
         raise SimulationError("feedforward-pd needs the plan's task-space inertia (with_inertia)")
     gains = gains or Gains()
     offset = initial_offset(offset)
+    hold = SampleHold(plan.h, hold_steps(control_period, plan.h))
     builder = DiagramBuilder()
     plant, bodies = add_plant(builder, mech, time_step=plan.h, reactions=cross_check)
     smap = StateMap.of(plant, mech.n)
     kin = ActualKinematics(mech, smap)
+    model = model or mech
+    if model.n != mech.n:
+        raise SimulationError("the controller's model must have the mechanism's chains")
     gear = tau_motor = motor_v = None
     if bodies is not None:
         motor_v = np.array([j.velocity_start() for j in bodies.motor_joints], dtype=int)
@@ -149,19 +160,26 @@ def build_simulation(
             gear.GetOutputPort("generalized_force"),
             plant.get_applied_generalized_force_input_port(),
         )
-        tau_motor = motor_torques(mech, plan.tau, plan.theta_dot, plan.theta_ddot)
+        tau_motor = motor_torques(model, plan.tau, plan.theta_dot, plan.theta_ddot)
     source = builder.AddSystem(PlanSource(plan, tau_motor=tau_motor))
     ctrl = None
     if controller == "feedforward":
         actuation = source.GetOutputPort("tau_motor_plan")
         tau_port = source.GetOutputPort("tau_plan")
     elif controller == "feedforward-pd":
-        ctrl = builder.AddSystem(FeedforwardPDController(kin, gains, motor_v=motor_v))
+        ctrl = builder.AddSystem(FeedforwardPDController(kin, gains, motor_v=motor_v, hold=hold))
         for name in ("x_ref", "xi_ref", "tau_plan", "tau_motor_plan", "Lam_ref"):
             builder.Connect(source.GetOutputPort(name), ctrl.GetInputPort(name))
     else:
         ctrl = builder.AddSystem(
-            ComputedTorqueController(kin, gains, wrench=plan.wrench is not None, motor_v=motor_v)
+            ComputedTorqueController(
+                kin,
+                gains,
+                wrench=plan.wrench is not None,
+                motor_v=motor_v,
+                hold=hold,
+                model=model,
+            )
         )
         builder.Connect(source.GetOutputPort("xi_step_ref"), ctrl.GetInputPort("xi_ref"))
         for name in ("x_ref", "xi_dot_ref", "mu_plan", "wrench_plan"):
@@ -225,6 +243,28 @@ def build_simulation(
         drives=bodies,
         gear=gear,
     )
+
+
+#: A control period must be this close (in steps) to a whole number of plant steps.
+CONTROL_PERIOD_RTOL = 1e-9
+
+
+def hold_steps(control_period: float | None, h: float) -> int:
+    """The plant steps per control period (1 for None).
+
+    Raises:
+        SimulationError: the period is not a positive whole multiple of h.
+    """
+    if control_period is None:
+        return 1
+    r = float(control_period) / h
+    m = int(round(r))
+    if not (m >= 1 and abs(r - m) <= CONTROL_PERIOD_RTOL * max(r, 1.0)):
+        raise SimulationError(
+            f"--control-period {control_period!r} s must be a whole multiple (>= 1) of the "
+            f"time step {h:g} s"
+        )
+    return m
 
 
 def impact_window_steps(mech: Mechanism, h: float) -> np.ndarray:

@@ -116,8 +116,10 @@ class StepMeasurements:
         plant = self.plant
         q = plant.GetPositions(pc)
         J, J_theta, B = self.kinematics(q)
-        sv = np.linalg.svd(J, compute_uv=False) if np.all(np.isfinite(J)) else None
-        cond = float(sv[0] / sv[-1]) if sv is not None and sv[-1] > 0 else math.inf
+        # cond(J) = sqrt(lambda_max / lambda_min) of J^T J (3x3, symmetric): the squared
+        # ratio stays far inside double precision up to the stop limits (1e4 -> 1e8).
+        lam = np.linalg.eigvalsh(J.T @ J) if np.all(np.isfinite(J)) else None
+        cond = math.sqrt(lam[-1] / lam[0]) if lam is not None and lam[0] > 0 else math.inf
         tau_r, passive = (None, math.nan)
         if self.reactions:
             tau_r, passive = self.reaction_torques(pc, q)

@@ -106,9 +106,7 @@ class RunMonitor:
         g, d = self._geared, self._direct
         n = u.shape[0]
         play, flank, tau_mesh = np.zeros(n), np.zeros(n), np.zeros(n)
-        play[g] = self.gear.GetOutputPort("play").Eval(gc)
-        flank[g] = self.gear.GetOutputPort("flank").Eval(gc)
-        tau_mesh[g] = self.gear.GetOutputPort("tau_mesh").Eval(gc)
+        play[g], flank[g], tau_mesh[g] = self.gear.readout(gc)
         flank[d], tau_mesh[d] = np.sign(tau[d]), tau[d]
         return MeshRow(
             u_motor=np.array(u), theta_motor=q[self._motor_q], play=play, flank=flank,

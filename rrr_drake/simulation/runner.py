@@ -84,21 +84,30 @@ def simulate(
     keep_series: bool = True,
     replay_stride: int | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
+    model: Mechanism | None = None,
+    control_period: float | None = None,
 ) -> SimulationResult:
     """Plan, build and run one simulation (see :func:`build_simulation` for the arguments).
 
     A run the monitor stops returns normally with ``result.stopped`` set and the rows logged
     up to then; a bad plan raises before anything is simulated.
+
+    Args:
+        model: the controller's model of the mechanism (same geometry; masses, inertias and
+            drives may differ from ``mech``, which is simulated): the plan and the controllers'
+            inverse dynamics and motor torques use it. None: ``mech`` itself.
+        control_period: see :func:`build_simulation`.
     """
     check_drive_step(mech, time_step)
     plan = make_plan(
-        mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
+        model or mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
         cond_limit=cond_limit, with_inertia=controller == "feedforward-pd", max_steps=max_steps,
     )  # fmt: skip
     setup = build_simulation(
         mech, plan, controller=controller, gains=gains, disturbance=disturbance,
         cross_check=cross_check, cond_limit=cond_limit, progress=progress, offset=offset,
         stream=stream, keep_series=keep_series, replay_stride=replay_stride,
+        control_period=control_period, model=model,
     )  # fmt: skip
     return run(setup)
 
@@ -112,6 +121,7 @@ def realtime_factor(
     trajectory: str = "circle",
     cross_check: bool = True,
     allocation: AllocationSettings | None = None,
+    control_period: float | None = None,
 ) -> float:
     """Real-time factor of a run of ``duration`` s of a trajectory preset (for the bench).
 
@@ -132,6 +142,7 @@ def realtime_factor(
             stream=sink,
             keep_series=False,
             allocation=allocation,
+            control_period=control_period,
         )
     if res.stopped:
         raise SimulationError(res.stopped)
