@@ -45,6 +45,22 @@ MOVES = {
 }
 
 
+#: Scenarios of the preload bisection: label -> (mass factor of the controller's model, pulse).
+#: "model +10 %": the controller's model has every mass and inertia (links, platform, rotors)
+#: 10 % above the simulated mechanism's; "pulse": an unplanned wrench (0, 30 N, 0.3 N m) on
+#: the platform for 5 ms at t = 0.2 s (an impulse of 0.15 N s).
+SCENARIOS = {
+    "nominal": (1.0, None),
+    "model +10 %": (1.1, None),
+    "pulse": (1.0, (0.2, 0.005, (0.0, 30.0, 0.3))),
+}
+#: The bisection stops when the bracket on mu_min is this narrow, N m.
+BISECTION_TOL = 0.01
+#: The bracket's upper end starts here (N m) and doubles until it keeps zero crossings.
+BISECTION_HI = 0.2
+BISECTION_HI_MAX = 3.2
+
+
 @dataclass(frozen=True)
 class BacklashRun:
     """One run's figures (N m, s, m)."""
@@ -60,26 +76,64 @@ class BacklashRun:
     stopped: str | None
 
 
+def scaled_masses(mech, factor: float):
+    """``mech`` with every mass and inertia (links, platform, rotors) times ``factor``."""
+    from dataclasses import replace
+
+    def link(ln):
+        return replace(ln, mass=ln.mass * factor, inertia=ln.inertia * factor)
+
+    chains = tuple(
+        replace(
+            c,
+            link1=link(c.link1),
+            link2=link(c.link2),
+            drive=None
+            if c.drive is None
+            else replace(c.drive, rotor_inertia=c.drive.rotor_inertia * factor),
+        )
+        for c in mech.chains
+    )
+    p = mech.platform
+    platform = replace(p, mass=p.mass * factor, inertia=p.inertia * factor)
+    return replace(mech, chains=chains, platform=platform)
+
+
 @functools.cache
-def backlash_run(mechanism: str, move: str, allocation: str) -> BacklashRun:
-    """Simulate one (mechanism, move, allocation) of the study (cached per process)."""
+def backlash_run(
+    mechanism: str,
+    move: str,
+    allocation: str,
+    scenario: str = "nominal",
+    preload_min: float | None = None,
+) -> BacklashRun:
+    """Simulate one (mechanism, move, allocation, scenario) of the study (cached per process).
+
+    ``preload_min`` overrides the allocation's mu_min (the bisection's runs)."""
     from rrr_drake.mechanism import load_mechanism
-    from rrr_drake.simulation import AllocationSettings, simulate
+    from rrr_drake.simulation import AllocationSettings, Disturbance, simulate
     from rrr_drake.trajectory import preset
 
     name, kw, duration = MOVES[move]
     traj = preset(name, **kw)
+    factor, pulse = SCENARIOS[scenario]
+    mech = load_mechanism(mechanism)
+    settings = dict(ALLOCATIONS[allocation])
+    if preload_min is not None:
+        settings["preload_min"] = preload_min
     with open(os.devnull, "w") as sink:
         res = simulate(
-            load_mechanism(mechanism),
+            mech,
             traj,
             controller="computed-torque",
             time_step=STUDY_TIME_STEP,
-            allocation=AllocationSettings(**ALLOCATIONS[allocation]),
+            allocation=AllocationSettings(**settings),
             t_end=float(traj.t[0]) + duration,
             cross_check=False,
             stream=sink,
             keep_series=False,
+            model=None if factor == 1.0 else scaled_masses(mech, factor),
+            disturbance=None if pulse is None else Disturbance(pulse[0], pulse[1], pulse[2]),
         )
     bl = res.summary.backlash
     return BacklashRun(
@@ -102,6 +156,67 @@ def backlash_study() -> tuple[BacklashRun, ...]:
     runs = [backlash_run("4rrr-geared", move, alloc) for move in MOVES for alloc in ALLOCATIONS]
     runs += [backlash_run("3rrr-geared", move, "min-norm") for move in MOVES]
     return tuple(runs)
+
+
+@dataclass(frozen=True)
+class PreloadBisection:
+    """The smallest mu_min (N m) of ``power, mu >= mu_min`` per sample with zero crossings.
+
+    Attributes:
+        lo, hi: the final bracket: crossings at ``lo`` (or lo = 0), none at ``hi``; hi is NaN
+            when even :data:`BISECTION_HI_MAX` crosses.
+        runs: (mu_min, crossings) of every run, in order.
+    """
+
+    move: str
+    scenario: str
+    lo: float
+    hi: float
+    runs: tuple[tuple[float, int], ...]
+
+
+@functools.cache
+def preload_bisection(move: str, scenario: str = "nominal") -> PreloadBisection:
+    """Bisect mu_min on 4rrr-geared (computed-torque) for zero flank crossings."""
+    alloc = "power, mu >= 0.2"
+
+    def crossings(mu: float) -> int:
+        r = backlash_run("4rrr-geared", move, alloc, scenario, preload_min=mu)
+        return r.crossings if r.stopped is None else 10**9
+
+    runs = []
+    hi = BISECTION_HI
+    while True:
+        c = crossings(hi)
+        runs.append((hi, c))
+        if c == 0:
+            break
+        if hi >= BISECTION_HI_MAX:
+            return PreloadBisection(move, scenario, hi, math.nan, tuple(runs))
+        hi *= 2.0
+    lo = 0.0 if hi == BISECTION_HI else hi / 2.0
+    while hi - lo > BISECTION_TOL:
+        mid = 0.5 * (lo + hi)
+        c = crossings(mid)
+        runs.append((mid, c))
+        lo, hi = (lo, mid) if c == 0 else (mid, hi)
+    return PreloadBisection(move, scenario, lo, hi, tuple(runs))
+
+
+def bisection_table() -> list[str]:
+    """The preload bisections as Markdown table rows."""
+    lines = [
+        "| move | scenario | smallest mu_min with zero crossings (N m) "
+        "| runs (mu_min: crossings) |",
+        "|---|---|---|---|",
+    ]
+    for move in MOVES:
+        for sc in SCENARIOS:
+            b = preload_bisection(move, sc)
+            runs = ", ".join(f"{mu:.4g}: {c}" for mu, c in b.runs)
+            val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.4g} .. {b.hi:.4g}"
+            lines.append(f"| {move} | {sc} | {val} | {runs} |")
+    return lines
 
 
 def study_table() -> list[str]:
