@@ -8,7 +8,9 @@ import json
 import numpy as np
 
 from rrr_drake import allocation
+from rrr_drake.allocation.motor import apply_motor_torque_limits, motor_torques_of
 from rrr_drake.commands import _common
+from rrr_drake.drive import has_drives
 from rrr_drake.io import atomic_write_text, csv_text, numbered
 from rrr_drake.kinematics import check_conditioning
 
@@ -50,9 +52,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 LARGE_N = 10_000
 
 
-def allocate_columns(n: int) -> list[str]:
-    """The ``allocate`` CSV header (a contract): t, tau_1..tau_n, mu, pattern, cost, status."""
-    return ["t"] + numbered("tau", n) + ["mu", "pattern", "cost", "status"]
+def allocate_columns(n: int, *, drives: bool = False) -> list[str]:
+    """The ``allocate`` CSV header (a contract): t, tau_1..tau_n, mu, pattern, cost, status;
+    with drives followed by tau_motor_1..n (the motor-shaft torques)."""
+    cols = ["t"] + numbered("tau", n) + ["mu", "pattern", "cost", "status"]
+    return cols + (numbered("tau_motor", n) if drives else [])
 
 
 def _fmt(values, fmt="{:10.4g}") -> str:
@@ -173,9 +177,13 @@ def run(args: argparse.Namespace) -> int:
         backend=args.backend,
         t=traj.t,
     )
+    drives = has_drives(mech)
+    result = apply_motor_torque_limits(result, mech, dyn.theta_dot, dyn.theta_ddot)
     if args.out:
         cols = [result.t, result.tau, result.mu, result.pattern, result.cost, result.status]
-        atomic_write_text(args.out, csv_text(allocate_columns(mech.n), cols))
+        if drives:
+            cols.append(motor_torques_of(result, mech, dyn.theta_dot, dyn.theta_ddot))
+        atomic_write_text(args.out, csv_text(allocate_columns(mech.n, drives=drives), cols))
     s = allocation.summarize(result, dyn.theta_dot, traj.t)
     mode = "hold one pattern" if result.hold_pattern else "best pattern per sample"
     print(
