@@ -107,7 +107,7 @@ def build_report(
         allocation,
         lambda: section_conditioning(mechs, resolution=61 if quick else 161),
         simulation,
-        section_drives,
+        lambda: section_drives(quick=quick),
     ]
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for fn in steps:

@@ -2,14 +2,30 @@
 
 from __future__ import annotations
 
+import math
+
 from rrr_drake.document import Para, Section, Table
 
 
-def section_drives() -> Section:
-    """The study of :mod:`rrr_drake.drive_studies` as one table with its reading."""
-    from rrr_drake.drive_studies import STUDY_TIME_STEP, backlash_study
+def section_drives(*, quick: bool = False) -> Section:
+    """The study of :mod:`rrr_drake.drive_studies` with its reading; ``quick``: only the
+    circle's min-norm and held-pattern runs (those of the verification rows), no bisection."""
+    from rrr_drake.drive_studies import (
+        MOVES,
+        SCENARIOS,
+        STUDY_TIME_STEP,
+        backlash_run,
+        backlash_study,
+        preload_bisection,
+    )
 
-    runs = backlash_study()
+    if quick:
+        runs = tuple(
+            backlash_run("4rrr-geared", "circle-0.5s", a)
+            for a in ("min-norm", "power, held pattern, tau_min 0.1")
+        )
+    else:
+        runs = backlash_study()
     rows = [
         [
             r.mechanism,
@@ -39,6 +55,7 @@ def section_drives() -> Section:
                 "made from inside the gap."
             ),
             Table(header=header, rows=rows, caption="Backlash crossings per allocation."),
+            *([] if quick else [_bisection_table(MOVES, SCENARIOS, preload_bisection)]),
             Para(
                 "Min-norm lets every torque pass through zero where the motion reverses, and "
                 "the feedback then hunts across the gap (a limit cycle with repeated impacts). "
@@ -47,4 +64,23 @@ def section_drives() -> Section:
                 "3-RRR has no internal force to preload: its torques are fixed by the motion."
             ),
         ],
+    )
+
+
+def _bisection_table(moves, scenarios, bisect) -> Table:
+    rows = []
+    for move in moves:
+        for sc in scenarios:
+            b = bisect(move, sc)
+            val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.3g} .. {b.hi:.3g}"
+            rows.append([move, sc, val, ", ".join(f"{mu:.3g}: {c}" for mu, c in b.runs)])
+    return Table(
+        header=[
+            "move",
+            "scenario",
+            "smallest mu_min, zero crossings (N m)",
+            "runs (mu: crossings)",
+        ],
+        rows=rows,
+        caption="How much preload is enough: bisection of power's mu_min on 4rrr-geared.",
     )
