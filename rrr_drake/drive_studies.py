@@ -68,6 +68,7 @@ class BacklashRun:
     mechanism: str
     move: str
     allocation: str
+    controller: str
     crossings: int
     crossings_per_motor: tuple[int, ...]
     max_time_in_gap: float
@@ -106,6 +107,7 @@ def backlash_run(
     allocation: str,
     scenario: str = "nominal",
     preload_min: float | None = None,
+    controller: str = "computed-torque",
 ) -> BacklashRun:
     """Simulate one (mechanism, move, allocation, scenario) of the study (cached per process).
 
@@ -125,7 +127,7 @@ def backlash_run(
         res = simulate(
             mech,
             traj,
-            controller="computed-torque",
+            controller=controller,
             time_step=STUDY_TIME_STEP,
             allocation=AllocationSettings(**settings),
             t_end=float(traj.t[0]) + duration,
@@ -140,6 +142,7 @@ def backlash_run(
         mechanism=mechanism,
         move=move,
         allocation=allocation,
+        controller=controller,
         crossings=bl.total_crossings,
         crossings_per_motor=tuple(int(c) for c in bl.crossings),
         max_time_in_gap=float(max(bl.time_in_gap)),
@@ -222,13 +225,13 @@ def bisection_table() -> list[str]:
 def study_table() -> list[str]:
     """The study as Markdown table rows (for the docs and the report)."""
     lines = [
-        "| mechanism | move | allocation | crossings | longest time in gap (s) | "
+        "| mechanism | move | allocation | controller | crossings | longest time in gap (s) | "
         "peak error (mm) | largest impact (N m) |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in backlash_study():
         lines.append(
-            f"| {r.mechanism} | {r.move} | {r.allocation} | {r.crossings} | "
+            f"| {r.mechanism} | {r.move} | {r.allocation} | {r.controller} | {r.crossings} | "
             f"{r.max_time_in_gap:.4g} | {r.max_position_error * 1e3:.4g} | "
             f"{r.max_impact:.3g} |"
         )

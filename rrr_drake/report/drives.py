@@ -31,6 +31,7 @@ def section_drives(*, quick: bool = False) -> Section:
             r.mechanism,
             r.move,
             r.allocation,
+            r.controller,
             str(r.crossings),
             f"{r.max_time_in_gap:.4g}",
             f"{r.max_position_error * 1e3:.4g}",
@@ -39,7 +40,7 @@ def section_drives(*, quick: bool = False) -> Section:
         for r in runs
     ]
     header = [
-        "mechanism", "move", "allocation", "crossings", "longest time in gap (s)",
+        "mechanism", "move", "allocation", "controller", "crossings", "longest time in gap (s)",
         "peak error (mm)", "largest impact (N m)",
     ]  # fmt: skip
     return Section(
