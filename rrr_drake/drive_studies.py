@@ -155,9 +155,15 @@ def backlash_run(
 @functools.cache
 def backlash_study() -> tuple[BacklashRun, ...]:
     """Every run of the study (4rrr-geared: 2 moves x 3 allocations; 3rrr-geared: 2 moves,
-    min-norm, its only allocation). Cached per process."""
+    min-norm, its only allocation), computed-torque, and open loop (feedforward) for min-norm
+    and the held pattern: the crossings the torque reversals alone cause. Cached per process."""
+    held = "power, held pattern, tau_min 0.1"
     runs = [backlash_run("4rrr-geared", move, alloc) for move in MOVES for alloc in ALLOCATIONS]
     runs += [backlash_run("3rrr-geared", move, "min-norm") for move in MOVES]
+    for mech, allocs in (("4rrr-geared", ("min-norm", held)), ("3rrr-geared", ("min-norm",))):
+        runs += [
+            backlash_run(mech, move, a, controller="feedforward") for move in MOVES for a in allocs
+        ]
     return tuple(runs)
 
 
