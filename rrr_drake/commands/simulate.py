@@ -218,8 +218,15 @@ def summary_lines(res, *, gains=None) -> list[str]:
         )
     if math.isfinite(s.max_reaction_mismatch):
         lines.append(
-            f"  joint reactions    max |u - tau| {s.max_reaction_mismatch:.2g} N m (motor "
-            "torques rebuilt from Drake's joint reactions and accelerations)"
+            (
+                f"  joint reactions    max |u - tau| {s.max_reaction_mismatch:.2g} N m (motor "
+                "torques rebuilt from Drake's joint reactions and accelerations)"
+            )
+            if s.backlash is None
+            else (
+                f"  joint reactions    max |tau_mesh - tau| {s.max_reaction_mismatch:.2g} N m "
+                "(the torques on links i1 rebuilt from Drake's joint reactions and accelerations)"
+            )
         )
     if s.backlash is not None:
         lines += backlash_lines(s.backlash)
