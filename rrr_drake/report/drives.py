@@ -58,11 +58,15 @@ def section_drives(*, quick: bool = False) -> Section:
             Table(header=header, rows=rows, caption="Backlash crossings per allocation."),
             *([] if quick else [_bisection_table(MOVES, SCENARIOS, preload_bisection)]),
             Para(
-                "Min-norm lets every torque pass through zero where the motion reverses, and "
-                "the feedback then hunts across the gap (a limit cycle with repeated impacts). "
-                "The held sign pattern with mu >= 0.2 N m and the 0.1 N m dead band keeps "
-                "every motor's torque away from zero, so the teeth stay on one flank. The "
-                "3-RRR has no internal force to preload: its torques are fixed by the motion."
+                "Open loop (feedforward), min-norm crosses exactly where a motor's torque "
+                "reverses; the held pattern never. Under computed-torque one opening becomes a "
+                "limit cycle: once a mesh opens, the position loop accelerates the free rotor "
+                "across the gap and the impact on the lightly damped mesh opens it again "
+                "(hundreds of crossings, impacts of tens of N m, mm of error). The held sign "
+                "pattern with mu >= 0.2 N m and the 0.1 N m dead band keeps every torque away "
+                "from zero, so no mesh opens and the tracking error stays in micrometres. The "
+                "3-RRR has no internal force to preload: its torques reverse where the motion "
+                "asks, and it crosses on both moves."
             ),
         ],
     )
