@@ -4,8 +4,8 @@ Figures are measured, never asserted in tests. ``run_benchmarks`` returns a dict
 include a contract read by other tools:
 ``screw_id_samples_per_s``, ``drake_reference_us_per_sample``, ``mp_allocation_us_per_sample``,
 ``closed_form_allocation_us_per_sample``, ``sim_realtime_factor_h1e-3``,
-``sim_realtime_factor_h1e-4``, ``peak_memory_mb_n1e5``, ``sweep_designs_per_s``, ``machine``,
-``versions``.
+``sim_realtime_factor_h1e-4``, ``sim_realtime_factor_geared_h1e-4``, ``peak_memory_mb_n1e5``,
+``sweep_designs_per_s``, ``machine``, ``versions``.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ TARGETS = {
     "mp_allocation_us_per_sample": ("<=", 1000.0),
     "drake_reference_us_per_sample": ("<=", 200.0),
     "sim_realtime_factor_h1e-3": (">=", 1.0),  # computed-torque, every per-step measurement
+    "sim_realtime_factor_geared_h1e-4": (">=", 0.2),  # the same with rotors and gear meshes
 }
 
 
@@ -233,6 +234,25 @@ def bench_simulation(time_step: float, duration: float) -> float:
     )
 
 
+#: The geared bench's servo loop: computed-torque every 1 ms (10 plant steps at h = 1e-4 s),
+#: the rate of a gearmotor's position loop; the meshes need the 1e-4 s step, the control not.
+GEARED_CONTROL_PERIOD = 1.0e-3
+
+
+def bench_simulation_geared(time_step: float, duration: float) -> float:
+    """Real-time factor of computed-torque on ``4rrr-geared`` (rotors, gear meshes, the drive
+    columns of the log and the joint-reaction check) on the circle, allocation power with a
+    held pattern, the controller at :data:`GEARED_CONTROL_PERIOD`."""
+    from rrr_drake.simulation import AllocationSettings, realtime_factor
+
+    settings = AllocationSettings(method="power", preload_min=0.2, tau_min=0.1, hold_pattern=True)
+    return realtime_factor(
+        load_mechanism("4rrr-geared"), time_step=time_step, duration=duration,
+        controller="computed-torque", allocation=settings,
+        control_period=max(GEARED_CONTROL_PERIOD, time_step),
+    )  # fmt: skip
+
+
 def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
     """Run every benchmark; ``quick`` shrinks sizes (for tests of the plumbing only)."""
     from rrr_drake.progress import Progress
@@ -253,6 +273,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         rtf4 = bench_simulation(1e-4, 0.004 if quick else 0.04)
         bar.update()
         sweep_rate = bench_sweep(8 if quick else 64)
+        rtf4g = bench_simulation_geared(1e-4, 0.004 if quick else 0.04)
         bar.update()
     sps = screw["samples_per_s"]
     top = max(sps)
@@ -273,6 +294,7 @@ def run_benchmarks(*, quick: bool = False, progress=None) -> dict:
         "allocation_certificates": certificates,
         "sim_realtime_factor_h1e-3": rtf3,
         "sim_realtime_factor_h1e-4": rtf4,
+        "sim_realtime_factor_geared_h1e-4": rtf4g,
         "peak_memory_mb_n1e5": screw["peak_memory_mb_n1e5"],
         "sweep_designs_per_s": sweep_rate,
         "machine": machine_info(),
@@ -328,6 +350,11 @@ def format_table(res: dict) -> str:
             target("sim_realtime_factor_h1e-3"),
         ),
         ("sim_realtime_factor_h1e-4 (computed-torque)", res["sim_realtime_factor_h1e-4"], ""),
+        (
+            "sim_realtime_factor_geared_h1e-4 (computed-torque at 1 kHz, 4rrr-geared)",
+            res["sim_realtime_factor_geared_h1e-4"],
+            target("sim_realtime_factor_geared_h1e-4"),
+        ),
         ("peak_memory_mb_n1e5 (screw ID)", res["peak_memory_mb_n1e5"], ""),
         ("sweep_designs_per_s (screw metrics, one process)", res["sweep_designs_per_s"], ""),
     ]

@@ -16,6 +16,7 @@ from rrr_drake.errors import (
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.diagram import SimulationSetup, build_simulation
+from rrr_drake.simulation.drives import check_drive_step
 from rrr_drake.simulation.log import SimulationResult
 from rrr_drake.simulation.plan import make_plan
 from rrr_drake.simulation.settings import (
@@ -83,20 +84,30 @@ def simulate(
     keep_series: bool = True,
     replay_stride: int | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
+    model: Mechanism | None = None,
+    control_period: float | None = None,
 ) -> SimulationResult:
     """Plan, build and run one simulation (see :func:`build_simulation` for the arguments).
 
     A run the monitor stops returns normally with ``result.stopped`` set and the rows logged
     up to then; a bad plan raises before anything is simulated.
+
+    Args:
+        model: the controller's model of the mechanism (same geometry; masses, inertias and
+            drives may differ from ``mech``, which is simulated): the plan and the controllers'
+            inverse dynamics and motor torques use it. None: ``mech`` itself.
+        control_period: see :func:`build_simulation`.
     """
+    check_drive_step(mech, time_step)
     plan = make_plan(
-        mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
+        model or mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
         cond_limit=cond_limit, with_inertia=controller == "feedforward-pd", max_steps=max_steps,
     )  # fmt: skip
     setup = build_simulation(
         mech, plan, controller=controller, gains=gains, disturbance=disturbance,
         cross_check=cross_check, cond_limit=cond_limit, progress=progress, offset=offset,
         stream=stream, keep_series=keep_series, replay_stride=replay_stride,
+        control_period=control_period, model=model,
     )  # fmt: skip
     return run(setup)
 
@@ -109,6 +120,8 @@ def realtime_factor(
     controller: str = "computed-torque",
     trajectory: str = "circle",
     cross_check: bool = True,
+    allocation: AllocationSettings | None = None,
+    control_period: float | None = None,
 ) -> float:
     """Real-time factor of a run of ``duration`` s of a trajectory preset (for the bench).
 
@@ -128,6 +141,8 @@ def realtime_factor(
             cross_check=cross_check,
             stream=sink,
             keep_series=False,
+            allocation=allocation,
+            control_period=control_period,
         )
     if res.stopped:
         raise SimulationError(res.stopped)

@@ -1,0 +1,300 @@
+"""The backlash study: does the internal preload keep every gear on one flank?
+
+On ``4rrr-geared`` (and ``3rrr-geared``, which has no internal force to preload), computed-
+torque control at h = 1e-4 s on two moves (h = 5e-4 s is below half the meshes' stability
+limit, 9.2e-4 s, but too coarse for the impacts: there even the held pattern's preload-1s run
+rings into a limit cycle, 297 crossings, while at 1e-4 s it crosses none):
+
+* ``preload-1s``: the ``preload`` preset's rest-to-rest quintic (80 mm along x), in 1 s
+  instead of 6 s so that its torques are large enough to matter and the run is short; its
+  min-norm torques reverse once, between acceleration and deceleration;
+* ``circle-0.5s``: the first 0.5 s of the ``circle`` preset (a quarter turn), whose torques
+  reverse as the acceleration turns.
+
+Allocations: ``min-norm``; ``power`` with mu >= 0.2 N m per sample (the best sign pattern per
+sample); ``power`` with one held sign pattern (``--hold-pattern``) and a 0.1 N m dead band
+(``--tau-min``). Per run: total flank crossings, the longest time any motor spends inside its
+gap, the peak tracking error of O' and the largest mesh impact torque
+(:class:`rrr_drake.simulation.BacklashSummary`). Results are cached per process.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from dataclasses import dataclass
+
+#: The time step of the study, s (see the module docstring for why not 5e-4 s).
+STUDY_TIME_STEP = 1.0e-4
+#: The allocations of the study: label -> AllocationSettings keywords.
+ALLOCATIONS = {
+    "min-norm": {"method": "min-norm"},
+    "power, mu >= 0.2": {"method": "power", "preload_min": 0.2},
+    "power, held pattern, tau_min 0.1": {
+        "method": "power",
+        "preload_min": 0.2,
+        "tau_min": 0.1,
+        "hold_pattern": True,
+    },
+}
+#: The moves: label -> (preset, preset keywords, simulated duration s).
+MOVES = {
+    "preload-1s": ("preload", {"duration": 1.0}, 1.0),
+    "circle-0.5s": ("circle", {}, 0.5),
+}
+
+
+#: Scenarios of the preload bisection: label -> (mass factor of the controller's model, pulse).
+#: "model +10 %": the controller's model has every mass and inertia (links, platform, rotors)
+#: 10 % above the simulated mechanism's; "pulse": an unplanned wrench (0, 30 N, 0.3 N m) on
+#: the platform for 5 ms at t = 0.2 s (an impulse of 0.15 N s).
+SCENARIOS = {
+    "nominal": (1.0, None),
+    "model +10 %": (1.1, None),
+    "pulse": (1.0, (0.2, 0.005, (0.0, 30.0, 0.3))),
+}
+#: The bisection stops when the bracket on mu_min is this narrow, N m.
+BISECTION_TOL = 0.01
+#: The bracket's upper end starts here (N m) and doubles until it keeps zero crossings.
+BISECTION_HI = 0.2
+BISECTION_HI_MAX = 3.2
+
+
+@dataclass(frozen=True)
+class BacklashRun:
+    """One run's figures (N m, s, m)."""
+
+    mechanism: str
+    move: str
+    allocation: str
+    controller: str
+    crossings: int
+    crossings_per_motor: tuple[int, ...]
+    max_time_in_gap: float
+    max_position_error: float
+    max_impact: float
+    stopped: str | None
+
+
+def scaled_masses(mech, factor: float):
+    """``mech`` with every mass and inertia (links, platform, rotors) times ``factor``."""
+    from dataclasses import replace
+
+    def link(ln):
+        return replace(ln, mass=ln.mass * factor, inertia=ln.inertia * factor)
+
+    chains = tuple(
+        replace(
+            c,
+            link1=link(c.link1),
+            link2=link(c.link2),
+            drive=None
+            if c.drive is None
+            else replace(c.drive, rotor_inertia=c.drive.rotor_inertia * factor),
+        )
+        for c in mech.chains
+    )
+    p = mech.platform
+    platform = replace(p, mass=p.mass * factor, inertia=p.inertia * factor)
+    return replace(mech, chains=chains, platform=platform)
+
+
+@functools.cache
+def backlash_run(
+    mechanism: str,
+    move: str,
+    allocation: str,
+    scenario: str = "nominal",
+    preload_min: float | None = None,
+    controller: str = "computed-torque",
+) -> BacklashRun:
+    """Simulate one (mechanism, move, allocation, scenario) of the study (cached per process).
+
+    ``preload_min`` overrides the allocation's mu_min (the bisection's runs)."""
+    from rrr_drake.mechanism import load_mechanism
+    from rrr_drake.simulation import AllocationSettings, Disturbance, simulate
+    from rrr_drake.trajectory import preset
+
+    name, kw, duration = MOVES[move]
+    traj = preset(name, **kw)
+    factor, pulse = SCENARIOS[scenario]
+    mech = load_mechanism(mechanism)
+    settings = dict(ALLOCATIONS[allocation])
+    if preload_min is not None:
+        settings["preload_min"] = preload_min
+    with open(os.devnull, "w") as sink:
+        res = simulate(
+            mech,
+            traj,
+            controller=controller,
+            time_step=STUDY_TIME_STEP,
+            allocation=AllocationSettings(**settings),
+            t_end=float(traj.t[0]) + duration,
+            cross_check=False,
+            stream=sink,
+            keep_series=False,
+            model=None if factor == 1.0 else scaled_masses(mech, factor),
+            disturbance=None if pulse is None else Disturbance(pulse[0], pulse[1], pulse[2]),
+        )
+    bl = res.summary.backlash
+    return BacklashRun(
+        mechanism=mechanism,
+        move=move,
+        allocation=allocation,
+        controller=controller,
+        crossings=bl.total_crossings,
+        crossings_per_motor=tuple(int(c) for c in bl.crossings),
+        max_time_in_gap=float(max(bl.time_in_gap)),
+        max_position_error=float(res.max_position_error),
+        max_impact=float(max(bl.impact_torque)),
+        stopped=res.stopped,
+    )
+
+
+@functools.cache
+def backlash_study() -> tuple[BacklashRun, ...]:
+    """Every run of the study (4rrr-geared: 2 moves x 3 allocations; 3rrr-geared: 2 moves,
+    min-norm, its only allocation), computed-torque, and open loop (feedforward) for min-norm
+    and the held pattern: the crossings the torque reversals alone cause. Cached per process."""
+    held = "power, held pattern, tau_min 0.1"
+    runs = [backlash_run("4rrr-geared", move, alloc) for move in MOVES for alloc in ALLOCATIONS]
+    runs += [backlash_run("3rrr-geared", move, "min-norm") for move in MOVES]
+    for mech, allocs in (("4rrr-geared", ("min-norm", held)), ("3rrr-geared", ("min-norm",))):
+        runs += [
+            backlash_run(mech, move, a, controller="feedforward") for move in MOVES for a in allocs
+        ]
+    return tuple(runs)
+
+
+@dataclass(frozen=True)
+class PreloadBisection:
+    """The smallest mu_min (N m) of ``power, mu >= mu_min`` per sample with zero crossings.
+
+    Attributes:
+        lo, hi: the final bracket: crossings at ``lo`` (or lo = 0), none at ``hi``; hi is NaN
+            when even :data:`BISECTION_HI_MAX` crosses.
+        runs: (mu_min, crossings) of every run, in order.
+    """
+
+    move: str
+    scenario: str
+    lo: float
+    hi: float
+    runs: tuple[tuple[float, int], ...]
+
+
+@functools.cache
+def preload_bisection(move: str, scenario: str = "nominal") -> PreloadBisection:
+    """Bisect mu_min on 4rrr-geared (computed-torque) for zero flank crossings."""
+    alloc = "power, mu >= 0.2"
+
+    def crossings(mu: float) -> int:
+        r = backlash_run("4rrr-geared", move, alloc, scenario, preload_min=mu)
+        return r.crossings if r.stopped is None else 10**9
+
+    runs = []
+    hi = BISECTION_HI
+    while True:
+        c = crossings(hi)
+        runs.append((hi, c))
+        if c == 0:
+            break
+        if hi >= BISECTION_HI_MAX:
+            return PreloadBisection(move, scenario, hi, math.nan, tuple(runs))
+        hi *= 2.0
+    lo = 0.0 if hi == BISECTION_HI else hi / 2.0
+    while hi - lo > BISECTION_TOL:
+        mid = 0.5 * (lo + hi)
+        c = crossings(mid)
+        runs.append((mid, c))
+        lo, hi = (lo, mid) if c == 0 else (mid, hi)
+    return PreloadBisection(move, scenario, lo, hi, tuple(runs))
+
+
+def bisection_table() -> list[str]:
+    """The preload bisections as Markdown table rows."""
+    lines = [
+        "| move | scenario | smallest mu_min with zero crossings (N m) "
+        "| runs (mu_min: crossings) |",
+        "|---|---|---|---|",
+    ]
+    for move in MOVES:
+        for sc in SCENARIOS:
+            b = preload_bisection(move, sc)
+            runs = ", ".join(f"{mu:.4g}: {c}" for mu, c in b.runs)
+            val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.4g} .. {b.hi:.4g}"
+            lines.append(f"| {move} | {sc} | {val} | {runs} |")
+    return lines
+
+
+def study_table() -> list[str]:
+    """The study as Markdown table rows (for the docs and the report)."""
+    lines = [
+        "| mechanism | move | allocation | controller | crossings | longest time in gap (s) | "
+        "peak error (mm) | largest impact (N m) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in backlash_study():
+        lines.append(
+            f"| {r.mechanism} | {r.move} | {r.allocation} | {r.controller} | {r.crossings} | "
+            f"{r.max_time_in_gap:.4g} | {r.max_position_error * 1e3:.4g} | "
+            f"{r.max_impact:.3g} |"
+        )
+    return lines
+
+
+def verification_checks():
+    """The ``drive-backlash-*`` rows of ``rrr-drake verify`` (see :mod:`rrr_drake.checks`).
+
+    * ``drive-backlash/held-pattern``: the held-pattern preload on 4rrr-geared crosses no gap on
+      the circle (a count: tolerance 0 crossings). Independent of the allocation: the
+      crossings are counted from the mesh's flank in Drake's simulated state, not from the
+      planned torques' signs.
+    * ``drive-backlash/min-norm``: min-norm crosses at least once on the circle (its torques
+      reverse), and the held pattern's peak tracking error is below min-norm's.
+    """
+    from rrr_drake.checks import CheckResult
+
+    moves = ("circle-0.5s",)  # the suite's cost: 2 runs of 5000 steps; the docs hold the rest
+    held = [backlash_run("4rrr-geared", m, "power, held pattern, tau_min 0.1") for m in moves]
+    mn = [backlash_run("4rrr-geared", m, "min-norm") for m in moves]
+    n_held = sum(r.crossings for r in held)
+    rows = [
+        CheckResult(
+            case="drive-backlash",
+            check="held-pattern",
+            passed=n_held == 0 and all(r.stopped is None for r in held),
+            max_abs=float(n_held),
+            max_rel=float(n_held),
+            tol=0.0,
+            note=(
+                "4rrr-geared, computed-torque, power mu >= 0.2 N m held pattern, tau_min 0.1: "
+                + "; ".join(f"{r.move} {r.crossings} crossings" for r in held)
+            ),
+            kind="independent",
+            unit="crossings",
+            tol_on="abs",
+        ),
+    ]
+    ratio = max(h.max_position_error / m.max_position_error for h, m in zip(held, mn))
+    ok = all(r.crossings >= 1 for r in mn) and ratio < 1.0
+    rows.append(
+        CheckResult(
+            case="drive-backlash",
+            check="min-norm",
+            passed=ok and all(r.stopped is None for r in mn),
+            max_abs=float(min(r.crossings for r in mn)),
+            max_rel=ratio if math.isfinite(ratio) else math.inf,
+            tol=1.0,
+            note=(
+                "min-norm crossings "
+                + ", ".join(f"{r.move} {r.crossings}" for r in mn)
+                + f"; held/min-norm peak error ratio {ratio:.3g} (< 1)"
+            ),
+            kind="independent",
+            unit="crossings",
+            tol_on="rel",
+        )
+    )
+    return rows

@@ -1,0 +1,91 @@
+"""Report section: the backlash study (does the internal preload keep the gears loaded?)."""
+
+from __future__ import annotations
+
+import math
+
+from rrr_drake.document import Para, Section, Table
+
+
+def section_drives(*, quick: bool = False) -> Section:
+    """The study of :mod:`rrr_drake.drive_studies` with its reading; ``quick``: only the
+    circle's min-norm and held-pattern runs (those of the verification rows), no bisection."""
+    from rrr_drake.drive_studies import (
+        MOVES,
+        SCENARIOS,
+        STUDY_TIME_STEP,
+        backlash_run,
+        backlash_study,
+        preload_bisection,
+    )
+
+    if quick:
+        runs = tuple(
+            backlash_run("4rrr-geared", "circle-0.5s", a)
+            for a in ("min-norm", "power, held pattern, tau_min 0.1")
+        )
+    else:
+        runs = backlash_study()
+    rows = [
+        [
+            r.mechanism,
+            r.move,
+            r.allocation,
+            r.controller,
+            str(r.crossings),
+            f"{r.max_time_in_gap:.4g}",
+            f"{r.max_position_error * 1e3:.4g}",
+            f"{r.max_impact:.3g}",
+        ]
+        for r in runs
+    ]
+    header = [
+        "mechanism", "move", "allocation", "controller", "crossings", "longest time in gap (s)",
+        "peak error (mm)", "largest impact (N m)",
+    ]  # fmt: skip
+    return Section(
+        id="drives",
+        title="Gears with backlash: the preload in the simulation",
+        blocks=[
+            Para(
+                "Each drive is a rotor on its own joint coupled to link i1 by a gear mesh with "
+                "play (a spring-damper on either flank that never pulls) and rotor friction; "
+                f"computed-torque control at h = {STUDY_TIME_STEP:g} s, damping the motors' "
+                "rates. A crossing is a change of the loaded flank (+1 to -1 or back); the "
+                "impact torque is the largest mesh torque within one mesh period of a contact "
+                "made from inside the gap."
+            ),
+            Table(header=header, rows=rows, caption="Backlash crossings per allocation."),
+            *([] if quick else [_bisection_table(MOVES, SCENARIOS, preload_bisection)]),
+            Para(
+                "Open loop (feedforward), min-norm crosses exactly where a motor's torque "
+                "reverses; the held pattern never. Under computed-torque one opening becomes a "
+                "limit cycle: once a mesh opens, the position loop accelerates the free rotor "
+                "across the gap and the impact on the lightly damped mesh opens it again "
+                "(hundreds of crossings, impacts of tens of N m, mm of error). The held sign "
+                "pattern with mu >= 0.2 N m and the 0.1 N m dead band keeps every torque away "
+                "from zero, so no mesh opens and the tracking error stays in micrometres. The "
+                "3-RRR has no internal force to preload: its torques reverse where the motion "
+                "asks, and it crosses on both moves."
+            ),
+        ],
+    )
+
+
+def _bisection_table(moves, scenarios, bisect) -> Table:
+    rows = []
+    for move in moves:
+        for sc in scenarios:
+            b = bisect(move, sc)
+            val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.3g} .. {b.hi:.3g}"
+            rows.append([move, sc, val, ", ".join(f"{mu:.3g}: {c}" for mu, c in b.runs)])
+    return Table(
+        header=[
+            "move",
+            "scenario",
+            "smallest mu_min, zero crossings (N m)",
+            "runs (mu: crossings)",
+        ],
+        rows=rows,
+        caption="How much preload is enough: bisection of power's mu_min on 4rrr-geared.",
+    )
