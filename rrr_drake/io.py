@@ -159,6 +159,19 @@ def _write_fd(fd: int, data: bytes, shown: Path) -> None:
         raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
 
 
+def _temporary_beside(shown: Path) -> tuple[Path, int, str]:
+    """The file to replace (a link's target), and a new temporary file (fd, path) beside it."""
+    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
+    parent = _parent(target)
+    if not parent.is_dir():
+        raise InputError(f"{shown}: directory {parent} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    return target, fd, tmp
+
+
 def _write(path: str | Path, data: bytes) -> None:
     if is_stdout(path):
         _write_stdout(data)
@@ -189,14 +202,7 @@ def _write(path: str | Path, data: bytes) -> None:
             raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
         return
     # A regular file or a new one: replace the target of a symbolic link, keep the link.
-    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
-    parent = _parent(target)
-    if not parent.is_dir():
-        raise InputError(f"{shown}: directory {parent} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    target, fd, tmp = _temporary_beside(shown)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -299,14 +305,7 @@ def streamed_write(path: str | Path) -> Iterator[StreamedFile]:
             with contextlib.suppress(OSError):
                 f.close()
         return
-    target = Path(os.path.realpath(shown)) if shown.is_symlink() else shown
-    parent = _parent(target)
-    if not parent.is_dir():
-        raise InputError(f"{shown}: directory {parent} does not exist")
-    try:
-        tmp_fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{target.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise InputError(f"{shown}: cannot write: {exc.strerror}") from None
+    target, tmp_fd, tmp = _temporary_beside(shown)
     mode = stat.S_IMODE(st.st_mode) if st is not None else _umask_mode()
 
     def commit() -> None:

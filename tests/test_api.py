@@ -1,0 +1,54 @@
+"""The public API: ``import rrr_drake as rd`` exposes what docs/api.md documents, lazily."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import rrr_drake as rd
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Two implementations of the same min-norm torques agree to rounding: (J^T)^+ b by the SVD
+#: (numpy) and the library's kernel, on O(10) N m torques at cond(J) ~ 20.
+TAU_RTOL = 1e-12
+
+
+def test_every_documented_name_resolves_and_every_export_is_documented():
+    doc = (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
+    documented = set(re.findall(r"`rd\.(\w+)", doc))
+    exported = set(rd.__all__) - {"__version__"}
+    assert documented <= exported, documented - exported
+    assert exported <= documented, exported - documented
+    for name in exported:
+        assert getattr(rd, name) is not None
+
+
+def test_import_does_not_load_drake():
+    code = "import sys, rrr_drake; print('pydrake' in sys.modules)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert out.stdout.strip() == "False"
+
+
+def test_torque_profile_is_the_min_norm_solution_of_the_papers_balance():
+    mech = rd.load_mechanism("4rrr")
+    traj = rd.load_trajectory("paper")
+    prof = rd.torque_profile(mech, traj)
+    expected = np.einsum("kij,kj->ki", np.linalg.pinv(np.transpose(prof.J, (0, 2, 1))), prof.b)
+    scale = np.abs(expected).max()
+    assert np.abs(prof.tau - expected).max() <= TAU_RTOL * scale
+
+
+def test_unknown_name_is_an_attribute_error():
+    try:
+        rd.no_such_thing  # noqa: B018
+    except AttributeError as exc:
+        assert "no_such_thing" in str(exc)
+    else:
+        raise AssertionError("expected AttributeError")
