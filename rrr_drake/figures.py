@@ -136,13 +136,13 @@ def legend_outside(ax, **kwargs) -> None:
     ax.legend(**(opts | kwargs))
 
 
-def plot_torques(ax, t, tau, title: str, *, ylabel: str = "motor torque $\\tau_i$ [N m]") -> None:
+def plot_torques(ax, t, tau, title: str, *, ylabel: str = "motor torque $\\tau_i$ (N m)") -> None:
     """One curve per motor against time, the legend outside the axes."""
     tau = np.asarray(tau, dtype=float)
     for i in range(tau.shape[1]):
         ax.plot(t, tau[:, i], label=f"motor {i + 1}")
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set_xlabel("time t [s]")
+    ax.set_xlabel("time t (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
@@ -158,10 +158,9 @@ def plot_preload(
     mu_min: float | None = None,
     label: str = "preload $\\mu = B^T\\tau$",
 ) -> None:
-    """mu(t), with the floor mu_min dashed if given."""
-    ax.plot(t, mu, label=label)
-    if mu_min is not None:
-        ax.axhline(mu_min, color="C3", ls="--", lw=1.0, label=f"floor $\\mu_{{min}}$ = {mu_min:g}")
+    """mu(t) on top of the floor mu_min (if given): a dashed grey line over a shaded band of
+    the excluded mu < mu_min, so that a curve lying on the floor stays visible."""
+    ax.plot(t, mu, lw=2.0, zorder=3, label=label)
     m = np.asarray(mu, dtype=float)
     m = m[np.isfinite(m)]
     if m.size:  # keep 0 (and the floor) in view; no offset axis for a flat curve
@@ -169,9 +168,14 @@ def plot_preload(
         hi = max(0.0, float(m.max()), mu_min if mu_min is not None else 0.0)
         pad = 0.1 * max(hi - lo, 1e-12)
         ax.set_ylim(lo - pad, hi + pad)
+    if mu_min is not None:
+        ax.axhspan(ax.get_ylim()[0], mu_min, color="0.9", zorder=0,
+                   label="excluded $\\mu < \\mu_{min}$")  # fmt: skip
+        ax.axhline(mu_min, color="0.35", ls=(0, (6, 3)), lw=1.2, zorder=2,
+                   label=f"floor $\\mu_{{min}}$ = {mu_min:g} N m")  # fmt: skip
     ax.ticklabel_format(axis="y", useOffset=False)
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("internal force parameter $\\mu$ [N m]")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("internal force parameter $\\mu$ (N m)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     legend_outside(ax)

@@ -98,14 +98,27 @@ def test_plot_functions_label_axes_with_units_and_keep_legends_off_the_data():
     t = np.linspace(0, 1, 11)
     F.plot_torques(a, t, np.c_[t, -t, t**2], "x")
     F.plot_preload(b, t, 0.2 + 0 * t, "y", mu_min=0.2)
-    assert a.get_xlabel() == "time t [s]" and "[N m]" in a.get_ylabel()
-    assert b.get_xlabel() == "time t [s]" and "[N m]" in b.get_ylabel()
+    assert a.get_xlabel() == "time t (s)" and a.get_ylabel().endswith("(N m)")
+    assert b.get_xlabel() == "time t (s)" and b.get_ylabel().endswith("(N m)")
     assert len(a.get_lines()) == 3 + 1  # three motors and the zero line
     lo, hi = b.get_ylim()
     assert lo < 0.0 < 0.2 < hi  # a flat curve is shown with 0 and the floor in view
     fig.canvas.draw()
     for ax in (a, b):  # the legend sits right of the axes, over none of the curves
         assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
+    plt.close(fig)
+
+
+def test_preload_curve_on_its_floor_is_drawn_above_a_floor_of_another_style():
+    fig, ax = plt.subplots()
+    t = np.linspace(0, 1, 11)
+    F.plot_preload(ax, t, 0.2 + 0 * t, "y", mu_min=0.2)
+    data, floor = ax.get_lines()
+    assert np.all(np.asarray(floor.get_ydata()) == 0.2)  # the floor line, at mu_min
+    assert data.get_zorder() > floor.get_zorder()  # the data stays visible where they meet
+    assert data.get_color() != floor.get_color() and floor.get_linestyle() != "-"
+    labels = ax.get_legend_handles_labels()[1]
+    assert any("floor" in x and x.endswith("N m") for x in labels)
     plt.close(fig)
 
 

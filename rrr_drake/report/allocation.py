@@ -37,9 +37,13 @@ _STRATEGIES = (
     ("min-norm", {"method": "min-norm"}),
     ("weighted W1 = diag(1, 2, 1, 2)", {"method": "weighted", "weights": REPORT_WEIGHTS}),
     ("min-max (LP)", {"method": "min-max"}),
-    ("power, mu >= 0.2 N m, per sample", {"method": "power"}),
-    ("power, mu >= 0.2 N m, held pattern", {"method": "power", "hold_pattern": True}),
+    ("power, preload >= 0.2 N m, per sample", {"method": "power"}),
+    ("power, preload >= 0.2 N m, held pattern", {"method": "power", "hold_pattern": True}),
 )
+#: Panels of the strategy figure that share a y-axis: the strategies without a preload carry
+#: only the move's load (about 1 mN m on the preload move), the preload ones about 0.1 N m, so
+#: one shared scale would flatten the first group.
+_SCALE_GROUPS = ((0, 1, 2), (3, 4))
 
 
 def mp_certificate_cells(summary: dict) -> list[str]:
@@ -123,7 +127,10 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
     for tname in ("paper", "preload"):
         tr = trajs[tname]
         dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, tr.wrench, t=tr.t)
-        fig, axes = plt.subplots(1, len(_STRATEGIES), figsize=(16, 3.2), sharey=True)
+        fig, axes = plt.subplots(1, len(_STRATEGIES), figsize=(16, 3.4))
+        for group in _SCALE_GROUPS:
+            for k in group[1:]:
+                axes[k].sharey(axes[group[0]])
         for ax, (label, kw) in zip(axes, _STRATEGIES):
             res = allocate(mech, dyn.J, dyn.b, dyn.theta_dot, t=tr.t, backend="mp", **kw)
             solver = res.solver
@@ -147,10 +154,11 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
             listed += _disagreements(f"{tname} / {label}", sm)
             for i in range(mech.n):
                 ax.plot(tr.t, res.tau[:, i], label=f"motor {i + 1}")
-            ax.set_title(label, fontsize=8)
+            ax.set_title(label, fontsize=9)
             ax.set_xlabel("t (s)")
             ax.grid(alpha=0.3)
-        axes[0].set_ylabel("tau (N m)")
+        for group in _SCALE_GROUPS:
+            axes[group[0]].set_ylabel("tau (N m)")
         legend_outside(axes[-1])
         fig.tight_layout()
         s.blocks.append(
