@@ -142,6 +142,26 @@ values = [0.1]
     assert math.isnan(rows[0]["peak_tau_min_norm"]) and rows[1]["peak_tau_min_norm"] > 0
 
 
+def test_sweep_where_no_design_is_ok_says_so_and_exits_1(tmp_path, capsys):
+    # links of 0.1 m cannot reach from a base radius of 0.3 m to the platform at 0.05 m
+    path = tmp_path / "spec.toml"
+    path.write_text(
+        "base = '4rrr'\ntrajectories = ['paper']\ngrid = true\n[workspace]\nresolution = 5\n"
+        "[[parameters]]\nname = 'l1'\npath = 'chains.*.link1.length'\nvalues = [0.1]\n"
+        "[[parameters]]\nname = 'l2'\npath = 'chains.*.link2.length'\nvalues = [0.1]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1"]) == 1
+    text = capsys.readouterr().out
+    assert text.startswith("1 design x 1 trajectory: computed 1,")
+    assert "1 design, 1 row; status: unreachable 1" in text
+    (line,) = [x for x in text.splitlines() if x.startswith("no design was ok")]
+    reason = read_results(out).to_pylist()[0]["reason"]
+    assert line.startswith("no design was ok (unreachable 1); first reason") and reason in line
+    assert "metric" not in text  # no empty table of best designs
+    assert (out / "pareto.png").exists() and (out / "summary.txt").read_text() in text
+
+
 BAD = [
     ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\ncolour = 1\n", "unknown key 'colour'"),
     ("samples = 4\nbase = '4rrr'\ntrajectories = ['paper']\n"

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from rrr_drake.commands._common import wrote
+from rrr_drake.text import counted
 
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from rrr_drake.errors import InputError
     from rrr_drake.io import atomic_write_text
     from rrr_drake.sweep import load_spec, run_sweep
-    from rrr_drake.sweep.summary import summary_text, write_pareto
+    from rrr_drake.sweep.summary import any_ok, pareto_title, summary_text, write_pareto
 
     if args.scheduler is not None and args.workers is not None:
         raise InputError("--workers sets the local cluster; it cannot go with --scheduler")
@@ -78,10 +79,13 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     text = summary_text(res.table, spec.parameter_names)
     atomic_write_text(out / "summary.txt", text)
-    pareto = write_pareto(res.table, out / "pareto.png", title=f"{Path(args.spec).name}")
+    pareto = write_pareto(
+        res.table, out / "pareto.png", title=pareto_title(spec.bases, spec.trajectories)
+    )
     rate = res.computed / wall if wall > 0 else float("inf")
     print(
-        f"{res.n_designs} designs x {len(spec.trajectories)} trajectories: computed "
+        f"{counted(res.n_designs, 'design')} x "
+        f"{counted(len(spec.trajectories), 'trajectory', 'trajectories')}: computed "
         f"{res.computed}, skipped {res.skipped} (already in {out}), {wall:.1f} s "
         f"({rate:.1f} designs/s)"
     )
@@ -90,4 +94,4 @@ def run(args: argparse.Namespace) -> int:
 
     for p in (out / SPEC_JSON, out / RESULTS, out / RESULTS_CSV, out / "summary.txt", pareto):
         wrote(p, indent="")
-    return 0
+    return 0 if any_ok(res.table) else 1

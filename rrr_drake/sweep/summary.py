@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 
 from rrr_drake.sweep.store import UNITS
+from rrr_drake.text import counted
 
 #: Each metric and whether smaller ("min") or larger ("max") is better.
 GOALS = {
@@ -35,6 +36,11 @@ DESIGN_METRICS = (
     "accel_capability",
     "accel_capability_preload",
 )
+
+
+def any_ok(table: pa.Table) -> bool:
+    """Some row of the sweep has status ``ok``."""
+    return "ok" in set(table.column("status").to_pylist())
 
 
 def _fmt(v) -> str:
@@ -81,12 +87,24 @@ def summary_text(table: pa.Table, parameter_names) -> str:
     for r in rows:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
     lines = [
-        f"{n_designs} designs, {len(rows)} rows; status: "
+        f"{counted(n_designs, 'design')}, {counted(len(rows), 'row')}; status: "
         + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items()))
     ]
+    if not any(r["status"] == "ok" for r in rows):
+        first = next((r for r in rows if r.get("reason")), None)
+        lines.append(
+            "no design was ok ("
+            + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items()))
+            + ")"
+            + (f"; first reason ({first['design']}, {first['trajectory']}): {first['reason']}"
+               if first else "")
+        )  # fmt: skip
+        return "\n".join(lines) + "\n"
     pf = [r["preload_feasible"] for r in rows if r.get("preload_feasible") is not None]
     if pf:
-        lines.append(f"preload feasible (4 chains, power allocation): {sum(pf)} of {len(pf)} rows")
+        lines.append(
+            f"preload feasible (4 chains, power allocation): {sum(pf)} of {counted(len(pf), 'row')}"
+        )
     head = ["metric", "best", "value", "unit", "trajectory", "design", "base", *parameter_names]
     body = [
         [
@@ -141,20 +159,32 @@ def pareto_figure(table: pa.Table, *, title: str = ""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(8.5, 5), constrained_layout=True)
     markers = {3: ("^", "tab:orange"), 4: ("o", "tab:blue")}
-    for n, (ws, peak) in design_points(table).items():
+    points = design_points(table)
+    if not points:
+        ax.text(0.5, 0.5, "no design was ok on every trajectory", ha="center", va="center",
+                transform=ax.transAxes)  # fmt: skip
+    for n, (ws, peak) in points.items():
         m, c = markers.get(n, ("s", "tab:green"))
         ax.scatter(ws, peak, marker=m, color=c, alpha=0.5, s=18, label=f"{n} chains")
         f = pareto_front(ws, peak)
         ax.step(ws[f], peak[f], where="post", color=c, lw=1.5, label=f"{n} chains: Pareto front")
-    ax.set_xlabel("usable workspace fraction (cond(J) below the limit), 1")
-    ax.set_ylabel("peak min-norm torque (worst trajectory), N m")
-    ax.set_title(title or "designs: peak torque against usable workspace", fontsize=10)
+    ax.set_xlabel("usable workspace fraction, cond(J) <= cond_limit (1)")
+    ax.set_ylabel("peak min-norm torque, worst trajectory (N m)")
+    ax.set_title(title or "designs: peak min-norm torque against usable workspace", fontsize=10)
     ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # right of the axes, over none of the points
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     return fig
+
+
+def pareto_title(bases, trajectories) -> str:
+    """The Pareto plot's title: what is plotted, and the spec's bases and trajectories."""
+    return (
+        "peak min-norm torque against usable workspace\n"
+        f"base {', '.join(bases)}; trajectories {', '.join(trajectories)}"
+    )
 
 
 def write_pareto(table: pa.Table, path: str | Path, *, title: str = "") -> Path:
