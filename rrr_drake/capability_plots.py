@@ -29,14 +29,18 @@ def _extent(m: CapabilityMap) -> list[float]:
     return [1e3 * m.xs[0], 1e3 * m.xs[-1], 1e3 * m.ys[0], 1e3 * m.ys[-1]]
 
 
-def _panel(fig, ax, m: CapabilityMap, data, title, label, *, vmin=None, vmax=None, norm=None):
+def _panel(
+    fig, ax, m: CapabilityMap, data, title, label, *, vmin=None, vmax=None, norm=None,
+    colorbar=True,
+):  # fmt: skip
     im = ax.imshow(
         data, origin="lower", extent=_extent(m), vmin=vmin, vmax=vmax, norm=norm, cmap="viridis"
     )
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
-    fig.colorbar(im, ax=ax, label=label)
+    if colorbar:
+        fig.colorbar(im, ax=ax, label=label)
     return im
 
 
@@ -82,18 +86,21 @@ def compare_figure(maps: Sequence[CapabilityMap]):
         len(maps), 2, figsize=(10, 4.2 * len(maps)), constrained_layout=True, squeeze=False
     )
     vmax = _finite_max([m.capability for m in maps] + [m.capability_preload for m in maps])
+    # One colour scale, so one colour bar right of all panels (a bar beside each left panel
+    # would crowd the y label of the panel to its right).
     for row, m in zip(axes, maps):
-        _panel(fig, row[0], m, m.capability,
-               f"{m.mechanism}: acceleration capability, phi = {m.phi:g} rad",
-               "a_max (m/s^2)", vmin=0.0, vmax=vmax)  # fmt: skip
+        im = _panel(fig, row[0], m, m.capability,
+                    f"{m.mechanism}: acceleration capability, phi = {m.phi:g} rad",
+                    "", vmin=0.0, vmax=vmax, colorbar=False)  # fmt: skip
         if np.any(np.isfinite(m.capability_preload)):
             _panel(fig, row[1], m, m.capability_preload,
                    f"{m.mechanism}: with preload mu >= {m.mu_min:g} N m",
-                   "a_max (m/s^2)", vmin=0.0, vmax=vmax)  # fmt: skip
+                   "", vmin=0.0, vmax=vmax, colorbar=False)  # fmt: skip
         else:
             row[1].set_axis_off()
             row[1].text(0.5, 0.5, f"{m.mechanism}: no preload (3 chains)",
                         ha="center", va="center", transform=row[1].transAxes)  # fmt: skip
+    fig.colorbar(im, ax=axes, shrink=0.9, label="acceleration capability a_max (m/s^2)")
     return fig
 
 

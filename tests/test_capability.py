@@ -142,6 +142,8 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     assert doc["4rrr"]["lp_check"]["max_rel_diff"] <= CAPABILITY_RTOL
     assert doc["4rrr"]["lp_check"]["max_rel_diff_preload"] <= CAPABILITY_RTOL
     assert doc["3rrr"]["lp_check"]["max_rel_diff_preload"] is None
+    (line3,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("3rrr: reachable")]
+    assert "nan" not in line3 and "with preload n/a: 3 chains" in line3
     # bad input: one line, exit 2, nothing written
     bad = tmp_path / "bad"
     capsys.readouterr()
@@ -199,6 +201,12 @@ def test_comparison_figure_shares_one_scale_and_labels_units():
             assert ax.get_xlabel() == "x (mm)" and ax.get_ylabel() == "y (mm)"
         elif ax.axison:  # a colour bar
             assert "m/s^2" in ax.get_ylabel()
+    # one scale, one colour bar, right of every panel (none between the columns)
+    bars = [ax for ax in fig.axes if not ax.get_images() and ax.axison]
+    assert len(bars) == 1
+    fig.canvas.draw()
+    right = max(ax.get_window_extent().x1 for ax in fig.axes if ax.get_images())
+    assert bars[0].get_window_extent().x0 > right
     import matplotlib.pyplot as plt
 
     plt.close(fig)

@@ -12,6 +12,7 @@ import numpy as np
 
 from rrr_drake.commands._common import add_mechanism, finite_float, wrote
 from rrr_drake.errors import InputError
+from rrr_drake.text import counted
 
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
@@ -105,18 +106,23 @@ def run(args: argparse.Namespace) -> int:
     clean = {k: {kk: _nan_to_none(v) for kk, v in s.items()} for k, s in summary.items()}
     atomic_write_text(out / "workspace.json", json.dumps(clean, indent=2) + "\n")
     written += [*paths, out / "workspace.json"]
-    for name, s in summary.items():
+    for mech, (name, s) in zip(mechs, summary.items()):
+        preload = (
+            f"with preload {s['capability_preload_centre']:.4g} m/s^2"
+            if mech.n > 3
+            else f"with preload n/a: {mech.n} chains, no actuation redundancy, no preload"
+        )
         print(
             f"{name}: reachable {s['reachable_fraction']:.3f} of the grid, "
             f"min sigma_min(J_x) {s['min_sigma_min_jx']:.4g}, capability at the centre "
-            f"{s['capability_centre']:.4g} m/s^2 "
-            f"(with preload {s['capability_preload_centre']:.4g})"
+            f"{s['capability_centre']:.4g} m/s^2 ({preload})"
         )
         if "lp_check" in s:
             c = s["lp_check"]
             pre = c["max_rel_diff_preload"]
             print(
-                f"{name}: LP check (MathematicalProgram) at {c['points']} grid points, worst "
+                f"{name}: LP check (MathematicalProgram) at "
+                f"{counted(c['points'], 'grid point')}, worst "
                 f"direction: max relative difference {c['max_rel_diff']:.2g}"
                 + ("" if pre is None else f" (with preload {pre:.2g})")
             )
