@@ -31,6 +31,7 @@ from rrr_drake.report.conventions import section_conventions  # noqa: E402
 from rrr_drake.report.simulation import (  # noqa: E402
     DecayRun,
     decay_blocks,
+    decay_figure,
     decay_runs,
     plot_preload_deviation,
 )
@@ -307,6 +308,18 @@ def test_decay_against_the_closed_form():
     assert [r.controller for r in runs] == ["computed-torque"]
     assert np.array_equal(runs[0].error_x, exact.error_x)
     assert np.array_equal(runs[0].error_phi, exact.error_phi)
+
+
+def test_decay_figure_says_the_band_is_computed_torques_check():
+    w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
+    t = np.linspace(0, 0.2, 201)
+    cf = critically_damped_decay(t, w)
+    runs = [DecayRun(c, t, e0x * cf, e0p * cf) for c in ("computed-torque", "feedforward-pd")]
+    fig = decay_figure(runs, w=w, e0_x=e0x, e0_phi=e0p)
+    title = fig.get_suptitle()
+    assert "band is the check on computed-torque" in title
+    assert "feedforward-pd drawn for comparison" in title
+    plt.close(fig)
 
 
 #: The closed form against scipy's integration of the ODE: solve_ivp's rtol / atol set the bar.

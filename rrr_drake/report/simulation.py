@@ -35,6 +35,10 @@ class DecayRun:
     error_phi: np.ndarray
 
 
+#: The controller the decay check holds to the closed form; any other run is for comparison.
+CHECKED = "computed-torque"
+
+
 def decay_runs(histories: Mapping) -> list[DecayRun]:
     """The runs of an offset-decay study: ``histories`` has ``t`` (s from the start) and, per
     controller, a dict whose ``error`` is x - x_ref, y - y_ref, phi - phi_ref, (K, 3)."""
@@ -44,6 +48,46 @@ def decay_runs(histories: Mapping) -> list[DecayRun]:
         for name, v in histories.items()
         if isinstance(v, Mapping) and "error" in v
     ]
+
+
+def decay_figure(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: float):
+    """The matplotlib Figure of :func:`decay_blocks`: each run's error / e0 against the closed
+    form (top), their difference in % of e0 with the check's band (bottom), x and phi."""
+    from rrr_drake.sim_studies import DECAY_TOL
+    from rrr_drake.sim_studies import critically_damped_decay as decay
+
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(12, 6.3), sharex=True, sharey="row")
+    t_ref = max(runs, key=lambda r: r.t[-1]).t
+    for col, comp, e0 in ((0, "x", e0_x), (1, "phi", e0_phi)):
+        top, bottom = axes[0, col], axes[1, col]
+        top.plot(t_ref * 1e3, decay(t_ref, w), "k--", lw=1.0,
+                 label="(1 + w t) exp(-w t)")  # fmt: skip
+        for r in runs:
+            e = r.error_x if comp == "x" else r.error_phi
+            top.plot(r.t * 1e3, e / e0, label=r.controller)
+            bottom.plot(r.t * 1e3, 100 * (e - e0 * decay(r.t, w)) / e0,
+                        label=r.controller)  # fmt: skip
+        for lim in (-DECAY_TOL, DECAY_TOL):
+            bottom.axhline(100 * lim, color="C3", ls=":", lw=0.8,
+                           label=f"±{100 * DECAY_TOL:g} %: {CHECKED}'s check"
+                           if lim > 0 else None)  # fmt: skip
+        top.set_title(f"{comp} - {comp}_ref, e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
+        bottom.set_xlabel("t (ms)")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("error / e0 (1)")
+    axes[1, 0].set_ylabel("(error - closed form) / e0 (%)")
+    legend_outside(axes[0, 1])
+    legend_outside(axes[1, 1])
+    others = sorted({r.controller for r in runs} - {CHECKED})
+    fig.suptitle(
+        f"the ±{100 * DECAY_TOL:g} % band is the check on {CHECKED} (sim-ct-decay)"
+        + (f"; {', '.join(others)} drawn for comparison" if others else ""),
+        fontsize=10,
+    )
+    fig.tight_layout()
+    return fig
 
 
 def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: float) -> list:
@@ -60,30 +104,7 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
     from rrr_drake.sim_studies import DECAY_TOL
     from rrr_drake.sim_studies import critically_damped_decay as decay
 
-    plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(12, 6), sharex=True, sharey="row")
-    t_ref = max(runs, key=lambda r: r.t[-1]).t
-    for col, comp, e0 in ((0, "x", e0_x), (1, "phi", e0_phi)):
-        top, bottom = axes[0, col], axes[1, col]
-        top.plot(t_ref * 1e3, decay(t_ref, w), "k--", lw=1.0,
-                 label="(1 + w t) exp(-w t)")  # fmt: skip
-        for r in runs:
-            e = r.error_x if comp == "x" else r.error_phi
-            top.plot(r.t * 1e3, e / e0, label=r.controller)
-            bottom.plot(r.t * 1e3, 100 * (e - e0 * decay(r.t, w)) / e0,
-                        label=r.controller)  # fmt: skip
-        for lim in (-DECAY_TOL, DECAY_TOL):
-            bottom.axhline(100 * lim, color="C3", ls=":", lw=0.8,
-                           label=f"+-{100 * DECAY_TOL:g} %" if lim > 0 else None)  # fmt: skip
-        top.set_title(f"{comp} - {comp}_ref, e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
-        bottom.set_xlabel("t (ms)")
-        for ax in (top, bottom):
-            ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("error / e0 (1)")
-    axes[1, 0].set_ylabel("(error - closed form) / e0 (%)")
-    legend_outside(axes[0, 1])
-    legend_outside(axes[1, 1])
-    fig.tight_layout()
+    fig = decay_figure(runs, w=w, e0_x=e0_x, e0_phi=e0_phi)
     rows = []
     for r in runs:
         dev_x = np.max(np.abs(r.error_x - e0_x * decay(r.t, w))) / abs(e0_x)
