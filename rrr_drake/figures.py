@@ -22,6 +22,7 @@ from rrr_drake.document import figure_png
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics
+from rrr_drake.text import counted
 from rrr_drake.trajectory import load_trajectory
 
 FIGURES = (
@@ -336,7 +337,7 @@ def paper_findings(
     if rng <= FLAT_MU and floor is not None:
         ours = (
             f"mu = {np.nanmin(mu):.6g} N m flat: the floor mu >= {floor:g} binds at {at_floor} of "
-            f"{mu.size} samples"
+            f"{counted(mu.size, 'sample')}"
         )
         rep = "no"
         load = float(np.abs(tau0).max())

@@ -246,7 +246,7 @@ def _header_problem(header: list[str]) -> str | None:
         return f"unknown column {h!r}{hint}; allowed columns: {allowed}"
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
-        return f"missing column(s) {', '.join(missing)} in the header"
+        return f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} in the header"
     has_w = [c in header for c in WRENCH_COLUMNS]
     if any(has_w) and not all(has_w):
         return "the wrench needs all of fx, fy, mz, or none"

@@ -79,3 +79,17 @@ def test_standard_output_is_named_standard_output(name, tmp_path, monkeypatch, c
     assert WROTE.findall(captured.err) == ["standard output"]
     assert "wrote" not in captured.out and captured.out  # the data alone on stdout
     assert not list(tmp_path.iterdir())
+
+
+def test_counts_of_one_are_singular(tmp_path, capsys):
+    # a one-sample trajectory: every count the commands print is 1
+    assert main(["trajectory", "paper", "--out", str(tmp_path / "p.csv")]) == 0
+    one = tmp_path / "one.csv"
+    one.write_text("\n".join((tmp_path / "p.csv").read_text().splitlines()[:2]) + "\n")
+    capsys.readouterr()
+    assert main(["trajectory", str(one), "--out", str(tmp_path / "t.csv")]) == 0
+    assert main(["id", "-m", "4rrr", "-t", str(one), "--out", str(tmp_path / "o.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "trajectory one: 1 sample over 0 s" in out and "(1 sample, 0 s)" in out
+    assert out.count("(1 row)") == 2
+    assert not re.search(r"\b1 (samples|rows)\b", out)

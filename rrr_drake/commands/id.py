@@ -10,6 +10,7 @@ from rrr_drake.commands import _common
 from rrr_drake.drive import has_drives, motor_torques
 from rrr_drake.io import atomic_write_text, csv_text, numbered
 from rrr_drake.kinematics import check_conditioning
+from rrr_drake.text import counted
 
 HELP = "inverse dynamics (paper's screw formulation or the Drake reference), min-norm torques"
 
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     peak = np.abs(tau).max(axis=0)
     print(
         f"mechanism {mech.name} ({mech.n} chains), trajectory {traj.name} "
-        f"({traj.n_samples} samples, {traj.t[-1] - traj.t[0]:.4g} s), "
+        f"({counted(traj.n_samples, 'sample')}, {traj.t[-1] - traj.t[0]:.4g} s), "
         f"formulation {args.formulation}"
     )
     for i, v in enumerate(peak, start=1):
@@ -90,5 +91,5 @@ def run(args: argparse.Namespace) -> int:
     k = int(np.argmax(cond))
     print(f"  worst cond(J) = {cond[k]:.4g} at t = {traj.t[k]:.4g} s")
     if args.out:
-        _common.wrote(args.out, f"{traj.n_samples} rows")
+        _common.wrote(args.out, counted(traj.n_samples, "row"))
     return 0

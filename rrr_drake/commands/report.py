@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from rrr_drake.commands._common import wrote
+from rrr_drake.text import counted
 
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     for f in res.files:
         wrote(f, indent="")
     if not res.passed:
-        print(f"{len(res.failures)} check(s) failed:")
+        print(f"{counted(len(res.failures), 'check')} failed:")
         for f in res.failures:
             print(f"  FAIL {f}")
         return 1

@@ -10,6 +10,7 @@ import numpy as np
 from rrr_drake.commands import _common
 from rrr_drake.errors import InputError
 from rrr_drake.io import atomic_write_text
+from rrr_drake.text import counted
 from rrr_drake.trajectory import PRESETS, load_trajectory, resample, trajectory_to_csv
 
 HELP = "write a trajectory preset (or a resampled CSV) as a trajectory CSV with every column"
@@ -48,6 +49,6 @@ def run(args: argparse.Namespace) -> int:
         traj = traj.with_wrench(np.zeros(3))
     atomic_write_text(args.out, trajectory_to_csv(traj))
     span = traj.t[-1] - traj.t[0]
-    print(f"trajectory {traj.name}: {traj.n_samples} samples over {span:.6g} s")
-    _common.wrote(args.out, f"{traj.n_samples} rows")
+    print(f"trajectory {traj.name}: {counted(traj.n_samples, 'sample')} over {span:.6g} s")
+    _common.wrote(args.out, counted(traj.n_samples, "row"))
     return 0

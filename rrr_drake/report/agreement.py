@@ -19,6 +19,7 @@ from rrr_drake.document import Figure, Para, Section, Table, figure_png
 from rrr_drake.errors import InputError
 from rrr_drake.figures import legend_outside, pyplot
 from rrr_drake.report.common import fmt
+from rrr_drake.text import counted
 
 #: The kind shown for a row of a verify JSON written before rows had a kind.
 UNCLASSIFIED = "unclassified"
@@ -91,18 +92,14 @@ def check_counts(ver) -> dict[str, int]:
     return out
 
 
-def _n(count: int, noun: str) -> str:
-    return f"{count} {noun}" + ("" if count == 1 else "s")
-
-
 def describe_counts(counts: dict[str, int]) -> str:
     """``"64 independent checks, 33 solver residuals"`` (and any unclassified rows)."""
     text = (
-        f"{_n(counts.get('independent', 0), 'independent check')}, "
-        f"{_n(counts.get('residual', 0), 'solver residual')}"
+        f"{counted(counts.get('independent', 0), 'independent check')}, "
+        f"{counted(counts.get('residual', 0), 'solver residual')}"
     )
     if counts.get(UNCLASSIFIED):
-        text += f", {_n(counts[UNCLASSIFIED], 'row')} without a kind"
+        text += f", {counted(counts[UNCLASSIFIED], 'row')} without a kind"
     return text
 
 
@@ -144,7 +141,7 @@ def plot_b(ax1, ax2, t, b_screw, b_drake) -> str:
         ax1.set_xlabel("t (s)")
         ax2.set_xlabel("t (s)")
         legend_outside(ax2)
-        where = f"{t.size} samples"
+        where = counted(t.size, "sample")
     ax1.set_ylabel(_B_AXIS)
     legend_outside(ax1)
     ax1.grid(alpha=0.3)
@@ -273,7 +270,7 @@ def section_agreement(ver) -> tuple[Section, list[str]]:
             ["case", "check", "kind", "samples", "max abs", "max rel", "tol (on)", "result"],
             rows,
             failed_rows=tuple(failed_rows),
-            folded=f"every check row ({len(rows)} rows: {describe_counts(counts)}; "
+            folded=f"every check row ({counted(len(rows), 'row')}: {describe_counts(counts)}; "
             f"{len(failed_rows)} failed)",
         )
     )

@@ -25,6 +25,7 @@ from rrr_drake.progress import Progress
 from rrr_drake.sweep.metrics import Study, evaluate_designs
 from rrr_drake.sweep.spec import Design, SweepSpec, designs
 from rrr_drake.sweep.store import ResultStore
+from rrr_drake.text import counted
 
 #: Seconds to wait for a scheduler to answer, and for a local cluster to start.
 CONNECT_TIMEOUT = 15.0
@@ -211,8 +212,8 @@ def run_sweep(
     table = store.merge(all_designs)
     if failures:
         raise SweepError(
-            f"{len(failures)} task(s) failed, their designs have no rows (the others are kept "
-            f"in {out}; --resume retries them): {failures[0]}"
+            f"{counted(len(failures), 'task')} failed, their designs have no rows (the others "
+            f"are kept in {out}; --resume retries them): {failures[0]}"
         )
     return SweepOutcome(
         table=table, n_designs=len(all_designs), computed=len(todo),

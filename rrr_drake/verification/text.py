@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from rrr_drake.text import counted
 from rrr_drake.verification.suite import VerificationReport
 from rrr_drake.verification.tolerances import B_TOL, J_TOL, TOLERANCE_NOTES
 
@@ -43,12 +44,12 @@ def format_counts(report: VerificationReport) -> str:
     failed = {k: sum(not r.passed for r in report.checks if r.kind == k) for k in counts}
     if not any(failed.values()):
         return (
-            f"PASS: {counts['independent']} independent checks, "
-            f"{counts['residual']} solver residuals"
+            f"PASS: {counted(counts['independent'], 'independent check')}, "
+            f"{counted(counts['residual'], 'solver residual')}"
         )
     return (
-        f"FAIL: {failed['independent']} of {counts['independent']} independent checks and "
-        f"{failed['residual']} of {counts['residual']} solver residuals failed"
+        f"FAIL: {failed['independent']} of {counted(counts['independent'], 'independent check')} "
+        f"and {failed['residual']} of {counted(counts['residual'], 'solver residual')} failed"
     )
 
 
@@ -61,8 +62,9 @@ def format_summary(report: VerificationReport) -> str:
     if wj is not None and wb is not None:
         ok = wj.max_rel <= J_TOL and wb.max_rel <= B_TOL
         lines.append(
-            f"J and b, screw vs Drake, on every sample of every case ({len(suite)} cases, "
-            f"{n_samples} samples): worst relative error J {wj.max_rel:.1e} ({wj.case}), "
+            "J and b, screw vs Drake, on every sample of every case "
+            f"({counted(len(suite), 'case')}, {counted(n_samples, 'sample')}): "
+            f"worst relative error J {wj.max_rel:.1e} ({wj.case}), "
             f"b {wb.max_rel:.1e} ({wb.case}); "
             + (
                 f"both within {J_TOL:.0e}, i.e. about 1e-9 relative or better, as required."
@@ -76,5 +78,5 @@ def format_summary(report: VerificationReport) -> str:
         "kinds: independent = the two sides share no solve; residual = the residual of a solve "
         "that produced one of its sides (counted apart, never as a cross-check)"
     )
-    lines.append(f"verify: {format_counts(report)} ({len(report.cases)} cases)")
+    lines.append(f"verify: {format_counts(report)} ({counted(len(report.cases), 'case')})")
     return "\n".join(lines)
