@@ -295,8 +295,13 @@ def format_table(res: dict) -> str:
         ("screw ID, 4-RRR, samples/s, N = " + k, v, "")
         for k, v in res["screw_id_samples_per_s_by_n"].items()
     ]
+    n_key = max(int(k) for k in res["screw_id_samples_per_s_by_n"])  # the key's own N
     rows += [
-        ("screw_id_samples_per_s", res["screw_id_samples_per_s"], target("screw_id_samples_per_s")),
+        (
+            f"screw_id_samples_per_s (N = {_power_of_ten(n_key)})",
+            res["screw_id_samples_per_s"],
+            target("screw_id_samples_per_s"),
+        ),
         (
             "drake_reference_us_per_sample",
             res["drake_reference_us_per_sample"],
@@ -340,9 +345,23 @@ def format_table(res: dict) -> str:
             f"{c['max_cost_gap']:.3g} {c['cost_unit']}, {c['n_disagreements']} of "
             f"{c['n_subproblems']} feasibility verdicts differ"
         )
+    lines.append(TARGETS_NOTE)
     m = res["machine"]
     lines.append(
         f"machine: {m['cpu']}, {m['cores']} cores; drake {res['versions']['drake']}, "
         f"numpy {res['versions']['numpy']}"
     )
     return "\n".join(lines)
+
+
+#: Printed under the table: what a target's verdict means for the exit status.
+TARGETS_NOTE = (
+    "targets: the figures depend on the machine and its load at the time; a MISSED target is "
+    "reported, never a failure (bench exits 0 unless it cannot run)"
+)
+
+
+def _power_of_ten(n: int) -> str:
+    """``100000`` -> ``1e5``; any other number as it is."""
+    e = len(str(n)) - 1
+    return f"1e{e}" if n == 10**e else str(n)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+from rrr_drake.bench import TARGETS_NOTE
 from rrr_drake.cli import main
 
 CONTRACT_KEYS = (
@@ -30,3 +31,6 @@ def test_bench_json_contract(tmp_path, capsys):
     assert res["machine"]["cores"] >= 1 and res["machine"]["cpu"]
     assert set(res["versions"]) >= {"drake", "numpy", "scipy", "python"}
     assert ">= 1e+06" in table  # the targets are printed beside the figures
+    (key_line,) = [x for x in table.splitlines() if x.startswith("screw_id_samples_per_s")]
+    assert key_line.startswith("screw_id_samples_per_s (N = 1e5)")  # the N the key is measured at
+    assert TARGETS_NOTE in table  # a MISSED target is explained, and the exit status stays 0
