@@ -231,19 +231,23 @@ def _header_problem(header: list[str]) -> str | None:
             return f"column {h!r} appears twice in the header"
         seen.add(h)
     allowed = ", ".join(ALLOWED_COLUMNS)
-    for h in header:
-        if h in ALLOWED_COLUMNS:
-            continue
-        if not h:
-            return "an empty column name in the header (a ',' too many?)"
-        if h.lower() in ALLOWED_COLUMNS:
-            return (
-                f"unknown column {h!r}: column names are lower case (did you mean "
-                f"{h.lower()!r}?); allowed columns: {allowed}"
-            )
-        near = difflib.get_close_matches(h.lower(), ALLOWED_COLUMNS, n=1, cutoff=0.6)
-        hint = f" (did you mean {near[0]!r}?)" if near else ""
-        return f"unknown column {h!r}{hint}; allowed columns: {allowed}"
+    if "" in header:
+        return "an empty column name in the header (a ',' too many?)"
+    unknown = [h for h in header if h not in ALLOWED_COLUMNS]
+    if unknown:  # every one named, each with its near miss
+        named = []
+        for h in unknown:
+            if h.lower() in ALLOWED_COLUMNS:
+                near = [h.lower()]
+            else:
+                near = difflib.get_close_matches(h.lower(), ALLOWED_COLUMNS, n=1, cutoff=0.6)
+            named.append(f"{h!r}" + (f" (did you mean {near[0]!r}?)" if near else ""))
+        case = any(h.lower() in ALLOWED_COLUMNS for h in unknown)
+        return (
+            f"unknown column{'s' if len(unknown) > 1 else ''} {', '.join(named)}"
+            + ("; column names are lower case" if case else "")
+            + f"; allowed columns: {allowed}"
+        )
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         return f"missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} in the header"

@@ -319,7 +319,15 @@ def test_csv_semicolon_separator_is_named():
 def test_csv_upper_case_header_gets_a_hint():
     text = trajectory_to_csv(preset("paper", n_samples=3))
     header, rest = text.split("\n", 1)
-    _bad(header.upper() + "\n" + rest, "unknown column 'T'", "lower case", "did you mean 't'")
+    _bad(header.upper() + "\n" + rest, "unknown columns 'T' (did you mean 't'?), 'X' (did you "
+         "mean 'x'?)", "'PHI' (did you mean 'phi'?)", "lower case")  # fmt: skip
+
+
+def test_csv_every_unknown_column_is_named_with_its_near_miss():
+    lines = trajectory_to_csv(preset("paper", n_samples=3)).strip().split("\n")
+    text = "\n".join([lines[0] + ",omgea,note,Fy"] + [ln + ",1,2,3" for ln in lines[1:]])
+    _bad(text, "unknown columns 'omgea' (did you mean 'omega'?), 'note', 'Fy' (did you mean "
+         "'fy'?); column names are lower case; allowed columns: t, x")  # fmt: skip
 
 
 @pytest.mark.parametrize(
