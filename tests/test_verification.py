@@ -309,6 +309,17 @@ def test_cli_bad_case_is_one_line_and_exit_2(tmp_path, capsys):
         case_files([tmp_path / "missing"])
 
 
+def test_cases_missing_from_an_installed_package_say_where_they_are(tmp_path, monkeypatch, capsys):
+    # a non-editable install: the default verify/cases beside the package does not exist
+    import rrr_drake.verification.cases as cases_module
+
+    monkeypatch.setattr(cases_module, "DEFAULT_CASES_DIR", tmp_path / "verify" / "cases")
+    assert main(["verify"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "ship with the source tree (verify/cases)" in err
+    assert "pip install -e ." in err and "--cases FILE" in err
+
+
 def test_subsampling_keeps_the_ends():
     case = load_case(DEFAULT_CASES_DIR / "4rrr-preload.toml")
     traj = case.sampled(SUBSAMPLE)

@@ -270,6 +270,12 @@ def case_files(paths: Iterable[str | Path] | None = None) -> list[Path]:
             out += sorted(p.glob("*.toml"))
         elif p.is_file():
             out.append(p)
+        elif p == DEFAULT_CASES_DIR:  # an installed package: verify/ is not in it
+            raise CaseError(
+                f"{p}: no such directory: the verification cases ship with the source tree "
+                "(verify/cases), not with the installed package; run from a clone installed "
+                "with `pip install -e .`, or pass --cases FILE"
+            )
         else:
             raise CaseError(f"{p}: no such case file or directory")
     if not out:
