@@ -25,7 +25,11 @@ from rrr_drake.document import Figure, Para, Table, render_html  # noqa: E402
 from rrr_drake.mechanism import load_mechanism  # noqa: E402
 from rrr_drake.report import check_counts, describe_counts, section_agreement  # noqa: E402
 from rrr_drake.report.agreement import plot_b  # noqa: E402
-from rrr_drake.report.allocation import MP_CERTIFICATE, mp_certificate_cells  # noqa: E402
+from rrr_drake.report.allocation import (  # noqa: E402
+    MP_CERTIFICATE,
+    mp_certificate_cells,
+    scale_groups,
+)
 from rrr_drake.report.common import fmt_desc, plain  # noqa: E402
 from rrr_drake.report.conventions import section_conventions  # noqa: E402
 from rrr_drake.report.simulation import (  # noqa: E402
@@ -288,6 +292,13 @@ def test_mp_certificate_cells_read_what_the_summary_has():
     assert mp_certificate_cells({"certificate": cert}) == ["3.2e-07", "-", "4", "-"]
     cert[keys[1]] = 1.5e-9
     assert mp_certificate_cells({"certificate": cert})[1] == "1.5e-09 W"
+
+
+def test_strategy_panels_share_a_scale_only_where_the_torques_are_alike():
+    # the preload move: ~1.5 mN m without a preload, ~0.15 N m with it (allocation_preload.png)
+    assert scale_groups([1.5e-3, 1.5e-3, 1.4e-3, 0.145, 0.145]) == ((0, 1, 2), (3, 4))
+    # the paper move: every strategy about 12-14 N m, one scale for all
+    assert scale_groups([12.2, 12.3, 11.7, 12.2, 14.0]) == ((0, 1, 2, 3, 4),)
 
 
 def test_decay_against_the_closed_form():

@@ -40,10 +40,23 @@ _STRATEGIES = (
     ("power, preload >= 0.2 N m, per sample", {"method": "power"}),
     ("power, preload >= 0.2 N m, held pattern", {"method": "power", "hold_pattern": True}),
 )
-#: Panels of the strategy figure that share a y-axis: the strategies without a preload carry
-#: only the move's load (about 1 mN m on the preload move), the preload ones about 0.1 N m, so
-#: one shared scale would flatten the first group.
+#: Panels of the strategy figure that share a y-axis when the scales differ: the strategies
+#: without a preload carry only the move's load (about 1 mN m on the preload move), the preload
+#: ones about 0.1 N m, so one shared scale would flatten the first group.
 _SCALE_GROUPS = ((0, 1, 2), (3, 4))
+#: Above this ratio of the groups' peak |tau| the groups get a y-scale each; below it every
+#: panel shares one, so that equal heights mean equal torques.
+_SCALE_RATIO = 10.0
+
+
+def scale_groups(peaks: list[float]) -> tuple[tuple[int, ...], ...]:
+    """The panels that share a y-axis, given each panel's peak |tau|: the
+    :data:`_SCALE_GROUPS` when their peaks differ by more than :data:`_SCALE_RATIO`, else one
+    group of all."""
+    top = [max(peaks[k] for k in g) for g in _SCALE_GROUPS]
+    if max(top) > _SCALE_RATIO * max(min(top), 1e-300):
+        return _SCALE_GROUPS
+    return (tuple(range(len(peaks))),)
 
 
 def mp_certificate_cells(summary: dict) -> list[str]:
@@ -128,9 +141,7 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
         tr = trajs[tname]
         dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, tr.wrench, t=tr.t)
         fig, axes = plt.subplots(1, len(_STRATEGIES), figsize=(16, 3.4))
-        for group in _SCALE_GROUPS:
-            for k in group[1:]:
-                axes[k].sharey(axes[group[0]])
+        peaks = []
         for ax, (label, kw) in zip(axes, _STRATEGIES):
             res = allocate(mech, dyn.J, dyn.b, dyn.theta_dot, t=tr.t, backend="mp", **kw)
             solver = res.solver
@@ -152,12 +163,15 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
             )
             certs.append((rows[-1][:2], mp_certificate_cells(sm), "certificate" in sm))
             listed += _disagreements(f"{tname} / {label}", sm)
+            peaks.append(float(np.nanmax(np.abs(res.tau))) if np.any(np.isfinite(res.tau)) else 0)
             for i in range(mech.n):
                 ax.plot(tr.t, res.tau[:, i], label=f"motor {i + 1}")
             ax.set_title(label, fontsize=9)
             ax.set_xlabel("t (s)")
             ax.grid(alpha=0.3)
-        for group in _SCALE_GROUPS:
+        for group in scale_groups(peaks):
+            for k in group[1:]:
+                axes[k].sharey(axes[group[0]])
             axes[group[0]].set_ylabel("tau (N m)")
         legend_outside(axes[-1])
         fig.tight_layout()
