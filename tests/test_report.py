@@ -25,12 +25,17 @@ from rrr_drake.document import Figure, Para, Table, render_html  # noqa: E402
 from rrr_drake.mechanism import load_mechanism  # noqa: E402
 from rrr_drake.report import check_counts, describe_counts, section_agreement  # noqa: E402
 from rrr_drake.report.agreement import plot_b  # noqa: E402
-from rrr_drake.report.allocation import MP_CERTIFICATE, mp_certificate_cells  # noqa: E402
+from rrr_drake.report.allocation import (  # noqa: E402
+    MP_CERTIFICATE,
+    mp_certificate_cells,
+    scale_groups,
+)
 from rrr_drake.report.common import fmt_desc, plain  # noqa: E402
 from rrr_drake.report.conventions import section_conventions  # noqa: E402
 from rrr_drake.report.simulation import (  # noqa: E402
     DecayRun,
     decay_blocks,
+    decay_figure,
     decay_runs,
     plot_preload_deviation,
 )
@@ -289,6 +294,13 @@ def test_mp_certificate_cells_read_what_the_summary_has():
     assert mp_certificate_cells({"certificate": cert})[1] == "1.5e-09 W"
 
 
+def test_strategy_panels_share_a_scale_only_where_the_torques_are_alike():
+    # the preload move: ~1.5 mN m without a preload, ~0.15 N m with it (allocation_preload.png)
+    assert scale_groups([1.5e-3, 1.5e-3, 1.4e-3, 0.145, 0.145]) == ((0, 1, 2), (3, 4))
+    # the paper move: every strategy about 12-14 N m, one scale for all
+    assert scale_groups([12.2, 12.3, 11.7, 12.2, 14.0]) == ((0, 1, 2, 3, 4),)
+
+
 def test_decay_against_the_closed_form():
     # Synthetic runs: one on the closed form, one 10 % of e0 above it at every step.
     w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
@@ -307,6 +319,18 @@ def test_decay_against_the_closed_form():
     assert [r.controller for r in runs] == ["computed-torque"]
     assert np.array_equal(runs[0].error_x, exact.error_x)
     assert np.array_equal(runs[0].error_phi, exact.error_phi)
+
+
+def test_decay_figure_says_the_band_is_computed_torques_check():
+    w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
+    t = np.linspace(0, 0.2, 201)
+    cf = critically_damped_decay(t, w)
+    runs = [DecayRun(c, t, e0x * cf, e0p * cf) for c in ("computed-torque", "feedforward-pd")]
+    fig = decay_figure(runs, w=w, e0_x=e0x, e0_phi=e0p)
+    title = fig.get_suptitle()
+    assert "band is the check on computed-torque" in title
+    assert "feedforward-pd drawn for comparison" in title
+    plt.close(fig)
 
 
 #: The closed form against scipy's integration of the ODE: solve_ivp's rtol / atol set the bar.
