@@ -321,7 +321,7 @@ def paper_findings(
         {
             "id": "swing",
             "paper": PAPER["swing"],
-            "ours": f"swing max - min per motor [N m]: {sw}; largest: motors {big[0]} and {big[1]}",
+            "ours": f"swing max - min per motor (N m): {sw}; largest: motors {big[0]} and {big[1]}",
             "reproduced": "yes" if more else "no",
             "why": why,
             "value": swing.tolist(),

@@ -13,6 +13,7 @@ from rrr_drake.commands import _common
 from rrr_drake.drive import has_drives
 from rrr_drake.io import atomic_write_text, csv_text, numbered
 from rrr_drake.kinematics import check_conditioning
+from rrr_drake.text import counted
 
 HELP = (
     "torque allocation: min-norm (Eq. 19), weighted, min-max, power-optimal with preload over "
@@ -71,12 +72,12 @@ def print_summary(result: allocation.AllocationResult, s: dict) -> None:
         print("  no feasible sample")
         return
     rows = [
-        ("peak |tau| [N m]", s["peak_abs_tau"]),
-        ("  at t [s]", s["t_peak"]),
-        ("RMS tau [N m]", s["rms_tau"]),
-        ("energy [J]", s["energy_per_motor_J"]),
-        ("min |tau| [N m]", s["min_abs_tau"]),
-        ("limit margin [N m]", s["limit_margin"]),
+        ("peak |tau| (N m)", s["peak_abs_tau"]),
+        ("  at t (s)", s["t_peak"]),
+        ("RMS tau (N m)", s["rms_tau"]),
+        ("energy (J)", s["energy_per_motor_J"]),
+        ("min |tau| (N m)", s["min_abs_tau"]),
+        ("limit margin (N m)", s["limit_margin"]),
     ]
     for label, v in rows:
         print(f"  {label:<22}" + _fmt(v))
@@ -188,7 +189,8 @@ def run(args: argparse.Namespace) -> int:
     mode = "hold one pattern" if result.hold_pattern else "best pattern per sample"
     print(
         f"mechanism {mech.name} ({mech.n} chains), trajectory {traj.name} "
-        f"({traj.n_samples} samples, {traj.t[-1] - traj.t[0]:.4g} s), method {result.method}, "
+        f"({counted(traj.n_samples, 'sample')}, {traj.t[-1] - traj.t[0]:.4g} s), "
+        f"method {result.method}, "
         f"{mode}, solver {result.solver}"
     )
     pre = "none"
@@ -208,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
         if traj.n_samples >= LARGE_N:
             print(speed_hint(result.certificate, traj.n_samples))
     if args.out:
-        _common.wrote(args.out, f"{traj.n_samples} rows")
+        _common.wrote(args.out, counted(traj.n_samples, "row"))
     if args.json:
         doc = {
             "mechanism": mech.name,
@@ -221,14 +223,14 @@ def run(args: argparse.Namespace) -> int:
     if result.n_infeasible:
         runs = allocation.infeasible_ranges(result)
         print(
-            f"  INFEASIBLE: {result.n_infeasible} of {traj.n_samples} samples, in {len(runs)} "
-            f"run(s):"
+            f"  INFEASIBLE: {result.n_infeasible} of {counted(traj.n_samples, 'sample')}, in "
+            f"{counted(len(runs), 'run')}:"
         )
         for t0, t1, count, why in runs[:10]:
             span = f"t = {t0:.6g} s" if count == 1 else f"t = {t0:.6g} .. {t1:.6g} s"
-            print(f"    {span} ({count} samples): {why}")
+            print(f"    {span} ({counted(count, 'sample')}): {why}")
         if len(runs) > 10:
             print(f"    ... {len(runs) - 10} more runs")
         return 1
-    print(f"  all {traj.n_samples} samples feasible")
+    print(f"  all {counted(traj.n_samples, 'sample')} feasible")
     return 0
