@@ -11,12 +11,13 @@ torques of Eq. 19. Everything is batched over samples, (N, ...) arrays, no Pytho
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from rrr_drake.errors import SingularityError
+from rrr_drake.errors import SingularityError, UnreachablePoseError
 from rrr_drake.kinematics import (
     ChainPoses,
     ScrewJacobian,
@@ -281,6 +282,117 @@ def inverse_dynamics(
         b=out.b.T,
         cond=_cond_svd_fix(J, out.cond) if with_cond else np.full(N, np.nan),
     )
+
+
+class SampleInverseDynamics:
+    """:func:`inverse_dynamics` of one sample in scalar arithmetic: ``b`` and the actuated rates
+    and accelerations, the same operations as the batched kernel in the same order (equal to
+    rounding), without its per-call array set-up (the per-step path of a controller).
+
+    Args:
+        mech: the mechanism (its constants are read once).
+    """
+
+    def __init__(self, mech: Mechanism) -> None:
+        k, d = _consts(mech), _dyn_consts(mech)
+        self.mech = mech
+        self._chains = [
+            tuple(float(a[i, 0]) for a in (*k, *d)) for i in range(mech.n)
+        ]  # (ox, oy, ax, ay, l1, l2, elbow, inv_l2, m1c1_l1, m2, c2, m2c2, I1_O, I2_B)
+        gx, gy = mech.gravity_vector
+        self._g = (float(gx), float(gy))
+        pl = mech.platform
+        self._platform = (float(pl.mass), float(pl.inertia), *map(float, pl.com))
+
+    def __call__(self, x, xi, xi_dot, wrench=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(b (3,), theta_dot (n,), theta_ddot (n,)) at pose ``x``, twist ``xi`` and
+        acceleration ``xi_dot`` (3 each), with the external ``wrench`` (3) or none.
+
+        Raises:
+            UnreachablePoseError: as :func:`inverse_dynamics` (which is called to say so).
+        """
+        X, Y, PHI = (float(v) for v in x)
+        VX, VY, W = (float(v) for v in xi)
+        AX, AY, AL = (float(v) for v in xi_dot)
+        gx, gy = self._g
+        c, s = math.cos(PHI), math.sin(PHI)
+        W2 = W * W
+        gravity = gx != 0.0 or gy != 0.0
+        tx = ty = tm = 0.0
+        n = len(self._chains)
+        theta_dot, theta_ddot = np.empty(n), np.empty(n)
+        for i, chain in enumerate(self._chains):
+            ox, oy, ax, ay, l1, l2, elbow, inv_l2, m1c1_l1, m2, c2, m2c2, I1_O, I2_B = chain
+            # IK (kinematics._chain_parts).
+            sx = c * ax - s * ay
+            sy = s * ax + c * ay
+            cx = X + sx
+            cy = Y + sy
+            dx = cx - ox
+            dy = cy - oy
+            L = math.sqrt(dx * dx + dy * dy)
+            if l1 + l2 <= L or abs(l1 - l2) >= L:
+                rows = (np.array([v], dtype=float) for v in (x, xi, xi_dot))
+                inverse_dynamics(self.mech, *rows, continuous=False, with_cond=False)
+                raise UnreachablePoseError(f"chain {i + 1} cannot reach the pose {(X, Y, PHI)}")
+            cos_a = (l1**2 + L * L - l2**2) / (2.0 * l1 * L)
+            sin_a = math.sqrt((1.0 - cos_a) * (1.0 + cos_a))
+            f = l1 / L
+            ca = cos_a * f
+            sa = (elbow * sin_a) * f
+            rx = ca * dx - sa * dy
+            ry = ca * dy + sa * dx
+            wx = cx - (ox + rx)
+            wy = cy - (oy + ry)
+            # Jacobian (kinematics._jacobian_parts).
+            ux = wx / l2
+            uy = wy / l2
+            m = sx * uy - sy * ux
+            inv = 1.0 / (ux * (oy - Y) + uy * (X - ox) + m)
+            Jx, Jy, Jm = ux * inv, uy * inv, m * inv
+            # Rates and accelerations, link wrenches, virtual work (_id_block).
+            om1 = Jx * VX + Jy * VY + Jm * W + 0.0
+            vCx = VX - W * sy
+            vCy = VY + W * sx
+            om2 = (ux * (vCy - om1 * rx) - uy * (vCx + om1 * ry)) * inv_l2
+            aCx = AX - AL * sy - W2 * sx
+            aCy = AY + AL * sx - W2 * sy
+            om1sq = om1 * om1
+            u_rho = ux * rx + uy * ry
+            al1 = (ux * aCx + uy * aCy + om1sq * u_rho + l2 * (om2 * om2)) * inv
+            aBx = -al1 * ry - om1sq * rx
+            aBy = al1 * rx - om1sq * ry
+            al2 = (ux * (aCy - aBy) - uy * (aCx - aBx)) * inv_l2
+            c2al2 = c2 * al2
+            c2om2sq = c2 * (om2 * om2)
+            f2x = m2 * (gx - (aBx - c2al2 * uy - c2om2sq * ux))
+            f2y = m2 * (gy - (aBy + c2al2 * ux - c2om2sq * uy))
+            n1 = -I1_O * al1
+            if gravity:
+                n1 += m1c1_l1 * (rx * gy - ry * gx)
+            nBl = (m2c2 * (ux * (gy - aBy) - uy * (gx - aBx)) - I2_B * al2) * inv_l2
+            cJ = (n1 + (rx * f2y - ry * f2x) - nBl * u_rho) * inv
+            tx += cJ * ux - nBl * uy
+            ty += cJ * uy + nBl * ux
+            tm += cJ * m + nBl * (sx * ux + sy * uy)
+            theta_dot[i], theta_ddot[i] = om1, al1
+        mass, inertia, comx, comy = self._platform
+        if comx != 0.0 or comy != 0.0:
+            rpx = c * comx - s * comy
+            rpy = s * comx + c * comy
+            tx += mass * (gx - (AX - AL * rpy - W2 * rpx))
+            ty += mass * (gy - (AY + AL * rpx - W2 * rpy))
+            I_pO = inertia + mass * (rpx * rpx + rpy * rpy)
+            tm -= mass * (rpx * (AY - gy) - rpy * (AX - gx)) + I_pO * AL
+        else:
+            tx += mass * (gx - AX)
+            ty += mass * (gy - AY)
+            tm -= inertia * AL
+        if wrench is not None:
+            tx += float(wrench[0])
+            ty += float(wrench[1])
+            tm += float(wrench[2])
+        return np.array((-tx, -ty, -tm)), theta_dot, theta_ddot
 
 
 def min_norm_torques(J: np.ndarray, b: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

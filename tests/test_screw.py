@@ -21,10 +21,15 @@ import pytest
 import scipy.optimize
 from sample_mechanisms import asymmetric
 
-from rrr_drake.errors import SingularityError
+from rrr_drake.errors import SingularityError, UnreachablePoseError
 from rrr_drake.kinematics import condition_number, inverse_kinematics
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, kinetic_energy, min_norm_torques
+from rrr_drake.screw import (
+    SampleInverseDynamics,
+    inverse_dynamics,
+    kinetic_energy,
+    min_norm_torques,
+)
 from rrr_drake.trajectory import constant_acceleration
 
 #: Time step of the central differences along the trajectory, s. The test trajectory has
@@ -72,6 +77,11 @@ STATIC_MOMENT_RTOL = 1e-12
 #: the last ulp (0 measured); 1e-15 relative only absorbs a different summation order.
 BATCH_RTOL = 1e-15
 BATCH_ATOL = 1e-15
+
+#: The one-sample path against the batched kernel: the same operations in the same order on
+#: floats (0 difference measured); 4 ulp of the largest magnitude only allows math.sin/cos
+#: and numpy's to differ in the last bit.
+SAMPLE_RTOL = 1e-15
 
 # Central-difference weights (offset, weight).
 D1_8 = ((1, 4 / 5), (2, -1 / 5), (3, 4 / 105), (4, -1 / 280))
@@ -418,3 +428,28 @@ def test_fused_kernel_matches_the_paper_form_jacobian(n):
     assert np.abs(dyn.J - ref.J).max() <= KERNEL_TOL * scale
     assert np.abs(dyn.jac.J_theta - ref.J_theta).max() <= KERNEL_TOL
     assert np.abs(dyn.jac.zeta_a - ref.zeta_a).max() <= KERNEL_TOL
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_one_sample_path_equals_the_batched_kernel(name):
+    """SampleInverseDynamics (the per-step controllers' path) against inverse_dynamics."""
+    mech, x, xi, xi_dot, wrench, dyn = _run(name)
+    one = SampleInverseDynamics(mech)
+    for k in range(len(x)):
+        b, theta_dot, theta_ddot = one(
+            x[k], xi[k], xi_dot[k], None if wrench is None else wrench[k]
+        )
+        for got, ref in ((b, dyn.b[k]), (theta_dot, dyn.theta_dot[k]),
+                         (theta_ddot, dyn.theta_ddot[k])):  # fmt: skip
+            scale = np.abs(ref).max()
+            np.testing.assert_allclose(got, ref, rtol=0, atol=4 * SAMPLE_RTOL * scale)
+
+
+def test_one_sample_path_refuses_an_unreachable_pose_as_the_kernel_does():
+    mech = load_mechanism("4rrr")
+    far, zero = np.array([0.5, 0.0, 0.0]), np.zeros(3)
+    with pytest.raises(UnreachablePoseError) as batched:
+        inverse_dynamics(mech, far[None], zero[None], zero[None], continuous=False)
+    with pytest.raises(UnreachablePoseError) as one:
+        SampleInverseDynamics(mech)(far, zero, zero)
+    assert str(one.value) == str(batched.value)

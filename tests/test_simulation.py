@@ -31,6 +31,11 @@ from rrr_drake.trajectory import preset, trajectory_to_csv
 #: Drake's joint coordinates mapped back to chain poses against the closed-form IK of the same
 #: pose: the same angles to rounding, so J agrees to 1e-12 relative of |J| (~10 1/m).
 JACOBIAN_RTOL = 1e-12
+
+#: ActualKinematics' one-sample arithmetic against the batched screw_jacobian and
+#: null_direction at the same joint angles: the same formulas, cofactors in closed form instead
+#: of LAPACK's LU determinants (2e-16 relative measured); 1e-14 of |J| or |B| = 1.
+ONE_SAMPLE_RTOL = 1e-14
 #: An assembled start: the IK places every loop to rounding of 0.2 m numbers, and the
 #: loop-consistent rates make the tip and platform-point velocities agree to rounding.
 START_GAP_TOL = 1e-14  # m
@@ -138,6 +143,10 @@ def test_actual_kinematics_reads_drake_joint_coordinates(mech):
         assert np.abs(J.T @ B).max() < JACOBIAN_RTOL * scale
         assert abs(np.linalg.norm(B) - 1) < JACOBIAN_RTOL
         assert np.linalg.det(np.column_stack((J, B))) > 0
+        batched = screw_jacobian(mech, kin.poses(q))
+        np.testing.assert_allclose(J, batched.J[0], rtol=0, atol=ONE_SAMPLE_RTOL * scale)
+        np.testing.assert_allclose(J_theta, batched.J_theta[0], rtol=ONE_SAMPLE_RTOL)
+        np.testing.assert_allclose(B, null_direction(batched.J)[0], rtol=0, atol=ONE_SAMPLE_RTOL)
 
 
 def _assembly_errors(mech, setup):

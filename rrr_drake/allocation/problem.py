@@ -51,6 +51,10 @@ ROUND_TOL = 1.0e-12
 #: inside an active bound, so 1e-8 names the same constraints for both.
 ACTIVE_TOL = 1.0e-8
 
+#: null_direction refuses a J whose cofactor vector is below this times max |J_ik|^3 (the
+#: scale of a 3x3 minor): rank deficient to rounding.
+RANK_TOL = 1.0e-12
+
 #: Samples per block in the closed form (caps memory at a few tens of MB for any N).
 CHUNK = 4096
 
@@ -104,7 +108,7 @@ def null_direction(J: np.ndarray) -> np.ndarray:
     C = _COFACTOR_SIGNS * np.linalg.det(J[:, _MINOR_ROWS, :])
     norm = np.linalg.norm(C, axis=1)
     scale = np.abs(J).max(axis=(1, 2)) ** 3
-    bad = ~(norm > 1e-12 * scale)
+    bad = ~(norm > RANK_TOL * scale)
     if np.any(bad):
         k = int(np.argmax(bad))
         raise AllocationError(f"null_direction: J is rank deficient at sample {k}")

@@ -30,7 +30,7 @@ from pydrake.systems.framework import LeafSystem
 
 from rrr_drake.drive import gear_ratios, motor_torques
 from rrr_drake.errors import SimulationError
-from rrr_drake.screw import inverse_dynamics
+from rrr_drake.screw import SampleInverseDynamics
 from rrr_drake.simulation.plan import Plan
 from rrr_drake.simulation.settings import Disturbance, Gains
 from rrr_drake.simulation.state import ActualKinematics
@@ -253,6 +253,7 @@ class ComputedTorqueController(LeafSystem):
         self.wrench = wrench
         self.drives = any(c.drive is not None for c in mech.chains)
         self._memo = hold or SampleHold(1.0)
+        self._dynamics = SampleInverseDynamics(mech)
         self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)
@@ -280,18 +281,15 @@ class ComputedTorqueController(LeafSystem):
         J, _, B = self.kinematics(q)
         de = self.GetInputPort("xi_ref").Eval(context) - self._rates.twist(state[s.nq :], xi, J)
         a_cmd = self.GetInputPort("xi_dot_ref").Eval(context) + self.kd * de + self.kp * e
-        w = self.GetInputPort("wrench_plan").Eval(context)[None, :] if self.wrench else None
-        dyn = inverse_dynamics(
-            self.mech, x[None, :], xi[None, :], a_cmd[None, :], w, continuous=False,
-            with_cond=False,
-        )  # fmt: skip
-        tau = J @ np.linalg.solve(J.T @ J, dyn.b[0])
+        w = self.GetInputPort("wrench_plan").Eval(context) if self.wrench else None
+        b, _, theta_ddot = self._dynamics(x, xi, a_cmd, w)
+        tau = J @ np.linalg.solve(J.T @ J, b)
         if B is not None:
             tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
         if not self.drives:
             return tau, tau
         theta_dot = state[s.nq :][s.v1]
-        u = motor_torques(self.mech, tau[None], theta_dot[None], dyn.theta_ddot[:1])[0]
+        u = motor_torques(self.mech, tau[None], theta_dot[None], theta_ddot[None])[0]
         return tau, u
 
 

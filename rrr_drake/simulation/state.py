@@ -6,13 +6,15 @@ joint i1 and the relative angle theta_i2 - theta_i1 at joint i2; velocities like
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from rrr_drake.allocation import null_direction
+from rrr_drake.allocation.problem import RANK_TOL
 from rrr_drake.errors import SimulationError, UnreachablePoseError
-from rrr_drake.kinematics import ChainPoses, screw_jacobian
+from rrr_drake.kinematics import ChainPoses
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.screw import inverse_dynamics
 
@@ -98,6 +100,10 @@ class ActualKinematics:
         self.mech = mech
         self.smap = smap
         self._l1, self._l2 = mech.l1[:, None], mech.l2[:, None]
+        self._chains = [
+            (float(o[0]), float(o[1]), float(a), float(b))
+            for o, a, b in zip(mech.base, mech.l1, mech.l2, strict=True)
+        ]
         self._key: bytes | None = None
         self._val = None
 
@@ -120,12 +126,44 @@ class ActualKinematics:
         )
 
     def __call__(self, q: np.ndarray):
-        """(J (n, 3), J_theta (n,), B (n,) or None) at positions ``q``."""
+        """(J (n, 3), J_theta (n,), B (n,) or None) at positions ``q``.
+
+        The operations of :func:`rrr_drake.kinematics.screw_jacobian` on :meth:`poses` and of
+        :func:`rrr_drake.allocation.null_direction`, in scalar arithmetic for the one sample
+        (equal to rounding; the per-step path of the controllers and the monitor).
+        """
         key = q.tobytes()
         if key == self._key:
             return self._val
-        jac = screw_jacobian(self.mech, self.poses(q))
-        J = jac.J[0]
-        B = null_direction(jac.J)[0] if self.mech.n == 4 else None
-        self._key, self._val = key, (J, jac.J_theta[0], B)
+        s = self.smap
+        X, Y = float(q[s.planar_q]), float(q[s.planar_q + 1])
+        th1, dth = q[s.q1].tolist(), q[s.q2].tolist()
+        J = np.empty((self.mech.n, 3))
+        J_theta = np.empty(self.mech.n)
+        for i, (ox, oy, l1, l2) in enumerate(self._chains):
+            t1, t2 = th1[i], th1[i] + dth[i]
+            bx, by = ox + l1 * math.cos(t1), oy + l1 * math.sin(t1)
+            cx, cy = bx + l2 * math.cos(t2), by + l2 * math.sin(t2)
+            ux, uy = (cx - bx) / l2, (cy - by) / l2
+            m = (cx - X) * uy - (cy - Y) * ux  # zeta_ia = (u, (C_i - O') x u)
+            jt = ux * (oy - Y) + uy * (X - ox) + m  # zeta_ia o xi_i1
+            J[i] = (ux / jt, uy / jt, m / jt)
+            J_theta[i] = jt
+        B = self._null_direction(J) if self.mech.n == 4 else None
+        self._key, self._val = key, (J, J_theta, B)
         return self._val
+
+    @staticmethod
+    def _null_direction(J: np.ndarray) -> np.ndarray:
+        """:func:`rrr_drake.allocation.null_direction` of one 4x3 J (cofactors in closed form;
+        a rank-deficient J is handed to it, which raises)."""
+        r = J.tolist()
+        C = []
+        for i, sign in enumerate((-1.0, 1.0, -1.0, 1.0)):
+            (a, b, c), (d, e, f), (g, h, k) = (r[j] for j in range(4) if j != i)
+            C.append(sign * (a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)))
+        norm = math.sqrt(C[0] * C[0] + C[1] * C[1] + C[2] * C[2] + C[3] * C[3])
+        scale = max(abs(v) for row in r for v in row) ** 3
+        if not norm > RANK_TOL * scale:
+            return null_direction(J[None])[0]
+        return np.array(C) / norm
