@@ -229,6 +229,9 @@ class GearDrives(LeafSystem):
         self._iv_l = nq + np.array(link_v, int)
         self._jr, self._jl = np.array(rotor_v, int), np.array(link_v, int)
         self._nv = int(num_velocities)
+        joints = np.concatenate((self._jr, self._jl))
+        if np.unique(joints).size != joints.size:
+            raise SimulationError("gear drives: a joint is the rotor or the link of two drives")
         self._key, self._val = None, None
         self.state_port = self.DeclareVectorInputPort("state", nq + self._nv)
         self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc_force)
@@ -261,13 +264,9 @@ class GearDrives(LeafSystem):
 
     def _calc_force(self, context, output: BasicVector) -> None:
         tau_mesh, omega_r = self._mesh(context)
-        f = np.zeros(self._nv)
-        np.add.at(f, self._jl, tau_mesh)
-        np.add.at(
-            f,
-            self._jr,
-            -tau_mesh / self._N + friction_torque(omega_r, self._cf, self._df, self._ws),
-        )
+        f = np.zeros(self._nv)  # each joint is one drive's rotor or link, never two
+        f[self._jl] = tau_mesh
+        f[self._jr] = -tau_mesh / self._N + friction_torque(omega_r, self._cf, self._df, self._ws)
         output.SetFromVector(f)
 
     def _calc_tau_mesh(self, context, output: BasicVector) -> None:
