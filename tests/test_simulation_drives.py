@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
+from rrr_drake.drive import motor_torques
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.simulation import csv_columns
+from rrr_drake.simulation import csv_columns, make_plan
+from rrr_drake.trajectory import preset
 
 HERE = Path(__file__).resolve().parent
 ASYM = str(HERE / "mechanisms" / "asym4-geared-all.toml")
@@ -113,3 +115,32 @@ def test_cli_refuses_a_step_above_the_mesh_stability_limit(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "stability limit" in err[0] and "drive 1" in err[0]
     assert not out.exists() and not list(tmp_path.glob(".coarse.csv.*"))
+
+
+#: The refusal prints |tau_motor| with 4 significant digits (:.4g): <= 5e-4 relative.
+PRINTED_TORQUE_RTOL = 5e-4
+
+
+def test_plan_over_a_motor_torque_limit_is_refused(tmp_path, capsys):
+    """A motor too weak for the plan (chain 3 at 0.3 N m) is refused before anything is
+    simulated: exit 1, one line naming the motor, the time and its torque against the limit.
+    The figure is the motor torque of the same plan on the preset (whose 1.11 N m motors
+    carry it: the output-side allocation does not depend on the motor limit)."""
+    weak = str(HERE / "mechanisms" / "4rrr-geared-weak-motor3.toml")
+    out = tmp_path / "weak.csv"
+    h = 5e-4
+    assert main(["simulate", "-m", weak, "-H", str(h), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and not out.exists()
+    m = re.search(r"t = ([0-9.e+-]+) s .*motor (\d) \|tau_motor\| = ([0-9.e+-]+) N m > 0\.3 N m",
+                  err[0])  # fmt: skip
+    assert m is not None, err[0]
+    t, motor, torque = float(m.group(1)), int(m.group(2)), float(m.group(3))
+    preset_mech = load_mechanism("4rrr-geared")
+    plan = make_plan(preset_mech, preset("paper"), time_step=h)
+    u = motor_torques(preset_mech, plan.tau, plan.theta_dot, plan.theta_ddot)
+    k = int(np.argmin(np.abs(plan.t - t)))
+    assert motor == 3 and np.abs(u[:, [0, 1, 3]]).max() <= 1.11  # only chain 3 is too weak
+    assert torque == pytest.approx(abs(u[k, 2]), rel=PRINTED_TORQUE_RTOL) and torque > 0.3
+    assert main(["simulate", "-m", "4rrr-geared", "-H", str(h), "--until", "0.002",
+                 "--out", str(out)]) == 0  # fmt: skip

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake import allocation as _allocation
+from rrr_drake.allocation.motor import apply_motor_torque_limits
 from rrr_drake.errors import TrajectoryError
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
 from rrr_drake.mechanism import Mechanism
@@ -86,8 +87,12 @@ class Plan:
         return int(self.tau.shape[1])
 
 
-def _allocation_result(mech, J, b, theta_dot, settings: AllocationSettings, t, tiebreak=None):
-    return _allocation.allocate(
+def _allocation_result(
+    mech, J, b, theta_dot, settings: AllocationSettings, t, tiebreak=None, theta_ddot=None
+):
+    """The allocation of the samples; with ``theta_ddot`` (and drives), a sample whose motor
+    torques exceed ``motor_torque_limit`` counts as infeasible."""
+    res = _allocation.allocate(
         mech,
         J,
         b,
@@ -103,6 +108,9 @@ def _allocation_result(mech, J, b, theta_dot, settings: AllocationSettings, t, t
         t=t,
         tiebreak=tiebreak,
     )
+    if theta_ddot is None:
+        return res
+    return apply_motor_torque_limits(res, mech, theta_dot, theta_ddot)
 
 
 def _refuse_infeasible(settings: AllocationSettings, t, bad: np.ndarray, first: str) -> None:
@@ -123,14 +131,20 @@ def allocate_torques(
     settings: AllocationSettings,
     *,
     t: np.ndarray | None = None,
+    theta_ddot: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Planned motor torques (N, n) and preload mu (N,) from :func:`rrr_drake.allocation.allocate`.
 
+    Args:
+        theta_ddot: the actuated accelerations (N, n), rad/s^2: with drives, the motor torques
+            of the allocation are checked against ``motor_torque_limit`` (None: not checked).
+
     Raises:
         AllocationError: bad settings (from the allocation).
-        InfeasiblePlanError: no allocation at some sample (named by its time).
+        InfeasiblePlanError: no allocation at some sample, or one over a motor's torque limit
+            (named by its time, and the motor with its torque and limit).
     """
-    res = _allocation_result(mech, J, b, theta_dot, settings, t)
+    res = _allocation_result(mech, J, b, theta_dot, settings, t, theta_ddot=theta_ddot)
     bad = res.status != "ok"
     _refuse_infeasible(settings, t, bad, str(res.binding[int(np.argmax(bad))]))
     return np.asarray(res.tau, dtype=float), np.asarray(res.mu, dtype=float)
@@ -148,6 +162,7 @@ def allocate_plan(
     settings: AllocationSettings,
     *,
     t: np.ndarray,
+    theta_ddot: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`allocate_torques` of a whole plan, in blocks of :data:`PLAN_BLOCK` samples.
 
@@ -159,7 +174,7 @@ def allocate_plan(
     """
     N = J.shape[0]
     if settings.hold_pattern or N <= PLAN_BLOCK:
-        return allocate_torques(mech, J, b, theta_dot, settings, t=t)
+        return allocate_torques(mech, J, b, theta_dot, settings, t=t, theta_ddot=theta_ddot)
     tiebreak = None
     if settings.method in _TIEBREAK_METHODS:
         tiebreak = _allocation.power_tiebreak(theta_dot, settings.weights)
@@ -168,7 +183,10 @@ def allocate_plan(
     first = ""
     for j0 in range(0, N, PLAN_BLOCK):
         sl = slice(j0, min(j0 + PLAN_BLOCK, N))
-        res = _allocation_result(mech, J[sl], b[sl], theta_dot[sl], settings, t[sl], tiebreak)
+        tdd = None if theta_ddot is None else theta_ddot[sl]
+        res = _allocation_result(
+            mech, J[sl], b[sl], theta_dot[sl], settings, t[sl], tiebreak, theta_ddot=tdd
+        )
         tau[sl], mu[sl] = res.tau, res.mu
         bad[sl] = res.status != "ok"
         if not first and np.any(bad[sl]):
@@ -254,7 +272,8 @@ def make_plan(
         UnreachablePoseError, SingularityError: a planned pose (named by time) cannot be
             reached or is singular; nothing is simulated.
         AllocationError: bad allocation settings.
-        InfeasiblePlanError: the allocation is infeasible somewhere along the plan.
+        InfeasiblePlanError: the allocation is infeasible somewhere along the plan, or (with
+            drives) its motor torques exceed a ``motor_torque_limit``.
     """
     allocation = allocation or AllocationSettings()
     t0, t1 = float(traj.t[0]), float(traj.t[-1])
@@ -277,7 +296,7 @@ def make_plan(
         J[sl], b[sl] = dyn.J, dyn.b
         theta1[sl], theta2[sl] = dyn.poses.theta1, dyn.poses.theta2
         theta_dot[sl], omega2[sl], theta_ddot[sl] = dyn.theta_dot, dyn.omega2, dyn.theta_ddot
-    tau, mu = allocate_plan(mech, J, b, theta_dot, allocation, t=t)
+    tau, mu = allocate_plan(mech, J, b, theta_dot, allocation, t=t, theta_ddot=theta_ddot)
     return Plan(
         h=h,
         t=t,
