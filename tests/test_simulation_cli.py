@@ -82,6 +82,26 @@ def test_cli_stopped_run_writes_the_partial_log_and_exits_2(tmp_path, capsys):
     assert data.shape[0] == round(t_stop / h) and np.all(np.isfinite(data))
     assert data[-1, 0] == pytest.approx(t_stop - h, abs=1e-12)
     assert "partial" in captured.out
+    first = captured.out.splitlines()[0]
+    steps = round(t_stop / h)  # the rows 0..steps-1 and the step that ended at t_stop
+    assert first.startswith(f"stopped at t = {t_stop:.6g} s after {steps} steps: ")
+    assert first.split(": ", 1)[1] in err[0]  # the reason of the stderr line
+
+
+def test_cli_run_stopped_at_its_first_step_says_so(tmp_path, capsys):
+    """The paper move (0.04 s) in one 0.04 s step tears the loops at the first step: the
+    summary opens with the stop, the one row logged is counted in the singular."""
+    out = tmp_path / "one.csv"
+    assert main(["simulate", "--time-step", "0.04", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    lines, err = captured.out.splitlines(), captured.err.strip().splitlines()
+    assert len(err) == 1 and "the 1 row logged up to then is in" in err[0]
+    assert lines[0].startswith("stopped at t = 0.04 s after 1 step: a loop came apart")
+    assert lines[0].split(": ", 1)[1] in err[0]
+    assert "1 row logged over 0 s of 0.04 s planned (stopped)" in lines[2]
+    assert lines[-1].endswith("(1 row, partial)")
+    _, data = _read(out)
+    assert data.shape[0] == 1 and data[0, 0] == 0.0
 
 
 def test_cli_bad_plans_write_nothing(tmp_path, capsys):

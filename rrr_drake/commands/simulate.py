@@ -181,6 +181,11 @@ def simulate_columns(n: int, *, drives: bool = False) -> list[str]:
     return csv_columns(n, drives=drives)
 
 
+def plural(count: int, noun: str) -> str:
+    """``1 step``, ``2 steps``, ``0 steps``."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 def _um(v: float) -> str:
     return f"{v * 1e6:.4g} um"
 
@@ -190,7 +195,13 @@ def summary_lines(res, *, gains=None) -> list[str]:
     from rrr_drake.simulation import FEEDBACK_CONTROLLERS
 
     s = res.summary
-    lines = [
+    stop = []
+    if not res.completed:
+        stop = [
+            f"stopped at t = {res.stopped_at:.6g} s after {plural(res.steps_taken, 'step')}: "
+            f"{res.stop_reason}"
+        ]
+    lines = stop + [
         f"mechanism {res.mechanism}, trajectory {res.trajectory}, controller {res.controller}"
         + (
             f" ({gains.bandwidth_hz:g} Hz, zeta {gains.damping_ratio:g})"
@@ -198,9 +209,15 @@ def summary_lines(res, *, gains=None) -> list[str]:
             else ""
         )
         + f", allocation {res.allocation}",
-        f"  time step {res.time_step:g} s, {max(res.rows - 1, 0)} steps, "
-        f"{res.simulated_time:.6g} s simulated"
-        + ("" if res.completed else f" of {res.planned_duration:.6g} s planned (stopped)"),
+        (
+            f"  time step {res.time_step:g} s, {plural(max(res.rows - 1, 0), 'step')}, "
+            f"{res.simulated_time:.6g} s simulated"
+        )
+        if res.completed
+        else (
+            f"  time step {res.time_step:g} s, {plural(res.rows, 'row')} logged over "
+            f"{res.simulated_time:.6g} s of {res.planned_duration:.6g} s planned (stopped)"
+        ),
     ]
     if res.rows == 0:
         return lines + ["  nothing was logged"]
@@ -349,11 +366,12 @@ def run(args: argparse.Namespace) -> int:
     for line in summary_lines(res, gains=gains):
         print(line, file=out)
     where = "standard output" if args.out == "-" else args.out
-    _common.wrote(args.out, f"{res.rows} rows{'' if res.completed else ', partial'}")
+    _common.wrote(args.out, f"{plural(res.rows, 'row')}{'' if res.completed else ', partial'}")
     if html_note:
         _common.wrote(args.html, html_note)
     if not res.completed:
         raise SimulationError(
-            f"{res.stopped}; the {res.rows} rows logged up to then are in {where}"
+            f"{res.stopped}; the {plural(res.rows, 'row')} logged up to then "
+            f"{'is' if res.rows == 1 else 'are'} in {where}"
         )
     return 0

@@ -132,6 +132,9 @@ class SimulationResult:
         controller, time_step, allocation: settings.
         wall_time: wall-clock time of the stepping only (Simulator.AdvanceTo), s.
         stopped: None, or the one-line reason the run stopped early (the log ends before it).
+        planned_start, planned_duration: the plan's first time t0 and its length, s.
+        stopped_at: the trajectory time of the state or step that stopped the run, s (NaN
+            for a completed run); stop_reason: why, as in ``stopped`` (None if completed).
     """
 
     t: np.ndarray
@@ -163,6 +166,9 @@ class SimulationResult:
     mechanism: str = ""
     trajectory: str = ""
     planned_duration: float = field(default=float("nan"))
+    planned_start: float = field(default=float("nan"))
+    stopped_at: float = field(default=float("nan"))
+    stop_reason: str | None = None
 
     @property
     def rows(self) -> int:
@@ -171,6 +177,13 @@ class SimulationResult:
     @property
     def completed(self) -> bool:
         return self.stopped is None
+
+    @property
+    def steps_taken(self) -> int:
+        """Plant steps taken before the run stopped (up to ``stopped_at``), or in the run."""
+        if self.completed:
+            return max(self.rows - 1, 0)
+        return int(round((self.stopped_at - self.planned_start) / self.time_step))
 
     @property
     def n_motors(self) -> int:
@@ -424,6 +437,7 @@ class RunLog:
             wall_time=wall_time,
             stopped=stopped,
             planned_duration=p.duration,
+            planned_start=float(p.t[0]),
             trajectory=p.name,
             **a,
             **labels,

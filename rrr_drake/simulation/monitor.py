@@ -64,7 +64,8 @@ class RunMonitor:
             self._direct = np.setdiff1d(np.arange(measurements.mech.n), drives.geared)
             self._motor_q = drives.motor_positions()
         self.cond_limit, self.label, self.progress = cond_limit, label, progress
-        self.stopped: str | None = None
+        self.stopped: str | None = None  # the one-line message; when and why:
+        self.stopped_at, self.stop_reason = float("nan"), None
         self._mode0 = None
         self._q1 = measurements.kinematics.smap.q1
         self._zero = np.zeros(3)
@@ -83,9 +84,10 @@ class RunMonitor:
         why = stop_reason(m, self._mode0, self.cond_limit)
         if why is not None:
             x = m.x
+            self.stopped_at = float(plan.t[k])
+            self.stop_reason = f"{why}; platform at ({x[0]:.6g} m, {x[1]:.6g} m, {x[2]:.6g} rad)"
             self.stopped = (
-                f"simulation stopped at t = {plan.t[k]:.6g} s ({self.label}): {why}; "
-                f"platform at ({x[0]:.6g} m, {x[1]:.6g} m, {x[2]:.6g} rad)"
+                f"simulation stopped at t = {plan.t[k]:.6g} s ({self.label}): {self.stop_reason}"
             )
             return EventStatus.ReachedTermination(None, self.stopped)
         w = self._zero

@@ -43,7 +43,8 @@ def run(setup: SimulationSetup) -> SimulationResult:
     """Initialise and step to the end of the plan (or until the monitor stops the run)."""
     sim = setup.simulator
     monitor = setup.monitor
-    stopped = None
+    stopped = reason = None
+    t_stop = float("nan")
     t_wall = time.perf_counter()
     try:
         sim.Initialize()
@@ -51,16 +52,16 @@ def run(setup: SimulationSetup) -> SimulationResult:
             sim.AdvanceTo(setup.plan.duration)
     except _STEP_FAILURES as exc:
         if monitor.stopped is None:
-            t = float(setup.plan.t[0] + sim.get_context().get_time())
+            t_stop = float(setup.plan.t[0] + sim.get_context().get_time())
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            stopped = (
-                f"simulation stopped at t = {t:.6g} s ({setup.controller}): the step failed: "
-                f"{first}"
-            )
+            reason = f"the step failed: {first}"
+            stopped = f"simulation stopped at t = {t_stop:.6g} s ({setup.controller}): {reason}"
     wall = time.perf_counter() - t_wall
     return setup.log.result(
         wall_time=wall,
         stopped=monitor.stopped or stopped,
+        stopped_at=monitor.stopped_at if monitor.stopped else t_stop,
+        stop_reason=monitor.stop_reason if monitor.stopped else reason,
         controller=setup.controller,
         mechanism=setup.mech.name,
     )
