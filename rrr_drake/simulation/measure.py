@@ -75,7 +75,11 @@ class StepMeasurements:
                 raise SimulationError(f"{j.name()}: child frame is not link i2's body frame")
         self._j2 = [int(j.index()) for j in joints2]
         self._I_O1 = mech.I1_proximal
-        self._grav = mech.m1 * mech.c1 * np.array(mech.gravity)[:, None]  # (2, n)
+        grav = mech.m1 * mech.c1 * np.array(mech.gravity)[:, None]  # m1 c1 g, (2, n)
+        self._chain_consts = [
+            (j, float(I), float(l1), float(gx), float(gy))
+            for j, I, l1, gx, gy in zip(self._j2, mech.I1_proximal, mech.l1, *grav, strict=True)
+        ]
 
     def loop_gap(self, pc) -> float:
         """Largest |p(tip of link i2) - p(C_i)| over the chains, from Drake's frame poses, m."""
@@ -95,22 +99,22 @@ class StepMeasurements:
         acceleration port. A frictionless revolute transmits no moment about z, so the
         largest such moment at joint i2 is zero up to the solve.
         """
-        plant, s, mech = self.plant, self.kinematics.smap, self.mech
+        plant, s = self.plant, self.kinematics.smap
         F = plant.get_reaction_forces_output_port().Eval(pc)
-        vdot = plant.get_generalized_acceleration_output_port().Eval(pc)
-        f = np.array([F[j].translational() for j in self._j2])  # in link i2's frame
-        m = max(abs(float(F[j].rotational()[2])) for j in self._j2)
-        th1, th2 = q[s.q1], q[s.q1] + q[s.q2]
-        c2, s2 = np.cos(th2), np.sin(th2)
-        fx = c2 * f[:, 0] - s2 * f[:, 1]
-        fy = s2 * f[:, 0] + c2 * f[:, 1]
-        c1, s1 = np.cos(th1), np.sin(th1)
-        tau = (
-            self._I_O1 * vdot[s.v1]
-            + mech.l1 * (c1 * fy - s1 * fx)
-            - (c1 * self._grav[1] - s1 * self._grav[0])
-        )
-        return tau, m
+        alpha = plant.get_generalized_acceleration_output_port().Eval(pc)[s.v1].tolist()
+        th1, dth = q[s.q1].tolist(), q[s.q2].tolist()
+        tau = np.empty(len(self._j2))
+        moments = []
+        for i, (j, I_O1, l1, gx, gy) in enumerate(self._chain_consts):
+            r = F[j]
+            f0, f1, _ = r.translational().tolist()  # in link i2's frame
+            moments.append(abs(float(r.rotational()[2])))
+            c2, s2 = math.cos(th1[i] + dth[i]), math.sin(th1[i] + dth[i])
+            fx = c2 * f0 - s2 * f1
+            fy = s2 * f0 + c2 * f1
+            c1, s1 = math.cos(th1[i]), math.sin(th1[i])
+            tau[i] = I_O1 * alpha[i] + l1 * (c1 * fy - s1 * fx) - (c1 * gy - s1 * gx)
+        return tau, max(moments)
 
     def __call__(self, pc, u: np.ndarray) -> StepMeasurement:
         plant = self.plant
