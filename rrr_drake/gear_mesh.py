@@ -95,7 +95,7 @@ def flank(delta: np.ndarray, backlash) -> np.ndarray:
     """+1 on the flank that carries positive tau_i, -1 on the other, 0 inside the gap."""
     half = 0.5 * np.asarray(backlash, dtype=float)
     delta = np.asarray(delta, dtype=float)
-    return np.where(delta > half, 1.0, np.where(delta < -half, -1.0, 0.0))
+    return np.subtract(delta > half, delta < -half, dtype=float)
 
 
 def friction_torque(omega_r: np.ndarray, coulomb, viscous, coulomb_speed) -> np.ndarray:
