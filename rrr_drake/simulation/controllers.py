@@ -220,9 +220,10 @@ class ComputedTorqueController(LeafSystem):
     """Inverse dynamics at the measured state: u = (J(x)^T)^+ b(x, xi, a_cmd) + mu_plan B(x).
 
     b is :func:`rrr_drake.screw.inverse_dynamics` at the measured platform pose and twist with
-    the commanded acceleration; J and B are those of the configuration Drake simulates
-    (:class:`ActualKinematics`: the screw Jacobian at Drake's joint angles and its
-    :func:`rrr_drake.allocation.null_direction`). The internal-force term keeps the plan's
+    the commanded acceleration (in its one-sample form,
+    :class:`rrr_drake.screw.SampleInverseDynamics`); J and B are those of the configuration
+    Drake simulates (:class:`ActualKinematics`: the screw Jacobian at Drake's joint angles and
+    its :func:`rrr_drake.allocation.null_direction`). The internal-force term keeps the plan's
     preload at the simulated pose: B(x)^T u = mu_plan exactly, whatever the tracking error,
     since range(J(x)) is orthogonal to B(x); the range part realises the commanded wrench.
     The planned external wrench is part of b (it is known); a disturbance is not.
