@@ -141,12 +141,15 @@ class SampleHold:
         self.h, self.m = float(h), int(hold_steps)
         self.key, self.value, self.block = None, None, None
 
-    def get(self, context, state: np.ndarray, calc):
+    def get(self, context, state_port, calc):
+        """The held value, or ``calc(context, state)`` with the state from ``state_port``
+        (evaluated only when a new command is due)."""
         t = context.get_time()
         if self.m > 1:
             k = int(round(t / self.h))
             if k % self.m and self.block == k // self.m and self.value is not None:
                 return self.value
+        state = state_port.Eval(context)
         key = (t, state.tobytes())
         if key != self.key:
             self.key, self.value = key, calc(context, state)
@@ -183,7 +186,7 @@ class FeedforwardPDController(LeafSystem):
         self.kp, self.kd = gains.kp, gains.kd
         self._N = gear_ratios(kinematics.mech)
         self._memo = hold or SampleHold(1.0)
-        self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
+        self._state_port = self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
         self.DeclareVectorInputPort("x_ref", 3)
         self.DeclareVectorInputPort("xi_ref", 3)
         self.DeclareVectorInputPort("tau_plan", n)
@@ -193,8 +196,7 @@ class FeedforwardPDController(LeafSystem):
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
 
     def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
-        state = self.GetInputPort("plant_state").Eval(context)
-        return self._memo.get(context, state, self._compute)
+        return self._memo.get(context, self._state_port, self._compute)
 
     def _calc_tau(self, context, output) -> None:
         output.SetFromVector(self._torques(context)[0])
@@ -255,7 +257,7 @@ class ComputedTorqueController(LeafSystem):
         self.drives = any(c.drive is not None for c in mech.chains)
         self._memo = hold or SampleHold(1.0)
         self._dynamics = SampleInverseDynamics(mech)
-        self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
+        self._state_port = self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)
         self.DeclareVectorInputPort("mu_plan", 1)
@@ -264,8 +266,7 @@ class ComputedTorqueController(LeafSystem):
         self.DeclareVectorOutputPort("actuation", mech.n, self._calc_actuation)
 
     def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
-        state = self.GetInputPort("plant_state").Eval(context)
-        return self._memo.get(context, state, self._compute)
+        return self._memo.get(context, self._state_port, self._compute)
 
     def _calc_tau(self, context, output) -> None:
         output.SetFromVector(self._torques(context)[0])

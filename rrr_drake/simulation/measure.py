@@ -61,6 +61,8 @@ class StepMeasurements:
         names = ModelNames(mech.n)
         self.plant, self.mech, self.kinematics = plant, mech, kinematics
         self.reactions = reactions
+        self._reaction_port = plant.get_reaction_forces_output_port()
+        self._vdot_port = plant.get_generalized_acceleration_output_port()
         self._world = plant.world_frame()
         self._tip_frames = [
             plant.GetBodyByName(names.link(i, 2)).body_frame() for i in range(1, mech.n + 1)
@@ -99,9 +101,9 @@ class StepMeasurements:
         acceleration port. A frictionless revolute transmits no moment about z, so the
         largest such moment at joint i2 is zero up to the solve.
         """
-        plant, s = self.plant, self.kinematics.smap
-        F = plant.get_reaction_forces_output_port().Eval(pc)
-        alpha = plant.get_generalized_acceleration_output_port().Eval(pc)[s.v1].tolist()
+        s = self.kinematics.smap
+        F = self._reaction_port.Eval(pc)
+        alpha = self._vdot_port.Eval(pc)[s.v1].tolist()
         th1, dth = q[s.q1].tolist(), q[s.q2].tolist()
         tau = np.empty(len(self._j2))
         moments = []

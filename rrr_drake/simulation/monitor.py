@@ -59,6 +59,8 @@ class RunMonitor:
         self.plant, self.measurements, self.log = plant, measurements, log
         self.wrench_port = wrench_port
         self.tau_port, self.drives, self.gear = tau_port, drives, gear
+        self._actuation_port = plant.get_actuation_input_port()
+        self._tau_system = None if tau_port is None else tau_port.get_system()
         if drives is not None:
             self._geared = drives.geared
             self._direct = np.setdiff1d(np.arange(measurements.mech.n), drives.geared)
@@ -74,10 +76,10 @@ class RunMonitor:
         plan = self.log.plan
         k = step_index(root_context.get_time(), plan.h, plan.steps)
         pc = self.plant.GetMyContextFromRoot(root_context)
-        u = self.plant.get_actuation_input_port().Eval(pc)
+        u = self._actuation_port.Eval(pc)
         tau = u
         if self.tau_port is not None:
-            tau = self.tau_port.Eval(self.tau_port.get_system().GetMyContextFromRoot(root_context))
+            tau = self.tau_port.Eval(self._tau_system.GetMyContextFromRoot(root_context))
         m = self.measurements(pc, tau)
         if self._mode0 is None:
             self._mode0 = m.mode
