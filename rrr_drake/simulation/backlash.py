@@ -59,11 +59,12 @@ class BacklashSummary:
         loaded = flank != 0
         self.crossings += g & loaded & (self._last != 0) & (flank != self._last)
         if self._prev is not None:
-            np.copyto(self._window, self.impact_steps, where=g & loaded & (self._prev == 0))
+            contact = g & loaded & (self._prev == 0)
+            self._window[contact] = self.impact_steps[contact]
         in_window = self._window > 0
         a = np.abs(tau_mesh)
-        np.maximum(self.max_impact, a, out=self.max_impact, where=in_window)
-        np.subtract(self._window, 1, out=self._window, where=in_window)
+        self.max_impact[in_window] = np.maximum(self.max_impact[in_window], a[in_window])
+        self._window[in_window] -= 1
         self.max_abs_mesh = np.maximum(self.max_abs_mesh, a)
         self.gap_steps += g & ~loaded
         self._last = np.where(loaded, flank, self._last)
