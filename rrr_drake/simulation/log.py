@@ -405,8 +405,10 @@ class RunLog:
                 self._replay.append((k, m.q.copy(), m.x.copy()))
             self._last = (k, m.q, m.x)
         if self.stream is not None:
-            extra = () if mesh is None else (*mesh.play, *mesh.flank, *mesh.tau_mesh)
-            self.stream.write(self._line % (t, *x_ref, *m.x, *tau_out, m.gap, m.mu, *extra))
+            row = [t, *x_ref.tolist(), *m.x.tolist(), *np.asarray(tau_out).tolist(), m.gap, m.mu]
+            if mesh is not None:
+                row += [*mesh.play.tolist(), *mesh.flank.tolist(), *mesh.tau_mesh.tolist()]
+            self.stream.write(self._line % tuple(row))  # floats format faster than numpy's
         s.rows += 1
 
     def result(self, *, wall_time: float, stopped: str | None, **labels) -> SimulationResult:
