@@ -30,7 +30,7 @@ from pydrake.systems.framework import LeafSystem
 
 from rrr_drake.drive import gear_ratios, motor_torques
 from rrr_drake.errors import SimulationError
-from rrr_drake.screw import inverse_dynamics
+from rrr_drake.screw import SampleInverseDynamics
 from rrr_drake.simulation.plan import Plan
 from rrr_drake.simulation.settings import Disturbance, Gains
 from rrr_drake.simulation.state import ActualKinematics
@@ -141,12 +141,15 @@ class SampleHold:
         self.h, self.m = float(h), int(hold_steps)
         self.key, self.value, self.block = None, None, None
 
-    def get(self, context, state: np.ndarray, calc):
+    def get(self, context, state_port, calc):
+        """The held value, or ``calc(context, state)`` with the state from ``state_port``
+        (evaluated only when a new command is due)."""
         t = context.get_time()
         if self.m > 1:
             k = int(round(t / self.h))
             if k % self.m and self.block == k // self.m and self.value is not None:
                 return self.value
+        state = state_port.Eval(context)
         key = (t, state.tobytes())
         if key != self.key:
             self.key, self.value = key, calc(context, state)
@@ -183,7 +186,7 @@ class FeedforwardPDController(LeafSystem):
         self.kp, self.kd = gains.kp, gains.kd
         self._N = gear_ratios(kinematics.mech)
         self._memo = hold or SampleHold(1.0)
-        self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
+        self._state_port = self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
         self.DeclareVectorInputPort("x_ref", 3)
         self.DeclareVectorInputPort("xi_ref", 3)
         self.DeclareVectorInputPort("tau_plan", n)
@@ -193,8 +196,7 @@ class FeedforwardPDController(LeafSystem):
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
 
     def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
-        state = self.GetInputPort("plant_state").Eval(context)
-        return self._memo.get(context, state, self._compute)
+        return self._memo.get(context, self._state_port, self._compute)
 
     def _calc_tau(self, context, output) -> None:
         output.SetFromVector(self._torques(context)[0])
@@ -220,9 +222,10 @@ class ComputedTorqueController(LeafSystem):
     """Inverse dynamics at the measured state: u = (J(x)^T)^+ b(x, xi, a_cmd) + mu_plan B(x).
 
     b is :func:`rrr_drake.screw.inverse_dynamics` at the measured platform pose and twist with
-    the commanded acceleration; J and B are those of the configuration Drake simulates
-    (:class:`ActualKinematics`: the screw Jacobian at Drake's joint angles and its
-    :func:`rrr_drake.allocation.null_direction`). The internal-force term keeps the plan's
+    the commanded acceleration (in its one-sample form,
+    :class:`rrr_drake.screw.SampleInverseDynamics`); J and B are those of the configuration
+    Drake simulates (:class:`ActualKinematics`: the screw Jacobian at Drake's joint angles and
+    its :func:`rrr_drake.allocation.null_direction`). The internal-force term keeps the plan's
     preload at the simulated pose: B(x)^T u = mu_plan exactly, whatever the tracking error,
     since range(J(x)) is orthogonal to B(x); the range part realises the commanded wrench.
     The planned external wrench is part of b (it is known); a disturbance is not.
@@ -253,7 +256,8 @@ class ComputedTorqueController(LeafSystem):
         self.wrench = wrench
         self.drives = any(c.drive is not None for c in mech.chains)
         self._memo = hold or SampleHold(1.0)
-        self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
+        self._dynamics = SampleInverseDynamics(mech)
+        self._state_port = self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)
         self.DeclareVectorInputPort("mu_plan", 1)
@@ -262,8 +266,7 @@ class ComputedTorqueController(LeafSystem):
         self.DeclareVectorOutputPort("actuation", mech.n, self._calc_actuation)
 
     def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
-        state = self.GetInputPort("plant_state").Eval(context)
-        return self._memo.get(context, state, self._compute)
+        return self._memo.get(context, self._state_port, self._compute)
 
     def _calc_tau(self, context, output) -> None:
         output.SetFromVector(self._torques(context)[0])
@@ -280,18 +283,15 @@ class ComputedTorqueController(LeafSystem):
         J, _, B = self.kinematics(q)
         de = self.GetInputPort("xi_ref").Eval(context) - self._rates.twist(state[s.nq :], xi, J)
         a_cmd = self.GetInputPort("xi_dot_ref").Eval(context) + self.kd * de + self.kp * e
-        w = self.GetInputPort("wrench_plan").Eval(context)[None, :] if self.wrench else None
-        dyn = inverse_dynamics(
-            self.mech, x[None, :], xi[None, :], a_cmd[None, :], w, continuous=False,
-            with_cond=False,
-        )  # fmt: skip
-        tau = J @ np.linalg.solve(J.T @ J, dyn.b[0])
+        w = self.GetInputPort("wrench_plan").Eval(context) if self.wrench else None
+        b, _, theta_ddot = self._dynamics(x, xi, a_cmd, w)
+        tau = J @ np.linalg.solve(J.T @ J, b)
         if B is not None:
             tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
         if not self.drives:
             return tau, tau
         theta_dot = state[s.nq :][s.v1]
-        u = motor_torques(self.mech, tau[None], theta_dot[None], dyn.theta_ddot[:1])[0]
+        u = motor_torques(self.mech, tau[None], theta_dot[None], theta_ddot[None])[0]
         return tau, u
 
 

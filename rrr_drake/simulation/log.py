@@ -132,6 +132,9 @@ class SimulationResult:
         controller, time_step, allocation: settings.
         wall_time: wall-clock time of the stepping only (Simulator.AdvanceTo), s.
         stopped: None, or the one-line reason the run stopped early (the log ends before it).
+        planned_start, planned_duration: the plan's first time t0 and its length, s.
+        stopped_at: the trajectory time of the state or step that stopped the run, s (NaN
+            for a completed run); stop_reason: why, as in ``stopped`` (None if completed).
     """
 
     t: np.ndarray
@@ -163,6 +166,9 @@ class SimulationResult:
     mechanism: str = ""
     trajectory: str = ""
     planned_duration: float = field(default=float("nan"))
+    planned_start: float = field(default=float("nan"))
+    stopped_at: float = field(default=float("nan"))
+    stop_reason: str | None = None
 
     @property
     def rows(self) -> int:
@@ -171,6 +177,13 @@ class SimulationResult:
     @property
     def completed(self) -> bool:
         return self.stopped is None
+
+    @property
+    def steps_taken(self) -> int:
+        """Plant steps taken before the run stopped (up to ``stopped_at``), or in the run."""
+        if self.completed:
+            return max(self.rows - 1, 0)
+        return int(round((self.stopped_at - self.planned_start) / self.time_step))
 
     @property
     def n_motors(self) -> int:
@@ -392,8 +405,10 @@ class RunLog:
                 self._replay.append((k, m.q.copy(), m.x.copy()))
             self._last = (k, m.q, m.x)
         if self.stream is not None:
-            extra = () if mesh is None else (*mesh.play, *mesh.flank, *mesh.tau_mesh)
-            self.stream.write(self._line % (t, *x_ref, *m.x, *tau_out, m.gap, m.mu, *extra))
+            row = [t, *x_ref.tolist(), *m.x.tolist(), *np.asarray(tau_out).tolist(), m.gap, m.mu]
+            if mesh is not None:
+                row += [*mesh.play.tolist(), *mesh.flank.tolist(), *mesh.tau_mesh.tolist()]
+            self.stream.write(self._line % tuple(row))  # floats format faster than numpy's
         s.rows += 1
 
     def result(self, *, wall_time: float, stopped: str | None, **labels) -> SimulationResult:
@@ -424,6 +439,7 @@ class RunLog:
             wall_time=wall_time,
             stopped=stopped,
             planned_duration=p.duration,
+            planned_start=float(p.t[0]),
             trajectory=p.name,
             **a,
             **labels,

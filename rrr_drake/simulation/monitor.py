@@ -59,12 +59,15 @@ class RunMonitor:
         self.plant, self.measurements, self.log = plant, measurements, log
         self.wrench_port = wrench_port
         self.tau_port, self.drives, self.gear = tau_port, drives, gear
+        self._actuation_port = plant.get_actuation_input_port()
+        self._tau_system = None if tau_port is None else tau_port.get_system()
         if drives is not None:
             self._geared = drives.geared
             self._direct = np.setdiff1d(np.arange(measurements.mech.n), drives.geared)
             self._motor_q = drives.motor_positions()
         self.cond_limit, self.label, self.progress = cond_limit, label, progress
-        self.stopped: str | None = None
+        self.stopped: str | None = None  # the one-line message; when and why:
+        self.stopped_at, self.stop_reason = float("nan"), None
         self._mode0 = None
         self._q1 = measurements.kinematics.smap.q1
         self._zero = np.zeros(3)
@@ -73,19 +76,20 @@ class RunMonitor:
         plan = self.log.plan
         k = step_index(root_context.get_time(), plan.h, plan.steps)
         pc = self.plant.GetMyContextFromRoot(root_context)
-        u = self.plant.get_actuation_input_port().Eval(pc)
+        u = self._actuation_port.Eval(pc)
         tau = u
         if self.tau_port is not None:
-            tau = self.tau_port.Eval(self.tau_port.get_system().GetMyContextFromRoot(root_context))
+            tau = self.tau_port.Eval(self._tau_system.GetMyContextFromRoot(root_context))
         m = self.measurements(pc, tau)
         if self._mode0 is None:
             self._mode0 = m.mode
         why = stop_reason(m, self._mode0, self.cond_limit)
         if why is not None:
             x = m.x
+            self.stopped_at = float(plan.t[k])
+            self.stop_reason = f"{why}; platform at ({x[0]:.6g} m, {x[1]:.6g} m, {x[2]:.6g} rad)"
             self.stopped = (
-                f"simulation stopped at t = {plan.t[k]:.6g} s ({self.label}): {why}; "
-                f"platform at ({x[0]:.6g} m, {x[1]:.6g} m, {x[2]:.6g} rad)"
+                f"simulation stopped at t = {plan.t[k]:.6g} s ({self.label}): {self.stop_reason}"
             )
             return EventStatus.ReachedTermination(None, self.stopped)
         w = self._zero
