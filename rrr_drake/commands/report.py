@@ -25,6 +25,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--quick", action="store_true", help="subsample cases and grids (faster)")
     p.add_argument(
+        "--drive-bisection",
+        action="store_true",
+        help="add the smallest preload that keeps the gears loaded, by bisection (minutes)",
+    )
+    p.add_argument(
         "--no-html-runs",
         action="store_true",
         help="do not write the Meshcat HTML animations of the simulated runs",
@@ -39,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         quick=args.quick,
         verify_json=args.from_json,
         animations=not args.no_html_runs,
+        drive_bisection=args.drive_bisection,
     )
     for f in res.files:
         wrote(f, indent="")

@@ -54,6 +54,7 @@ def build_report(
     verify_json: str | Path | None = None,
     progress: bool | None = None,
     animations: bool = True,
+    drive_bisection: bool = False,
 ) -> ReportOutcome:
     """Run what the report needs and write ``out_dir/index.html``, ``report.md``, the PNGs and
     (with ``animations``) one ``run_<controller>.html`` replay per controller.
@@ -65,6 +66,8 @@ def build_report(
             instead of running the verification.
         progress: show a progress bar (None: on a terminal).
         animations: write the Meshcat replays.
+        drive_bisection: add the bisection of the smallest preload that keeps the gears
+            loaded (about 50 geared simulations, several minutes).
 
     Raises:
         InputError: ``verify_json`` is unreadable, or ``out_dir`` cannot be created.
@@ -107,7 +110,7 @@ def build_report(
         allocation,
         lambda: section_conditioning(mechs, resolution=61 if quick else 161),
         simulation,
-        lambda: section_drives(quick=quick),
+        lambda: section_drives(quick=quick, bisection=drive_bisection and not quick),
     ]
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for fn in steps:

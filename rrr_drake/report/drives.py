@@ -7,9 +7,14 @@ import math
 from rrr_drake.document import Para, Section, Table
 
 
-def section_drives(*, quick: bool = False) -> Section:
-    """The study of :mod:`rrr_drake.drive_studies` with its reading; ``quick``: only the
-    circle's min-norm and held-pattern runs (those of the verification rows), no bisection."""
+def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
+    """The study of :mod:`rrr_drake.drive_studies` with its reading.
+
+    Args:
+        quick: only the circle's min-norm and held-pattern runs (those of the verification rows).
+        bisection: add the bisection of the smallest preload with zero crossings (about 50
+            geared runs, minutes); without it the section says how to get it.
+    """
     from rrr_drake.drive_studies import (
         MOVES,
         SCENARIOS,
@@ -56,7 +61,14 @@ def section_drives(*, quick: bool = False) -> Section:
                 "made from inside the gap."
             ),
             Table(header=header, rows=rows, caption="Backlash crossings per allocation."),
-            *([] if quick else [_bisection_table(MOVES, SCENARIOS, preload_bisection)]),
+            _bisection_table(MOVES, SCENARIOS, preload_bisection)
+            if bisection
+            else Para(
+                "How much preload is enough (a bisection of mu_min, nominal, with the "
+                "controller's model 10 % heavy, and with a disturbance pulse) takes about 50 "
+                "geared simulations: `rrr-drake report --drive-bisection` adds it here; "
+                "docs/drives.md quotes its result."
+            ),
             Para(
                 "Open loop (feedforward), min-norm crosses exactly where a motor's torque "
                 "reverses; the held pattern never. Under computed-torque one opening becomes a "
