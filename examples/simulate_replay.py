@@ -15,7 +15,7 @@ import rrr_drake as rd
 def main(out_dir: Path) -> None:
     mech = rd.load_mechanism("4rrr")
     traj = rd.load_trajectory("paper")
-    result = rd.simulate(mech, traj, time_step=1.0e-4)
+    result = rd.simulate(mech, traj, controller="computed-torque", time_step=1.0e-4)
     error = np.abs(result.x[:, :2] - result.x_ref[:, :2]).max()
     print(
         f"{result.controller} at h = {result.time_step:g} s: platform within {error * 1e3:.3f} mm "
