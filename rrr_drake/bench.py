@@ -337,14 +337,18 @@ def format_table(res: dict) -> str:
         ),
         ("closed_form_allocation_us_per_sample", res["closed_form_allocation_us_per_sample"], ""),
         ("closed form / MP speed-up", res["closed_form_over_mp_speedup"], ""),
-        ("MP vs closed form: max torque gap, N m", res["mp_closed_form_max_tau_gap_N_m"], ""),
         (
-            f"MP vs closed form: max cost gap, {res['mp_closed_form_cost_unit']}",
+            "MP vs closed form (preload move): max torque gap, N m",
+            res["mp_closed_form_max_tau_gap_N_m"],
+            "",
+        ),
+        (
+            f"MP vs closed form (preload move): max cost gap, {res['mp_closed_form_cost_unit']}",
             res["mp_closed_form_max_cost_gap"],
             "",
         ),
         (
-            f"MP vs closed form: feasibility disagreements "
+            f"MP vs closed form (preload move): feasibility disagreements "
             f"(of {res['mp_closed_form_subproblems']})",
             res["mp_closed_form_feasibility_disagreements"],
             "",

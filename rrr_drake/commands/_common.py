@@ -77,6 +77,17 @@ def finite_float(text: str) -> float:
     return v
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
+    return v
+
+
 def add_allocation_bounds(p: argparse.ArgumentParser) -> None:
     """The bound, preload and weight options shared by ``allocate`` and ``simulate``."""
     from rrr_drake.allocation import PAPER_PRELOAD_MIN, PRELOAD_SIGNS

@@ -56,16 +56,6 @@ def _offset(text: str) -> tuple[float, float, float]:
     return tuple(_common.finite_float(p) for p in parts)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
-    return v
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from rrr_drake.simulation import (
         CONTROLLERS,
@@ -112,7 +102,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-steps",
-        type=_positive_int,
+        type=_common.positive_int,
         default=DEFAULT_MAX_STEPS,
         metavar="N",
         help=f"refuse a run of more steps (default {DEFAULT_MAX_STEPS})",

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from rrr_drake.commands._common import wrote
+from rrr_drake.commands._common import positive_int, wrote
 from rrr_drake.text import counted
 
 #: ``--out`` names a directory.
@@ -17,16 +17,6 @@ HELP = (
     "run a design sweep (SPEC.toml) on Dask: results.parquet/csv, summary.txt and pareto.png "
     "in DIR; --resume continues a stopped sweep"
 )
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         metavar="N",
         help="processes of the local cluster (default: the number of cores)",
@@ -48,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true", help="skip the designs already in DIR")
     p.add_argument(
         "--chunk",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         metavar="K",
         help="designs per Dask task (default: about 4 tasks per worker, at most 50)",
