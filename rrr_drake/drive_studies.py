@@ -266,7 +266,7 @@ def verification_checks():
             check="held-pattern",
             passed=n_held == 0 and all(r.stopped is None for r in held),
             max_abs=float(n_held),
-            max_rel=float(n_held),
+            max_rel=math.nan,  # a count, bounded on max_abs; no relative error to speak of
             tol=0.0,
             note=(
                 "4rrr-geared, computed-torque, power mu >= 0.2 N m held pattern, tau_min 0.1: "
