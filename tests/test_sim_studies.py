@@ -61,7 +61,9 @@ def test_quick_verification_rows_all_pass(quick_rows):
     for r in quick_rows:
         assert isinstance(r, CheckResult)
         assert r.passed, f"{r.check}: {r.note}"
-        assert math.isfinite(r.max_abs) and math.isfinite(r.max_rel) and r.note
+        assert math.isfinite(r.max_abs) and r.note
+        # a row bounded on its absolute value (a count) may have no relative error
+        assert math.isfinite(r.max_rel) or r.tol_on == "abs"
         assert r.kind in KINDS and r.unit, r.check
         assert "NOT met" not in r.note
         CheckResult.from_dict(r.to_dict())  # the rows serialise
