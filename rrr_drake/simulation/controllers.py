@@ -28,7 +28,7 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from rrr_drake.drive import gear_ratios, motor_torques
+from rrr_drake.drive import gear_ratios, has_drives, motor_torques
 from rrr_drake.errors import SimulationError
 from rrr_drake.screw import SampleInverseDynamics
 from rrr_drake.simulation.plan import Plan
@@ -157,7 +157,35 @@ class SampleHold:
         return self.value
 
 
-class FeedforwardPDController(LeafSystem):
+class _TorqueController(LeafSystem):
+    """The plumbing both feedback controllers share: the ``plant_state`` input, and the
+    ``tau`` (output side) and ``actuation`` (motor side) outputs of one ``_compute(context,
+    state) -> (tau, actuation)``, evaluated once per state (and held over a control period)."""
+
+    def __init__(self, name: str, n_state: int, hold: SampleHold | None) -> None:
+        super().__init__()
+        self.set_name(name)
+        self._memo = hold or SampleHold(1.0)
+        self._state_port = self.DeclareVectorInputPort("plant_state", n_state)
+
+    def _declare_torque_outputs(self, n: int) -> None:
+        self.DeclareVectorOutputPort("tau", n, self._calc_tau)
+        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
+
+    def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
+        return self._memo.get(context, self._state_port, self._compute)
+
+    def _calc_tau(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[0])
+
+    def _calc_actuation(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[1])
+
+
+class FeedforwardPDController(_TorqueController):
     """tau = tau_plan + (J(x)^T)^+ Lam_ref (Kp e + Kd de), J at Drake's joint angles.
 
     The actuation is the plan's motor torques plus the feedback through the gears,
@@ -177,32 +205,19 @@ class FeedforwardPDController(LeafSystem):
         motor_v: np.ndarray | None = None,
         hold: SampleHold | None = None,
     ) -> None:
-        super().__init__()
-        self.set_name("feedforward-pd_controller")
-        self._rates = MotorRates(kinematics.mech, motor_v)
         s = kinematics.smap
+        super().__init__("feedforward-pd_controller", s.nq + s.nv, hold)
+        self._rates = MotorRates(kinematics.mech, motor_v)
         n = kinematics.mech.n
         self.kinematics, self.smap = kinematics, s
         self.kp, self.kd = gains.kp, gains.kd
         self._N = gear_ratios(kinematics.mech)
-        self._memo = hold or SampleHold(1.0)
-        self._state_port = self.DeclareVectorInputPort("plant_state", s.nq + s.nv)
         self.DeclareVectorInputPort("x_ref", 3)
         self.DeclareVectorInputPort("xi_ref", 3)
         self.DeclareVectorInputPort("tau_plan", n)
         self.DeclareVectorInputPort("tau_motor_plan", n)
         self.DeclareVectorInputPort("Lam_ref", 9)
-        self.DeclareVectorOutputPort("tau", n, self._calc_tau)
-        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
-
-    def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
-        return self._memo.get(context, self._state_port, self._compute)
-
-    def _calc_tau(self, context, output) -> None:
-        output.SetFromVector(self._torques(context)[0])
-
-    def _calc_actuation(self, context, output) -> None:
-        output.SetFromVector(self._torques(context)[1])
+        self._declare_torque_outputs(n)
 
     def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray]:
         s = self.smap
@@ -218,7 +233,7 @@ class FeedforwardPDController(LeafSystem):
         return tau, self.GetInputPort("tau_motor_plan").Eval(context) + fb / self._N
 
 
-class ComputedTorqueController(LeafSystem):
+class ComputedTorqueController(_TorqueController):
     """Inverse dynamics at the measured state: u = (J(x)^T)^+ b(x, xi, a_cmd) + mu_plan B(x).
 
     b is :func:`rrr_drake.screw.inverse_dynamics` at the measured platform pose and twist with
@@ -247,32 +262,19 @@ class ComputedTorqueController(LeafSystem):
         hold: SampleHold | None = None,
         model=None,
     ) -> None:
-        super().__init__()
-        self.set_name("computed-torque_controller")
-        self._rates = MotorRates(kinematics.mech, motor_v)
         mech, smap = model or kinematics.mech, kinematics.smap
+        super().__init__("computed-torque_controller", smap.nq + smap.nv, hold)
+        self._rates = MotorRates(kinematics.mech, motor_v)
         self.kinematics, self.mech, self.smap = kinematics, mech, smap
         self.kp, self.kd = gains.kp, gains.kd
         self.wrench = wrench
-        self.drives = any(c.drive is not None for c in mech.chains)
-        self._memo = hold or SampleHold(1.0)
+        self.drives = has_drives(mech)
         self._dynamics = SampleInverseDynamics(mech)
-        self._state_port = self.DeclareVectorInputPort("plant_state", smap.nq + smap.nv)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)
         self.DeclareVectorInputPort("mu_plan", 1)
         self.DeclareVectorInputPort("wrench_plan", 3)
-        self.DeclareVectorOutputPort("tau", mech.n, self._calc_tau)
-        self.DeclareVectorOutputPort("actuation", mech.n, self._calc_actuation)
-
-    def _torques(self, context) -> tuple[np.ndarray, np.ndarray]:
-        return self._memo.get(context, self._state_port, self._compute)
-
-    def _calc_tau(self, context, output) -> None:
-        output.SetFromVector(self._torques(context)[0])
-
-    def _calc_actuation(self, context, output) -> None:
-        output.SetFromVector(self._torques(context)[1])
+        self._declare_torque_outputs(mech.n)
 
     def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray]:
         s = self.smap
