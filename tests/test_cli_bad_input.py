@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from cli_runner import run_cli
 
 from rrr_drake.cli import main
 from rrr_drake.mechanism import preset_path
@@ -116,10 +117,8 @@ def test_infeasible_allocation_is_a_result(tmp_path, capsys):
 
 # --------------------------------------------------- through the installed entry point
 
-import os  # noqa: E402
 import re  # noqa: E402
 import subprocess  # noqa: E402
-import sys  # noqa: E402
 
 from rrr_drake.trajectory import preset, trajectory_to_csv  # noqa: E402
 
@@ -159,14 +158,7 @@ CLI_CASES = [
 
 
 def _cli(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "rrr_drake", *argv],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=dict(os.environ),
-        timeout=120,
-    )
+    return run_cli(*argv, cwd=cwd)
 
 
 @pytest.fixture()

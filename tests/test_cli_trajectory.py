@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import run_cli
 
 from rrr_drake.commands.id import compute
 from rrr_drake.mechanism import load_mechanism
@@ -27,17 +25,6 @@ CSV_RTOL = 1e-11
 HERMITE_ATOL = 1e-11  # m
 
 
-def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "rrr_drake", *argv],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=dict(os.environ),
-        timeout=120,
-    )
-
-
 def _csv(path: Path) -> tuple[list[str], np.ndarray]:
     lines = path.read_text().splitlines()
     return lines[0].split(","), np.loadtxt(lines[1:], delimiter=",", ndmin=2)
@@ -45,7 +32,7 @@ def _csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 @pytest.mark.parametrize("name", PRESETS)
 def test_preset_file_gives_the_presets_id_numbers(name, tmp_path):
-    proc = _cli("trajectory", name, "--out", "p.csv", cwd=tmp_path)
+    proc = run_cli("trajectory", name, "--out", "p.csv", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "wrote p.csv" in proc.stdout
     header, data = _csv(tmp_path / "p.csv")
@@ -58,8 +45,8 @@ def test_preset_file_gives_the_presets_id_numbers(name, tmp_path):
         scale = max(np.abs(w).max(), 1e-300)
         np.testing.assert_allclose(g, w, rtol=0, atol=ID_RTOL * scale)
     # and through the CLI: the two id CSVs agree to their print precision
-    assert _cli("id", "-t", name, "-o", "a.csv", cwd=tmp_path).returncode == 0
-    assert _cli("id", "-t", "p.csv", "-o", "b.csv", cwd=tmp_path).returncode == 0
+    assert run_cli("id", "-t", name, "-o", "a.csv", cwd=tmp_path).returncode == 0
+    assert run_cli("id", "-t", "p.csv", "-o", "b.csv", cwd=tmp_path).returncode == 0
     ha, a = _csv(tmp_path / "a.csv")
     hb, b = _csv(tmp_path / "b.csv")
     assert ha == hb
@@ -68,7 +55,7 @@ def test_preset_file_gives_the_presets_id_numbers(name, tmp_path):
 
 
 def test_dt_resamples_and_the_file_passes_the_check(tmp_path):
-    proc = _cli("trajectory", "circle", "--dt", "0.01", "-o", "c.csv", cwd=tmp_path)
+    proc = run_cli("trajectory", "circle", "--dt", "0.01", "-o", "c.csv", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     traj = load_trajectory(tmp_path / "c.csv")  # runs the consistency check
     assert traj.n_samples == 201 and traj.t[-1] == 2.0
@@ -77,9 +64,9 @@ def test_dt_resamples_and_the_file_passes_the_check(tmp_path):
 
 
 def test_csv_input_is_resampled(tmp_path):
-    assert _cli("trajectory", "preload", "-o", "p.csv", cwd=tmp_path).returncode == 0
+    assert run_cli("trajectory", "preload", "-o", "p.csv", cwd=tmp_path).returncode == 0
     # 48 ms is not a multiple of the file's 10 ms: the new samples are interpolated
-    proc = _cli("trajectory", "p.csv", "--dt", "0.048", "-o", "q.csv", cwd=tmp_path)
+    proc = run_cli("trajectory", "p.csv", "--dt", "0.048", "-o", "q.csv", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     traj = load_trajectory(tmp_path / "q.csv")
     assert traj.n_samples == 126  # 6 s / 48 ms + 1
@@ -87,7 +74,7 @@ def test_csv_input_is_resampled(tmp_path):
 
 
 def test_default_output_is_stdout(tmp_path):
-    proc = _cli("trajectory", "paper", cwd=tmp_path)
+    proc = run_cli("trajectory", "paper", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[0] == ",".join(ALLOWED_COLUMNS)
     assert len(proc.stdout.splitlines()) == 402
@@ -103,7 +90,7 @@ def test_default_output_is_stdout(tmp_path):
     ],
 )
 def test_bad_input(argv, words, tmp_path):
-    proc = _cli("trajectory", *argv, cwd=tmp_path)
+    proc = run_cli("trajectory", *argv, cwd=tmp_path)
     assert proc.returncode == 2
     line = proc.stderr.strip()
     assert "\n" not in line and all(w in line for w in words), line

@@ -12,6 +12,7 @@ import threading
 from pathlib import Path
 
 import pytest
+from cli_runner import run_cli
 
 from rrr_drake.errors import InputError
 from rrr_drake.io import atomic_write_bytes, atomic_write_text, check_output_file, streamed_write
@@ -112,19 +113,8 @@ def test_dash_is_standard_output(capsys):
 # ------------------------------------------------------------------------ the CLI
 
 
-def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "rrr_drake", *argv],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=dict(os.environ),
-        timeout=120,
-    )
-
-
 def test_cli_dash_writes_the_csv_to_stdout_and_the_summary_to_stderr(tmp_path):
-    proc = _cli("id", "-o", "-", cwd=tmp_path)
+    proc = run_cli("id", "-o", "-", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert lines[0].startswith("t,theta_1,") and len(lines) == 1 + N_ROWS
@@ -136,20 +126,20 @@ def test_cli_dash_writes_the_csv_to_stdout_and_the_summary_to_stderr(tmp_path):
 def test_cli_id_through_a_symlink(tmp_path):
     (tmp_path / "real.csv").write_text("old\n")
     (tmp_path / "link.csv").symlink_to("real.csv")
-    proc = _cli("id", "-o", "link.csv", cwd=tmp_path)
+    proc = run_cli("id", "-o", "link.csv", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "link.csv").is_symlink()
     assert (tmp_path / "real.csv").read_text().startswith("t,theta_1,")
 
 
 def test_cli_only_one_output_on_stdout(tmp_path):
-    proc = _cli("simulate", "-o", "-", "--html", "-", cwd=tmp_path)
+    proc = run_cli("simulate", "-o", "-", "--html", "-", cwd=tmp_path)
     assert proc.returncode == 2
     assert "only one output can go to standard output" in proc.stderr
 
 
 def test_cli_sdf_names_the_file_it_wrote(tmp_path):
-    proc = _cli("sdf", "-o", "m.sdf", cwd=tmp_path)
+    proc = run_cli("sdf", "-o", "m.sdf", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "wrote m.sdf (SDFormat, 4 chains)"
     assert (tmp_path / "m.sdf").read_text().startswith("<?xml")
@@ -158,7 +148,7 @@ def test_cli_sdf_names_the_file_it_wrote(tmp_path):
 @pytest.mark.skipif(not Path("/dev/stdout").is_symlink(), reason="no /dev/stdout link")
 def test_cli_dev_stdout_writes_into_the_pipe_and_keeps_the_link(tmp_path):
     """/dev/stdout -> /proc/self/fd/1 -> a pipe here: written in place, not replaced."""
-    proc = _cli("id", "-o", "/dev/stdout", cwd=tmp_path)
+    proc = run_cli("id", "-o", "/dev/stdout", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("t,theta_1,")
     assert f"wrote /dev/stdout ({N_ROWS} rows)" in proc.stdout
