@@ -28,6 +28,7 @@ class TorqueProfile:
         t: sample times (N,), s.
         theta: actuated angles theta_i1, continuous along the samples, (N, n), rad.
         theta_dot: actuated rates, (N, n), rad/s.
+        theta_ddot: actuated accelerations, (N, n), rad/s^2.
         J: Jacobian, theta_dot = J xi_p, (N, n, 3).
         b: wrench at O' (world frame) the motors must supply, (N, 3): N, N, N m.
         tau: min-norm motor torques, J^T tau = b, (N, n), N m.
@@ -38,6 +39,7 @@ class TorqueProfile:
     t: np.ndarray
     theta: np.ndarray
     theta_dot: np.ndarray
+    theta_ddot: np.ndarray
     J: np.ndarray
     b: np.ndarray
     tau: np.ndarray
@@ -54,6 +56,9 @@ def torque_profile(
 ) -> TorqueProfile:
     """Inverse dynamics and min-norm torques along ``traj``.
 
+    b and tau are output-side: the links' and the platform's, without the drives' rotors (their
+    motor-side torques are :func:`rrr_drake.drive.motor_torques` of these).
+
     Args:
         mech: the mechanism.
         traj: the trajectory (its external wrench, if any, is applied).
@@ -69,13 +74,31 @@ def torque_profile(
         dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
         tau = min_norm_torques(dyn.J, dyn.b)
         return TorqueProfile(
-            formulation, traj.t, dyn.poses.theta1, dyn.theta_dot, dyn.J, dyn.b, tau, dyn.cond
+            formulation,
+            traj.t,
+            dyn.poses.theta1,
+            dyn.theta_dot,
+            dyn.theta_ddot,
+            dyn.J,
+            dyn.b,
+            tau,
+            dyn.cond,
         )
     if formulation == "drake":
         from rrr_drake.drake_reference import DrakeReference
+        from rrr_drake.drive import drake_actuated_accelerations, without_drives
 
-        ref = DrakeReference(mech).solve_trajectory(traj)
+        ref = DrakeReference(without_drives(mech))
+        res = ref.solve_trajectory(traj)
         return TorqueProfile(
-            formulation, traj.t, ref.theta1, ref.theta_dot, ref.J, ref.b, ref.tau, ref.cond
+            formulation,
+            traj.t,
+            res.theta1,
+            res.theta_dot,
+            drake_actuated_accelerations(ref, res),
+            res.J,
+            res.b,
+            res.tau,
+            res.cond,
         )
     raise InputError(f"unknown formulation {formulation!r} (expected one of {FORMULATIONS})")

@@ -52,3 +52,21 @@ def test_unknown_name_is_an_attribute_error():
         assert "no_such_thing" in str(exc)
     else:
         raise AssertionError("expected AttributeError")
+
+
+#: The screw formulation against the Drake reference on the same mechanism: b agrees to
+#: rounding (the verification suite holds it to 1e-12 relative; cond(J) ~ 20 here).
+B_RTOL = 1e-12
+
+
+def test_both_formulations_give_the_output_side_b_of_a_geared_mechanism():
+    """With drives both formulations leave the rotors out of b (they act on the motor side)."""
+    mech = rd.load_mechanism("4rrr-geared")
+    traj = rd.load_trajectory("paper")
+    screw = rd.torque_profile(mech, traj)
+    drake = rd.torque_profile(mech, traj, formulation="drake")
+    scale = np.abs(drake.b).max()
+    assert np.abs(screw.b - drake.b).max() <= B_RTOL * scale
+    assert (
+        np.abs(screw.theta_ddot - drake.theta_ddot).max() <= B_RTOL * np.abs(drake.theta_ddot).max()
+    )

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from cli_runner import run_cli
 
-from rrr_drake.commands.id import compute
+from rrr_drake.formulations import torque_profile
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.trajectory import ALLOWED_COLUMNS, PRESETS, load_trajectory, preset
 
@@ -39,9 +39,10 @@ def test_preset_file_gives_the_presets_id_numbers(name, tmp_path):
     assert tuple(header) == ALLOWED_COLUMNS  # every column, the wrench too
     np.testing.assert_array_equal(data[:, 10:], 0.0)
     mech = load_mechanism("4rrr")
-    got = compute(mech, load_trajectory(tmp_path / "p.csv"), "screw")
-    want = compute(mech, preset(name), "screw")
-    for g, w in zip(got, want):
+    got = torque_profile(mech, load_trajectory(tmp_path / "p.csv"))
+    want = torque_profile(mech, preset(name))
+    fields = ("theta", "theta_dot", "theta_ddot", "b", "tau", "cond")
+    for g, w in ((getattr(got, f), getattr(want, f)) for f in fields):
         scale = max(np.abs(w).max(), 1e-300)
         np.testing.assert_allclose(g, w, rtol=0, atol=ID_RTOL * scale)
     # and through the CLI: the two id CSVs agree to their print precision

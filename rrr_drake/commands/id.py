@@ -8,6 +8,7 @@ import numpy as np
 
 from rrr_drake.commands import _common
 from rrr_drake.drive import has_drives, motor_torques
+from rrr_drake.formulations import torque_profile
 from rrr_drake.io import atomic_write_text, csv_text, numbered
 from rrr_drake.kinematics import check_conditioning
 from rrr_drake.text import counted
@@ -44,30 +45,12 @@ def id_columns(n: int, *, drives: bool = False) -> list[str]:
     )
 
 
-def compute(mech, traj, formulation: str):
-    """(theta1, theta_dot, b, tau, cond, theta_ddot) along ``traj`` with the chosen formulation.
-
-    b and tau are output-side (the links and platform only, without the drives' rotors).
-    """
-    if formulation == "drake":
-        from rrr_drake.drake_reference import DrakeReference
-        from rrr_drake.drive import drake_actuated_accelerations, without_drives
-
-        ref = DrakeReference(without_drives(mech))
-        res = ref.solve_trajectory(traj)
-        theta_ddot = drake_actuated_accelerations(ref, res)
-        return res.theta1, res.theta_dot, res.b, res.tau, res.cond, theta_ddot
-    from rrr_drake.screw import inverse_dynamics, min_norm_torques
-
-    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
-    tau = min_norm_torques(dyn.J, dyn.b)
-    return dyn.poses.theta1, dyn.theta_dot, dyn.b, tau, dyn.cond, dyn.theta_ddot
-
-
 def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
-    theta1, theta_dot, b, tau, cond, theta_ddot = compute(mech, traj, args.formulation)
+    prof = torque_profile(mech, traj, formulation=args.formulation)
+    theta1, theta_dot, b, tau, cond = prof.theta, prof.theta_dot, prof.b, prof.tau, prof.cond
+    theta_ddot = prof.theta_ddot
     check_conditioning(cond, t=traj.t, limit=args.max_cond)
     geared = has_drives(mech)
     cols = [traj.t, theta1, theta_dot, b + 0.0, tau + 0.0, cond]
