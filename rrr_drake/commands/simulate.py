@@ -19,6 +19,7 @@ import sys
 from rrr_drake.commands import _common
 from rrr_drake.errors import InputError, SimulationError
 from rrr_drake.io import atomic_write_text, streamed_write
+from rrr_drake.text import counted
 
 HELP = (
     "simulate the closed-chain mechanism in Drake under feedforward, feedforward-pd or "
@@ -164,18 +165,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def simulate_columns(n: int, *, drives: bool = False) -> list[str]:
-    """The ``simulate`` CSV header (a contract)."""
-    from rrr_drake.simulation import csv_columns
-
-    return csv_columns(n, drives=drives)
-
-
-def plural(count: int, noun: str) -> str:
-    """``1 step``, ``2 steps``, ``0 steps``."""
-    return f"{count} {noun}{'' if count == 1 else 's'}"
-
-
 def _um(v: float) -> str:
     return f"{v * 1e6:.4g} um"
 
@@ -188,7 +177,7 @@ def summary_lines(res, *, gains=None) -> list[str]:
     stop = []
     if not res.completed:
         stop = [
-            f"stopped at t = {res.stopped_at:.6g} s after {plural(res.steps_taken, 'step')}: "
+            f"stopped at t = {res.stopped_at:.6g} s after {counted(res.steps_taken, 'step')}: "
             f"{res.stop_reason}"
         ]
     lines = stop + [
@@ -200,12 +189,12 @@ def summary_lines(res, *, gains=None) -> list[str]:
         )
         + f", allocation {res.allocation}",
         (
-            f"  time step {res.time_step:g} s, {plural(max(res.rows - 1, 0), 'step')}, "
+            f"  time step {res.time_step:g} s, {counted(max(res.rows - 1, 0), 'step')}, "
             f"{res.simulated_time:.6g} s simulated"
         )
         if res.completed
         else (
-            f"  time step {res.time_step:g} s, {plural(res.rows, 'row')} logged over "
+            f"  time step {res.time_step:g} s, {counted(res.rows, 'row')} logged over "
             f"{res.simulated_time:.6g} s of {res.planned_duration:.6g} s planned (stopped)"
         ),
     ]
@@ -356,12 +345,12 @@ def run(args: argparse.Namespace) -> int:
     for line in summary_lines(res, gains=gains):
         print(line, file=out)
     where = "standard output" if args.out == "-" else args.out
-    _common.wrote(args.out, f"{plural(res.rows, 'row')}{'' if res.completed else ', partial'}")
+    _common.wrote(args.out, f"{counted(res.rows, 'row')}{'' if res.completed else ', partial'}")
     if html_note:
         _common.wrote(args.html, html_note)
     if not res.completed:
         raise SimulationError(
-            f"{res.stopped}; the {plural(res.rows, 'row')} logged up to then "
+            f"{res.stopped}; the {counted(res.rows, 'row')} logged up to then "
             f"{'is' if res.rows == 1 else 'are'} in {where}"
         )
     return 0
