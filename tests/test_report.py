@@ -335,6 +335,8 @@ def test_decay_figure_says_the_band_is_computed_torques_check():
 
 #: The closed form against scipy's integration of the ODE: solve_ivp's rtol / atol set the bar.
 DECAY_ODE_TOL = 1e-8
+#: The ODE reference's own tolerances, two orders and more below DECAY_ODE_TOL (e is O(1)).
+ODE_RTOL, ODE_ATOL = 1e-11, 1e-12
 
 
 def test_the_drawn_closed_form_solves_the_critically_damped_ode():
@@ -345,7 +347,7 @@ def test_the_drawn_closed_form_solves_the_critically_damped_ode():
     w = 2 * np.pi * 16
     t = np.linspace(0.0, 0.2, 201)
     sol = solve_ivp(lambda _, y: [y[1], -2 * w * y[1] - w**2 * y[0]], (0.0, 0.2), [1.0, 0.0],
-                    t_eval=t, rtol=1e-11, atol=1e-12)  # fmt: skip
+                    t_eval=t, rtol=ODE_RTOL, atol=ODE_ATOL)  # fmt: skip
     np.testing.assert_allclose(critically_damped_decay(t, w), sol.y[0], atol=DECAY_ODE_TOL)
 
 

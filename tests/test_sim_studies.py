@@ -35,6 +35,9 @@ CONVERGENCE_ORDER_TOL = 0.15
 #: The closed-form step response against a tight adaptive ODE solve (rtol 1e-11): equal up to
 #: the integrator's tolerance, relative to the peak.
 RESPONSE_RTOL = 1e-6
+#: The adaptive ODE reference's own tolerances, set far below RESPONSE_RTOL so the comparison
+#: measures the closed form, not the integrator (the state is O(1e-3) m, O(1e-2) rad).
+ODE_RTOL, ODE_ATOL = 1e-11, 1e-16
 #: Second central difference of the tip position with step eps = 1e-5 (rad-scaled): error
 #: O(eps^2 |p''''|) ~ 1e-9 relative, plus rounding 1e-16 / eps^2 ~ 1e-6 of 0.2 m numbers.
 CENTRIPETAL_RTOL = 1e-4
@@ -115,9 +118,9 @@ def test_linear_error_response_matches_an_ode_solve():
             return np.r_[yy[3:], a - 2 * z * w * yy[3:] - w**2 * yy[:3]]
 
         inside = (t >= t0) & (t <= t1)
-        sol = solve_ivp(rhs, (t0, t1), y, t_eval=t[inside], rtol=1e-11, atol=1e-16)
-        out[inside] = sol.y[:3].T
-        y = solve_ivp(rhs, (t0, t1), y, rtol=1e-11, atol=1e-16).y[:, -1]
+        sol = solve_ivp(rhs, (t0, t1), y, dense_output=True, rtol=ODE_RTOL, atol=ODE_ATOL)
+        out[inside] = sol.sol(t[inside])[:3].T
+        y = sol.y[:, -1]
     peak = np.abs(closed).max()
     np.testing.assert_allclose(out, closed, rtol=0, atol=RESPONSE_RTOL * peak)
 
