@@ -6,9 +6,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-KINDS = ("independent", "residual")
-"""``independent``: the two sides share no solve. ``residual``: the residual of a solve that
-produced one of its sides (it can only fail through ill-conditioning or a solver bug)."""
+KINDS = ("independent", "residual", "expectation")
+"""``independent``: two computations that share no solve, no formula and no data beyond the
+inputs. ``residual``: the residual of a solve that produced one of its sides (it can only fail
+through ill-conditioning or a solver bug). ``expectation``: one computed figure against a
+stated target or threshold (a conditioning bound, a study's verdict, a tracking target)."""
 
 TOL_ON = ("rel", "abs")
 
@@ -27,7 +29,7 @@ class CheckResult:
         passed: whether it passed.
         note: what is compared and why the tolerance is what it is; may carry a finding
             (for example a near-singular pose) that is reported, not hidden.
-        kind: ``independent`` or ``residual`` (see :data:`KINDS`).
+        kind: ``independent``, ``residual`` or ``expectation`` (see :data:`KINDS`).
         unit: unit of ``max_abs`` (``""`` for a dimensionless quantity); ``max_rel`` is always
             dimensionless.
         tol_on: which value ``tol`` bounds: ``rel`` (``max_rel``) or ``abs`` (``max_abs``, in
