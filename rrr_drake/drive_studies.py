@@ -247,12 +247,15 @@ def study_table() -> list[str]:
 def verification_checks():
     """The ``drive-backlash-*`` rows of ``rrr-drake verify`` (see :mod:`rrr_drake.checks`).
 
+    Both are expectations (kind ``expectation``): a study's verdict against a stated target,
+    not two computations of one quantity compared.
+
     * ``drive-backlash/held-pattern``: the held-pattern preload on 4rrr-geared crosses no gap on
-      the circle (a count: tolerance 0 crossings). Independent of the allocation: the
-      crossings are counted from the mesh's flank in Drake's simulated state, not from the
-      planned torques' signs.
+      the circle (a count: target 0 crossings). The crossings are counted from the mesh's
+      flank in Drake's simulated state, not from the planned torques' signs.
     * ``drive-backlash/min-norm``: min-norm crosses at least once on the circle (its torques
-      reverse), and the held pattern's peak tracking error is below min-norm's.
+      reverse), and the held pattern's peak tracking error is below min-norm's (max_rel is
+      that ratio, target < 1).
     """
     from rrr_drake.checks import CheckResult
 
@@ -272,7 +275,7 @@ def verification_checks():
                 "4rrr-geared, computed-torque, power mu >= 0.2 N m held pattern, tau_min 0.1: "
                 + "; ".join(f"{r.move} {r.crossings} crossings" for r in held)
             ),
-            kind="independent",
+            kind="expectation",
             unit="crossings",
             tol_on="abs",
         ),
@@ -292,7 +295,7 @@ def verification_checks():
                 + ", ".join(f"{r.move} {r.crossings}" for r in mn)
                 + f"; held/min-norm peak error ratio {ratio:.3g} (< 1)"
             ),
-            kind="independent",
+            kind="expectation",
             unit="crossings",
             tol_on="rel",
         )

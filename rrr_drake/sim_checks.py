@@ -1,8 +1,10 @@
 """The simulation studies as check rows for ``rrr-drake verify`` and as data for the report.
 
 Every row sets its kind (``independent``: a Drake run against a prediction made without Drake;
-``residual``: the residual of a solve that produced one of its sides) and the unit of max_abs;
-max_rel is always dimensionless (rows that bound metres or N m say ``tol_on="abs"``).
+``residual``: the residual of a solve that produced one of its sides; ``expectation``: a
+figure of a run against a stated target, such as a tracking target or an observed order) and
+the unit of max_abs; max_rel is always dimensionless (rows that bound metres or N m say
+``tol_on="abs"``).
 """
 
 from __future__ import annotations
@@ -27,17 +29,20 @@ from rrr_drake.sim_studies import (
     LOOP_PREDICTION_TOL,
     ORDER_TOL,
     PRELOAD_DRIFT_TOL,
+    PRELOAD_REACTION_TOL,
     PRELOAD_STEP,
     RECOVERY_FRACTION,
+    TORQUE_CHECK_RTOL,
     TRACKING_STEP,
     TRACKING_TOL,
     ConvergenceStudy,
     DisturbanceStudy,
     PreloadStudy,
+    TorqueCheck,
     TrackingStudy,
     convergence_study,
     disturbance_study,
-    offset_decay_histories,
+    offset_decay_study,
     preload_study,
     tracking_study,
 )
@@ -87,8 +92,10 @@ def _conv_rows(cs: ConvergenceStudy) -> list[CheckResult]:
             f"feedforward max |p - p_ref| at h = {hs} s: {errs} mm; observed orders "
             f"{', '.join(f'{o:.3f}' for o in cs.orders)}, fit {cs.order:.3f}; predicted "
             f"{cs.predicted_order:g} (torques held over each step + SAP's first-order "
-            "stepping); max_abs = the error at the finest h, max_rel = largest |order - 1| / 1",
+            "stepping); max_abs = the error at the finest h, max_rel = largest |order - 1| / 1; "
+            "the observed order against the stated one",
             unit="m",
+            kind="expectation",
         )
     ]
     if np.all(np.isfinite(cs.leading_term)):
@@ -124,9 +131,11 @@ def _tracking_rows(tr: TrackingStudy) -> list[CheckResult]:
             f"computed-torque, h = {TRACKING_STEP:g} s: max |p - p_ref| {err * 1e3:.4g} mm at t = "
             f"{r.summary.t_max_position_error:.4g} s (the start transient (|a(t0)| h / 2) / (e w) "
             f"= {tr.predicted_peak * 1e3:.4g} mm; max_rel = distance from it), max |phi - "
-            f"phi_ref| {r.max_orientation_error:.3g} rad; tolerance on max_abs (m)",
+            f"phi_ref| {r.max_orientation_error:.3g} rad; the target "
+            f"{TRACKING_TOL * 1e3:g} mm bounds max_abs",
             unit="m",
             tol_on="abs",
+            kind="expectation",
         )
     ]
     if math.isfinite(tr.predicted_error):
@@ -208,17 +217,35 @@ def _decay_row(dec: dict) -> CheckResult:
     e0 = dec["e0"]
     return _row(
         "sim-ct-decay",
-        ct["max_abs_x"],
+        ct["max_abs"],
         dev,
         DECAY_TOL,
         dev <= DECAY_TOL,
         f"computed-torque from the plan's start offset by {tuple(float(v) for v in e0)} (m, m, "
-        f"rad), {DECAY_GAINS.bandwidth_hz:g} Hz, h = {DECAY_STEP:g} s: x and phi errors against "
-        f"e0 (1 + w t) exp(-w t), largest distance / e0: "
+        f"rad), {DECAY_GAINS.bandwidth_hz:g} Hz, h = {DECAY_STEP:g} s: x, y and phi errors "
+        f"against e0 (1 + w t) exp(-w t), largest distance / e0: "
         + ", ".join(f"{k} {v:.3g}" for k, v in ct["deviation"].items())
-        + "; feedforward-pd, same run: "
-        + ", ".join(f"{k} {v:.3g}" for k, v in pd["deviation"].items()),
+        + "; feedforward-pd, same start (not checked: its feedback is scaled by the planned "
+        "inertia): "
+        + ", ".join(f"{k} {v:.3g}" for k, v in pd["deviation"].items())
+        + "; max_abs = the largest distance of x and y (m)",
         unit="m",
+    )
+
+
+def _torque_row(tc: TorqueCheck) -> CheckResult:
+    return _row(
+        "sim-ct-inverse-dynamics",
+        tc.max_abs,
+        tc.max_rel,
+        TORQUE_CHECK_RTOL,
+        tc.max_rel <= TORQUE_CHECK_RTOL,
+        f"the decay run's applied torques at {len(tc.t)} sampled steps (t = {tc.t[0]:g} .. "
+        f"{tc.t[-1]:g} s) against Drake's inverse dynamics (DrakeReference: the tree's, loops "
+        "closed by projection; no screw code) at the logged plant state and commanded "
+        "acceleration (LogVectorOutput), allocated as the controller does, (J(q)^T)^+ b + "
+        "mu_plan B(q) at Drake's joint angles; max_rel = / the sample's largest torque",
+        unit="N m",
     )
 
 
@@ -246,39 +273,62 @@ def _disturbance_row(ds: DisturbanceStudy) -> CheckResult:
     )
 
 
-def _preload_row(ps: PreloadStudy) -> CheckResult:
+def _preload_rows(ps: PreloadStudy) -> list[CheckResult]:
     r = ps.result
-    short = max(0.0, float(ps.preload_min - np.min(r.mu)))
-    extra = int(np.abs(ps.sign_changes - ps.plan_sign_changes).sum())
-    return _row(
+    mis = float(np.max(np.abs(r.mu_reaction - r.mu_plan)))
+    reaction = _row(
+        "sim-preload-reaction",
+        mis,
+        mis / ps.preload_min,
+        PRELOAD_REACTION_TOL,
+        r.completed and mis <= PRELOAD_REACTION_TOL,
+        f"power allocation (mu >= {ps.preload_min:g} N m), computed-torque at h = "
+        f"{PRELOAD_STEP:g} s over the {r.simulated_time:g} s move: the preload Drake's "
+        "mechanism carries, mu_r = B(q)^T tau_r with tau_r the motor torques rebuilt from "
+        "Drake's joint reactions and accelerations, against the plan's mu_plan at every step. "
+        "The controller sets B(q)^T u = mu_plan (an identity), so mu_r - mu_plan = B(q)^T "
+        "(tau_r - u): the SAP step's residual along the internal direction; tolerance on "
+        "max_abs (N m), max_rel = / mu_min",
+        unit="N m",
+        tol_on="abs",
+        kind="residual",
+        case="4rrr-preload",
+    )
+    short = max(0.0, float(ps.preload_min - np.min(r.mu_reaction)))
+    extra = int(np.abs(ps.reaction_sign_changes - ps.plan_sign_changes).sum())
+    held = _row(
         "sim-preload-sign",
         short,
         short / ps.preload_min,
         PRELOAD_DRIFT_TOL,
         r.completed and short <= PRELOAD_DRIFT_TOL and extra == 0,
-        f"power allocation (mu >= {ps.preload_min:g} N m), computed-torque at h = "
-        f"{PRELOAD_STEP:g} s over the {r.simulated_time:g} s move: preload present (the applied "
-        f"torques on the null direction at Drake's pose, B(x)^T u) in [{np.min(r.mu):.6g}, "
-        f"{np.max(r.mu):.6g}] N m; motor sign changes {[int(v) for v in ps.sign_changes]} (plan "
+        f"the same run: mu_r in [{np.min(r.mu_reaction):.6g}, {np.max(r.mu_reaction):.6g}] N m; "
+        f"sign changes of the rebuilt motor torques tau_r "
+        f"{[int(v) for v in ps.reaction_sign_changes]} (plan "
         f"{[int(v) for v in ps.plan_sign_changes]}), none beyond the plan's; max_abs = how far "
-        f"mu falls below {ps.preload_min:g} N m (tolerance), max_rel = that / {ps.preload_min:g}",
+        f"mu_r falls below {ps.preload_min:g} N m (tolerance), max_rel = that / "
+        f"{ps.preload_min:g}; a verdict against the allocation's bound",
         unit="N m",
         tol_on="abs",
+        kind="expectation",
         case="4rrr-preload",
     )
+    return [reaction, held]
 
 
 @lru_cache(maxsize=1)
-def _paper_studies() -> tuple[ConvergenceStudy, TrackingStudy, DisturbanceStudy, dict]:
+def _paper_studies() -> tuple[ConvergenceStudy, TrackingStudy, DisturbanceStudy, dict, TorqueCheck]:
     """The 4rrr / paper-trajectory studies, run once per process: ``verify`` and the report's
     plots (:func:`study_data`) read the same deterministic runs."""
     mech, traj = load_mechanism("4rrr"), trajectory_preset("paper")
     tr = tracking_study(mech, traj)
+    dec, torques = offset_decay_study(mech, traj)
     return (
         convergence_study(mech, traj),
         tr,
         disturbance_study(mech, traj, baseline=tr.result),
-        offset_decay_histories(mech, traj),
+        dec,
+        torques,
     )
 
 
@@ -289,12 +339,14 @@ def _preload_study() -> PreloadStudy:
 
 
 def verification_rows(quick: bool = False) -> list[CheckResult]:
-    """Rows for ``rrr-drake verify``: convergence, tracking, decay, loops, reactions, energy,
-    pulse and, unless ``quick``, the 6 s preload run (6000 steps, a few s)."""
-    cs, tr, ds, dec = _paper_studies()
-    rows = _conv_rows(cs) + _tracking_rows(tr) + [_decay_row(dec), _disturbance_row(ds)]
+    """Rows for ``rrr-drake verify``: convergence, tracking, decay, the applied torques against
+    Drake's inverse dynamics, loops, reactions, energy, pulse and, unless ``quick``, the 6 s
+    preload run (6000 steps, a few s)."""
+    cs, tr, ds, dec, torques = _paper_studies()
+    rows = _conv_rows(cs) + _tracking_rows(tr)
+    rows += [_decay_row(dec), _torque_row(torques), _disturbance_row(ds)]
     if not quick:
-        rows.append(_preload_row(_preload_study()))
+        rows += _preload_rows(_preload_study())
     return rows
 
 
@@ -318,7 +370,7 @@ def report_data(quick: bool = False) -> dict:
     open_loop_error, peak, recovery_time, pulse), and unless ``quick``, ``preload`` (t, mu,
     mu_plan, mu_reaction, tau, sign changes, and ``mu_how`` / ``mu_reaction_how``).
     """
-    cs, tr, ds, dec = _paper_studies()
+    cs, tr, ds, dec, _ = _paper_studies()
     r = tr.result
     out = {
         "convergence": {

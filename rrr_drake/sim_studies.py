@@ -17,7 +17,10 @@ Each study compares a Drake run with a prediction made without Drake:
   stepping offset ``a h / 2`` as a steady velocity error: it lags ``Kd / Kp * a h / 2 = a h /
   w`` behind the plan (zeta = 1).
 * Decay from an offset start (computed-torque): ``e'' + 2 w e' + w^2 e = 0`` from ``e0`` at
-  rest, so ``e(t) = e0 (1 + w t) exp(-w t)`` in x and in phi.
+  rest, so ``e(t) = e0 (1 + w t) exp(-w t)`` in x, y and phi. The same run logs (Drake's
+  ``LogVectorOutput``) the plant state, the commanded acceleration and the applied torques at
+  every step; at sampled steps the torques are compared with Drake's own inverse dynamics
+  (:class:`rrr_drake.drake_reference.DrakeReference`) at that state and acceleration.
 * Loop gap: SAP's ball constraint has a relaxation time of one step (Drake 1.51), so the gap
   settles near ``h^2 |a_rel|``, ``a_rel`` the centripetal acceleration of the tip of link i2
   relative to the platform point.
@@ -65,14 +68,29 @@ TRACKING_STEP = 1.0e-4
 #: feedforward-pd's lag against a h / w: the PD against the stepping's velocity offset; the
 #: link dynamics and the sampled PD move it by ~0.1 per cent, 2 per cent allowed.
 LAG_PREDICTION_TOL = 0.02
-#: The offset start of the decay study (m, m, rad), its PD (16 Hz, zeta = 1) and step.
-DECAY_OFFSET = (0.002, 0.0, 0.01)
+#: The offset start of the decay study (m, m, rad): large (20 mm, 10 mm, 0.1 rad), so that
+#: the inverse dynamics at the plan's state instead of the measured one is visible; its PD
+#: (16 Hz, zeta = 1) and step.
+DECAY_OFFSET = (0.02, 0.01, 0.1)
 DECAY_GAINS = Gains(bandwidth_hz=16.0, damping_ratio=1.0)
 DECAY_STEP = 1.0e-4
-#: Allowed distance of the simulated x and phi errors from e0 (1 + w t) exp(-w t), relative to
-#: e0, at every step: the sampled PD (w h = 0.01) and the ZOH of the torques shift the decay by
-#: O(w h); 0.6 per cent measured on the paper move.
-DECAY_TOL = 0.03
+#: Allowed distance of the simulated x, y and phi errors from e0 (1 + w t) exp(-w t), relative
+#: to e0, at every step. The closed form is that of the continuous loop; the PD sampled at h
+#: and the torques held over each step delay it by O(w h) = 0.01 at 16 Hz and h = 1e-4 s, so a
+#: deviation of a fraction of w h is expected: 0.22, 0.31, 0.32 per cent measured (x, y, phi),
+#: halving with h (0.11, 0.16, 0.16 per cent at 5e-5 s). The bound is w h itself: the inverse
+#: dynamics at the plan's state instead of the measured one gives ~3 per cent.
+DECAY_TOL = 0.01
+#: Every this many steps of the decay run, the applied torques are compared with Drake's
+#: inverse dynamics at the logged state and commanded acceleration (41 of 401 steps).
+TORQUE_CHECK_STRIDE = 10
+#: The applied torques against (J(q)^T)^+ b_Drake(x, xi, a_cmd) + mu_plan B(q), relative to the
+#: sample's largest torque. Two formulations in double precision (screw theory and Drake's tree
+#: with its loops closed by projection) agree to rounding amplified by the conditioning of
+#: their solves: cond(J) <= 1e4 (the stop limit) times 2e-16 is 2e-12; 7.8e-16 measured on the
+#: paper move. 1e-10 leaves room for that; a state other than the measured one (the plan's:
+#: ~1e-2 here) or any dropped or mis-signed term is far above it.
+TORQUE_CHECK_RTOL = 1.0e-10
 #: Loop gap: relative distance from h^2 |a_rel| once the drift has built up (the first quarter
 #: of the run is the build-up; measured within 3 per cent), and the largest gap allowed at
 #: h = 1e-4 s on the paper move (1.12 um measured, the prediction 1.11 um).
@@ -89,11 +107,16 @@ JOINT_REACTION_TOL = 1.0e-6
 ENERGY_TOL = 0.01
 #: The disturbance: 50 N across the motion and 0.2 N m, for 2 ms from t = 8 ms.
 DEFAULT_PULSE = Disturbance(start=0.008, duration=0.002, wrench=(0.0, 50.0, 0.2))
-#: The preload run: the paper's slow move (6 s) at h = 1e-3 s. Computed-torque keeps B^T u =
-#: mu_plan at the model's pose; Drake's joint angles differ from it by the loop gap (nm here),
-#: so the preload present can fall below the bound only by ~1e-9 N m; 1e-6 N m says "held".
+#: The preload run: the paper's slow move (6 s) at h = 1e-3 s.
 PRELOAD_STEP = 1.0e-3
-PRELOAD_DRIFT_TOL = 1.0e-6
+#: The preload rebuilt from Drake's joint reactions, B(q)^T tau_r, against mu_plan, N m.
+#: Computed-torque sets B(q)^T u = mu_plan identically, so the difference is B(q)^T (tau_r - u)
+#: (|B| = 1): the SAP step's residual, bounded by the joint-reaction tolerance (2.1e-10 N m
+#: measured on this run, tau_r - u 5.1e-9 N m).
+PRELOAD_REACTION_TOL = JOINT_REACTION_TOL
+#: How far the rebuilt preload may fall below the allocation's bound mu_min and still count as
+#: held, N m: the same residual.
+PRELOAD_DRIFT_TOL = JOINT_REACTION_TOL
 #: Recovered = the deviation from the undisturbed run stays below this fraction of its peak.
 RECOVERY_FRACTION = 0.1
 #: Allowed relative distance of the measured peak deviation from the linear error dynamics
@@ -266,6 +289,123 @@ def critically_damped_decay(t: np.ndarray, w: float) -> np.ndarray:
     return (1.0 + w * t) * np.exp(-w * t)
 
 
+@dataclass(frozen=True)
+class TorqueCheck:
+    """The applied torques of a computed-torque run against Drake's inverse dynamics.
+
+    At sampled steps k: the logged plant state gives the platform pose x and twist xi (its
+    planar joint) and Drake's joint angles q; the logged commanded acceleration a_cmd;
+    :meth:`DrakeReference.solve` gives b_Drake(x, xi, a_cmd) (and the planned wrench, if any);
+    the expected torques are ``(J(q)^T)^+ b_Drake + mu_plan B(q)``, J and B at Drake's joint
+    angles (the controller's allocation, :class:`ActualKinematics`).
+
+    Attributes:
+        t: the sampled step times from the plan's start, (N,), s.
+        tau: the applied (output-side) torques logged there, (N, n), N m.
+        tau_reference: the expected torques, (N, n), N m.
+        max_abs: max |tau - tau_reference|, N m; max_rel: max over samples of that sample's
+            largest difference over its largest |tau_reference|.
+    """
+
+    t: np.ndarray
+    tau: np.ndarray
+    tau_reference: np.ndarray
+    max_abs: float
+    max_rel: float
+
+
+def applied_torque_check(setup, *, stride: int = TORQUE_CHECK_STRIDE) -> TorqueCheck:
+    """:class:`TorqueCheck` of a run built with ``log_steps=True`` (computed-torque), run."""
+    from rrr_drake.drake_reference import DrakeReference
+
+    t, state = setup.logged("plant_state")
+    _, a_cmd = setup.logged("a_cmd")
+    _, tau = setup.logged("tau")
+    sel = np.arange(0, len(t), stride)
+    s, plan, kin = setup.smap, setup.plan, setup.kinematics
+    q, v = state[sel, : s.nq], state[sel, s.nq :]
+    x = np.array([s.pose(qk) for qk in q])
+    xi = np.array([s.twist(vk) for vk in v])
+    k = np.rint(t[sel] / plan.h).astype(int)
+    wrench = None if plan.wrench is None else plan.wrench[k]
+    b = DrakeReference(setup.controller_system.mech).solve(x, xi, a_cmd[sel], wrench).b
+    ref = np.empty((len(sel), plan.n))
+    for j, qk in enumerate(q):
+        J, _, B = kin(qk)
+        ref[j] = J @ np.linalg.solve(J.T @ J, b[j])
+        if B is not None:
+            ref[j] += plan.mu[k[j]] * B
+    err = np.abs(tau[sel] - ref).max(axis=1)
+    return TorqueCheck(
+        t=t[sel],
+        tau=tau[sel],
+        tau_reference=ref,
+        max_abs=float(err.max()),
+        max_rel=float((err / np.abs(ref).max(axis=1)).max()),
+    )
+
+
+def offset_decay_study(
+    mech: Mechanism | None = None,
+    traj: Trajectory | None = None,
+    *,
+    offset=DECAY_OFFSET,
+    gains: Gains = DECAY_GAINS,
+    time_step: float = DECAY_STEP,
+) -> tuple[dict, TorqueCheck]:
+    """The error histories of computed-torque and feedforward-pd from an offset start, and
+    the computed-torque run's :class:`TorqueCheck`.
+
+    Returns:
+        (histories, torque check); histories: dict with ``t`` (s from the start), ``e0`` (the
+        offset), ``w`` (rad/s), ``closed_form`` ((1 + w t) exp(-w t)), and per controller
+        (``computed-torque``, ``feedforward-pd``) the simulated x - x_ref, y - y_ref,
+        phi - phi_ref as ``(K, 3)`` ``error``, ``deviation`` = max over steps of
+        |error - e0 * closed_form| / |e0| for each axis with e0 != 0, and ``max_abs`` = the
+        largest |error - e0 * closed_form| of x and y, m.
+    """
+    from rrr_drake.simulation import build_simulation, run
+
+    mech, traj = _mech(mech), _traj(traj)
+    e0 = np.asarray(offset, dtype=float)
+    out: dict = {"e0": e0, "w": gains.w}
+    check = None
+    for ctrl in ("computed-torque", "feedforward-pd"):
+        plan = make_plan(mech, traj, time_step=time_step, with_inertia=ctrl == "feedforward-pd")
+        setup = build_simulation(
+            mech, plan, controller=ctrl, gains=gains, offset=e0,
+            log_steps=ctrl == "computed-torque",
+        )  # fmt: skip
+        r = run(setup)
+        _completed(r)
+        if ctrl == "computed-torque":
+            check = applied_torque_check(setup)
+        t = r.t - r.t[0]
+        out.update(t=t, closed_form=critically_damped_decay(t, gains.w))
+        out[ctrl] = decay_deviation(r, e0, gains.w)
+    return out, check
+
+
+def decay_deviation(r: SimulationResult, e0: np.ndarray, w: float) -> dict:
+    """A run's pose error x - x_ref (phi wrapped) against e0 (1 + w t) exp(-w t).
+
+    Returns:
+        dict with ``error`` (K, 3), ``deviation`` (per axis ``x``, ``y``, ``phi`` with
+        e0 != 0: max over steps of |error - e0 (1 + w t) exp(-w t)| / |e0|) and ``max_abs``
+        (the largest such distance of x and y, m).
+    """
+    cf = critically_damped_decay(r.t - r.t[0], w)
+    err = r.x - r.x_ref
+    err[:, 2] = np.angle(np.exp(1j * err[:, 2]))
+    dist = np.abs(err - e0 * cf[:, None])
+    dev = {
+        axis: float(dist[:, j].max() / abs(e0[j]))
+        for j, axis in enumerate(("x", "y", "phi"))
+        if e0[j] != 0.0
+    }
+    return {"error": err, "deviation": dev, "max_abs": float(dist[:, :2].max())}
+
+
 def offset_decay_histories(
     mech: Mechanism | None = None,
     traj: Trajectory | None = None,
@@ -274,34 +414,8 @@ def offset_decay_histories(
     gains: Gains = DECAY_GAINS,
     time_step: float = DECAY_STEP,
 ) -> dict:
-    """The error histories of computed-torque and feedforward-pd from an offset start.
-
-    Returns:
-        dict with ``t`` (s from the start), ``e0`` (the offset), ``w`` (rad/s),
-        ``closed_form`` ((1 + w t) exp(-w t)), and per controller (``computed-torque``,
-        ``feedforward-pd``) the simulated x - x_ref, y - y_ref, phi - phi_ref as ``(K, 3)``
-        ``error`` and ``deviation`` = max over steps of |error - e0 * closed_form| / |e0| for
-        x and phi.
-    """
-    mech, traj = _mech(mech), _traj(traj)
-    e0 = np.asarray(offset, dtype=float)
-    out: dict = {"e0": e0, "w": gains.w}
-    for ctrl in ("computed-torque", "feedforward-pd"):
-        r = simulate(mech, traj, controller=ctrl, time_step=time_step, gains=gains, offset=e0)
-        _completed(r)
-        t = r.t - r.t[0]
-        cf = critically_damped_decay(t, gains.w)
-        err = r.x - r.x_ref
-        err[:, 2] = np.angle(np.exp(1j * err[:, 2]))
-        dev = {
-            axis: float(np.abs(err[:, j] - e0[j] * cf).max() / abs(e0[j]))
-            for j, axis in ((0, "x"), (2, "phi"))
-            if e0[j] != 0.0
-        }
-        out.update(t=t, closed_form=cf)
-        out[ctrl] = {"error": err, "deviation": dev, "max_abs_x": float(
-            np.abs(err[:, 0] - e0[0] * cf).max())}  # fmt: skip
-    return out
+    """The histories of :func:`offset_decay_study`."""
+    return offset_decay_study(mech, traj, offset=offset, gains=gains, time_step=time_step)[0]
 
 
 # --------------------------------------------------------------------------- disturbance
@@ -425,13 +539,15 @@ class PreloadStudy:
     Attributes:
         result: the run.
         preload_min: the planned lower bound on mu, N m.
-        sign_changes: motor torque sign changes along the run, per motor.
+        sign_changes: applied motor torque sign changes along the run, per motor.
+        reaction_sign_changes: the same of the torques rebuilt from Drake's joint reactions.
         plan_sign_changes: the same along the plan (the allocation's own pattern switches).
     """
 
     result: SimulationResult
     preload_min: float
     sign_changes: np.ndarray
+    reaction_sign_changes: np.ndarray
     plan_sign_changes: np.ndarray
 
 
@@ -452,6 +568,7 @@ def preload_study(
         result=res,
         preload_min=PAPER_PRELOAD_MIN,
         sign_changes=sign_changes(res.tau),
+        reaction_sign_changes=sign_changes(res.tau_reaction),
         plan_sign_changes=sign_changes(plan.tau),
     )
 

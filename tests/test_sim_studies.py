@@ -56,6 +56,7 @@ def test_quick_verification_rows_all_pass(quick_rows):
         "sim-ct-tracking",
         "sim-ffpd-lag",
         "sim-ct-decay",
+        "sim-ct-inverse-dynamics",
         "sim-ct-loop-gap",
         "sim-joint-reaction",
         "sim-energy",
@@ -164,7 +165,7 @@ def test_study_data_has_the_report_series():
     dec = d["decay"]
     for ctrl in ("computed-torque", "feedforward-pd"):
         assert dec[ctrl]["error"].shape == (dec["t"].shape[0], 3)
-        assert set(dec[ctrl]["deviation"]) == {"x", "phi"}
+        assert set(dec[ctrl]["deviation"]) == {"x", "y", "phi"}
     assert tr["pd_error"].shape == tr["error"].shape
     ds = d["disturbance"]
     assert ds["t"].shape == ds["deviation"].shape == ds["predicted"].shape

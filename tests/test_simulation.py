@@ -8,13 +8,23 @@ import re
 
 import numpy as np
 import pytest
+from sample_mechanisms import asymmetric
 
 from rrr_drake.allocation import null_direction
 from rrr_drake.drake_model import ModelNames, make_plant
 from rrr_drake.errors import SimulationError
 from rrr_drake.kinematics import inverse_kinematics, screw_jacobian
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import relative_tip_acceleration
+from rrr_drake.sim_studies import (
+    DECAY_GAINS,
+    DECAY_OFFSET,
+    DECAY_STEP,
+    DECAY_TOL,
+    TORQUE_CHECK_RTOL,
+    applied_torque_check,
+    decay_deviation,
+    relative_tip_acceleration,
+)
 from rrr_drake.simulation import (
     ActualKinematics,
     AllocationSettings,
@@ -23,9 +33,11 @@ from rrr_drake.simulation import (
     StateMap,
     build_simulation,
     make_plan,
+    run,
     simulate,
     step_count,
 )
+from rrr_drake.simulation.controllers import step_index
 from rrr_drake.trajectory import preset, trajectory_to_csv
 
 #: Drake's joint coordinates mapped back to chain poses against the closed-form IK of the same
@@ -63,11 +75,10 @@ NO_INTERNAL_FORCE_TOL = 1e-12  # N m
 #: The applied torques against the ones rebuilt from Drake's joint reactions: both meet in the
 #: SAP step, so they agree to its solve's residual (~1e-9 N m measured).
 JOINT_REACTION_TOL = 1e-6  # N m
-#: Computed-torque holds B^T u = mu_plan at the model's pose; Drake's joint angles differ from
-#: the model's IK there by the loop gap (7 um at h = 2.5e-4 s over 0.2 m links), which moves
-#: B by ~3e-5 and the preload present by ~1e-4 N m (7e-5 measured). feedforward-pd drifts by
-#: (B(x) - B(x_ref))^T tau_plan instead (9e-3 N m measured), so 1e-3 N m tells them apart.
-CT_PRELOAD_HELD_TOL = 1e-3  # N m
+#: The fault "inverse dynamics at the plan's state" moves the torques by ~5 per cent of their
+#: size on the large-offset decay (measured); a million times the check's tolerance is still
+#: far below that and far above rounding.
+FAULT_FACTOR = 1e6
 #: Motor and external work against Drake's kinetic plus potential energy change: SAP
 #: dissipates O(h), 0.3 % at 1e-4 s.
 ENERGY_RTOL = 0.01
@@ -214,8 +225,9 @@ def test_loop_gap_is_the_sap_prediction(mech, paper, ct_run):
     np.testing.assert_allclose(r.loop_gap[settled], pred[settled], rtol=LOOP_PREDICTION_RTOL)
 
 
-def test_feedback_adds_no_internal_force(mech, paper, pd_run):
-    """feedforward-pd: the feedback is in range(J(x)), so it adds nothing along B(x)."""
+def test_identity_feedback_is_orthogonal_to_the_null_direction(mech, paper, pd_run):
+    """An identity of the construction, not a cross-check: feedforward-pd's feedback is
+    (J(x)^T)^+ w, in range(J(x)), so B(x)^T of it is zero to rounding."""
     r = pd_run
     plan = make_plan(mech, paper, time_step=r.time_step)
     _, smap = _state_map(mech)
@@ -256,17 +268,85 @@ def test_preload_is_held(mech, paper):
         r = simulate(mech, paper, controller=ctrl, time_step=h, allocation=settings)
         assert r.completed and np.all(r.mu > 0)
         assert np.abs(r.tau - r.tau_reaction).max() < JOINT_REACTION_TOL
+        # The preload Drake's mechanism carries: mu_r = B(q)^T tau_r, tau_r from its joint
+        # reactions (not B(q)^T u, which equals the command's own construction).
         if ctrl == "feedforward-pd":
-            # mu - mu_plan = (B(x) - B(x_ref))^T tau_plan: the feedback adds nothing along B.
+            # mu_r - mu_plan = (B(q) - B(x_ref))^T tau_plan + B(q)^T (tau_r - u): the pose's
+            # drift (feedback adds nothing along B) plus the SAP residual.
             B = np.array([kin(q)[2] for q in r.q])
             bound = np.linalg.norm(B - B_ref, axis=1) * np.linalg.norm(plan.tau, axis=1)
-            assert np.all(r.mu >= 0.2 - bound - MU_BOUND_SLACK)
+            assert np.all(r.mu_reaction >= 0.2 - bound - MU_BOUND_SLACK - JOINT_REACTION_TOL)
         else:
-            assert np.abs(r.mu - r.mu_plan).max() < CT_PRELOAD_HELD_TOL
+            # computed-torque sets B(q)^T u = mu_plan: only the SAP residual is left.
+            assert np.abs(r.mu_reaction - r.mu_plan).max() < JOINT_REACTION_TOL
     slow = simulate(mech, preset("preload"), controller="computed-torque", time_step=1e-3,
                     allocation=settings, t_end=0.3)  # fmt: skip
-    assert slow.mu.min() > 0.2 - JOINT_REACTION_TOL
-    assert np.all(np.sign(slow.tau) == np.sign(slow.tau[0]))
+    assert slow.mu_reaction.min() > 0.2 - JOINT_REACTION_TOL
+    assert np.all(np.sign(slow.tau_reaction) == np.sign(slow.tau_reaction[0]))
+
+
+def _inverse_dynamics_at_the_plan_state(setup) -> None:
+    """A fault: the computed-torque controller's inverse dynamics evaluated at the plan's pose
+    and twist, its PD (the commanded acceleration) still at the measured state."""
+    ctrl, plan = setup.controller_system, setup.plan
+    compute, dynamics = ctrl._compute, ctrl._dynamics
+    step = {}
+
+    def at_step(context, state):
+        step["k"] = step_index(context.get_time(), plan.h, plan.steps)
+        return compute(context, state)
+
+    def at_plan(x, xi, a_cmd, wrench):
+        k = step["k"]
+        return dynamics(plan.x[k], plan.xi_step[k], a_cmd, wrench)
+
+    ctrl._compute, ctrl._dynamics = at_step, at_plan
+
+
+def _decay_run(mech, traj, *, fault: bool = False):
+    plan = make_plan(mech, traj, time_step=DECAY_STEP, with_inertia=False)
+    setup = build_simulation(mech, plan, controller="computed-torque", gains=DECAY_GAINS,
+                             offset=DECAY_OFFSET, log_steps=True)  # fmt: skip
+    if fault:
+        _inverse_dynamics_at_the_plan_state(setup)
+    r = run(setup)
+    assert r.completed
+    dev = decay_deviation(r, np.array(DECAY_OFFSET), DECAY_GAINS.w)["deviation"]
+    return dev, applied_torque_check(setup)
+
+
+@pytest.mark.parametrize("which", ["4rrr", "asym4"])
+def test_large_offset_decays_with_drakes_inverse_dynamics(mech, paper, which):
+    """From (20 mm, 10 mm, 0.1 rad) off the plan, computed-torque's x, y and phi errors follow
+    e0 (1 + w t) exp(-w t), and its torques at sampled steps are Drake's inverse dynamics at
+    the logged state and commanded acceleration (on the preset and on an asymmetric design
+    under gravity with offset centroids)."""
+    dev, tc = _decay_run(mech if which == "4rrr" else asymmetric(4), paper)
+    assert set(dev) == {"x", "y", "phi"}
+    assert max(dev.values()) <= DECAY_TOL, dev
+    assert len(tc.t) > 10 and tc.max_rel <= TORQUE_CHECK_RTOL
+
+
+def test_inverse_dynamics_at_the_plan_state_fails_both_checks(mech, paper):
+    """The fault the checks are there for: the inverse dynamics at (x_ref, xi_ref) instead of
+    the measured state tracks well enough near the plan, but not from a large offset."""
+    dev, tc = _decay_run(mech, paper, fault=True)
+    assert max(dev.values()) > DECAY_TOL, dev
+    assert tc.max_rel > FAULT_FACTOR * TORQUE_CHECK_RTOL
+
+
+def test_applied_torques_are_drakes_inverse_dynamics_with_a_wrench(paper):
+    """Every step of short runs at the coarsest step, a planned external wrench, gravity, an
+    asymmetric 4- and 3-chain design (n = 3: no null direction)."""
+    traj = preset("circle").with_wrench((5.0, -3.0, 0.1))
+    for n in (4, 3):
+        mech = asymmetric(n)
+        plan = make_plan(mech, traj, time_step=1e-3, t_end=0.04)
+        setup = build_simulation(mech, plan, controller="computed-torque",
+                                 offset=(0.002, -0.001, 0.02), log_steps=True)  # fmt: skip
+        assert run(setup).completed
+        tc = applied_torque_check(setup, stride=1)
+        assert len(tc.t) == plan.steps + 1 and tc.max_rel <= TORQUE_CHECK_RTOL
 
 
 def test_singular_configuration_stops_the_run_and_keeps_the_log(mech, paper):

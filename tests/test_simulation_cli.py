@@ -14,7 +14,7 @@ import pytest
 
 from rrr_drake.cli import main
 from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import critically_damped_decay
+from rrr_drake.sim_studies import DECAY_GAINS, DECAY_OFFSET, DECAY_TOL, critically_damped_decay
 from rrr_drake.simulation import external_urls, simulate
 from rrr_drake.trajectory import preset, trajectory_to_csv
 
@@ -22,14 +22,10 @@ from rrr_drake.trajectory import preset, trajectory_to_csv
 PRINTED_RTOL = 1e-3
 #: CSV values are written with 12 significant digits.
 CSV_RTOL = 5e-12
-#: The decay from an offset start against e0 (1 + w t) exp(-w t), relative to e0 at every
-#: step: the sampled PD (w h = 0.01) and the torques held over each step shift it by O(w h);
-#: 0.6 % measured, 3 % allowed.
-DECAY_RTOL = 0.03
-#: The offset start (m, m, rad) and the PD bandwidth of the decay run; CSV values carry 12
-#: digits, so their rounding on the errors (~1e-14 m) is far below the tolerance.
-DECAY_OFFSET = (0.002, 0.0, 0.01)
-DECAY_BANDWIDTH_HZ = 16.0
+#: The decay from the study's large offset start (m, m, rad) against e0 (1 + w t) exp(-w t),
+#: relative to e0 at every step, within the study's DECAY_TOL (where it is reasoned); CSV
+#: values carry 12 digits, so their rounding on the errors (~1e-14 m) is far below it.
+DECAY_BANDWIDTH_HZ = DECAY_GAINS.bandwidth_hz
 
 
 def _read(path):
@@ -151,7 +147,8 @@ def test_cli_refuses_a_step_that_does_not_divide_the_duration(tmp_path, capsys):
 
 
 def test_cli_computed_torque_decays_from_an_offset_start(tmp_path, capsys):
-    """x - x_ref and phi - phi_ref follow e0 (1 + w t) exp(-w t) within 3 % of e0, every step.
+    """x - x_ref, y - y_ref and phi - phi_ref follow e0 (1 + w t) exp(-w t) within 1 % of e0,
+    every step, from (20 mm, 10 mm, 0.1 rad) off the plan.
 
     The closed form is the critically damped error dynamics e'' + 2 w e' + w^2 e = 0 that
     the inverse dynamics at the measured state leaves; nothing in it comes from Drake.
@@ -167,10 +164,10 @@ def test_cli_computed_torque_decays_from_an_offset_start(tmp_path, capsys):
     col = {name: j for j, name in enumerate(header)}
     t = data[:, col["t"]] - data[0, col["t"]]
     closed = critically_damped_decay(t, 2 * math.pi * DECAY_BANDWIDTH_HZ)
-    for axis, ref, e0 in (("x", "x_ref", DECAY_OFFSET[0]), ("phi", "phi_ref", DECAY_OFFSET[2])):
-        e = data[:, col[axis]] - data[:, col[ref]]
+    for axis, e0 in zip(("x", "y", "phi"), DECAY_OFFSET, strict=True):
+        e = data[:, col[axis]] - data[:, col[f"{axis}_ref"]]
         assert e[0] == pytest.approx(e0, rel=1e-9)
-        assert np.abs(e - e0 * closed).max() <= DECAY_RTOL * e0, axis
+        assert np.abs(e - e0 * closed).max() <= DECAY_TOL * e0, axis
 
 
 def _commands(html):

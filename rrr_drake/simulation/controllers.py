@@ -249,7 +249,8 @@ class ComputedTorqueController(_TorqueController):
 
     Input ports: ``plant_state``, ``x_ref``, ``xi_ref`` (connected to the plan's
     ``xi_step_ref``: the plant's velocity state is the mean over the step just taken),
-    ``xi_dot_ref``, ``mu_plan``, ``wrench_plan``. Output ports: ``tau``, ``actuation``.
+    ``xi_dot_ref``, ``mu_plan``, ``wrench_plan``. Output ports: ``tau``, ``actuation``,
+    ``a_cmd`` (the commanded platform acceleration of the same evaluation, 3).
     """
 
     def __init__(
@@ -275,8 +276,12 @@ class ComputedTorqueController(_TorqueController):
         self.DeclareVectorInputPort("mu_plan", 1)
         self.DeclareVectorInputPort("wrench_plan", 3)
         self._declare_torque_outputs(mech.n)
+        self.DeclareVectorOutputPort("a_cmd", 3, self._calc_a_cmd)
 
-    def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray]:
+    def _calc_a_cmd(self, context, output) -> None:
+        output.SetFromVector(self._torques(context)[2])
+
+    def _compute(self, context, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s = self.smap
         q = state[: s.nq]
         x, xi = s.pose(q), s.twist(state[s.nq :])
@@ -291,10 +296,10 @@ class ComputedTorqueController(_TorqueController):
         if B is not None:
             tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
         if not self.drives:
-            return tau, tau
+            return tau, tau, a_cmd
         theta_dot = state[s.nq :][s.v1]
         u = motor_torques(self.mech, tau[None], theta_dot[None], theta_ddot[None])[0]
-        return tau, u
+        return tau, u, a_cmd
 
 
 class PlatformWrenchSource(LeafSystem):

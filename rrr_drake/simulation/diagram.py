@@ -17,7 +17,7 @@ couples each rotor to its link i1 (plant state in, generalized forces out)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,6 +66,21 @@ class SimulationSetup:
     monitor: RunMonitor
     drives: DriveBodies | None = None
     gear: object = None
+    loggers: dict = field(default_factory=dict)
+
+    def logged(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(times (N,) s from the plan's start, samples (N, size)) of logger ``name``.
+
+        Raises:
+            SimulationError: the run was built without that logger (see ``log_period``).
+        """
+        if name not in self.loggers:
+            raise SimulationError(
+                f"no logger {name!r} in this run (loggers: {sorted(self.loggers)}; build "
+                "with log_steps=True)"
+            )
+        log = self.loggers[name].FindLog(self.simulator.get_context())
+        return np.array(log.sample_times()), np.array(log.data()).T
 
 
 def add_plant(builder, mech: Mechanism, *, time_step: float, reactions: bool):
@@ -115,6 +130,7 @@ def build_simulation(
     replay_stride: int | None = None,
     control_period: float | None = None,
     model: Mechanism | None = None,
+    log_steps: bool = False,
 ) -> SimulationSetup:
     """Build the Diagram and its Simulator, started at the plan's first pose plus ``offset``.
 
@@ -129,6 +145,12 @@ def build_simulation(
             (a multiple of h) and hold it in between; None: every step.
         model: the controllers' model of the mechanism (see :func:`rrr_drake.simulation.simulate`);
             ``plan`` should be made from it. None: ``mech``.
+        log_steps: Drake's ``LogVectorOutput`` records, after every step (at the context the
+            controller reads next), the plant state (``plant_state``), the controller's ``tau``
+            and ``actuation`` and, for computed-torque, its ``a_cmd`` (read them with
+            :meth:`SimulationSetup.logged`). Memory grows with the run: for studies and tests.
+            (A periodic logger at a multiple of h would add steps of its own: its event times,
+            k (m h), differ in the last bit from the plant's k h.)
     """
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -189,6 +211,17 @@ def build_simulation(
         actuation = ctrl.GetOutputPort("actuation")
         tau_port = ctrl.GetOutputPort("tau")
     builder.Connect(actuation, plant.get_actuation_input_port())
+    loggers = {}
+    if log_steps:
+        from pydrake.systems.primitives import LogVectorOutput
+
+        ports = {"plant_state": plant.get_state_output_port(), "tau": tau_port}
+        ports["actuation"] = actuation
+        if controller == "computed-torque":
+            ports["a_cmd"] = ctrl.GetOutputPort("a_cmd")
+        for name, port in ports.items():
+            loggers[name] = LogVectorOutput(port, builder)  # per step: at every step's end
+            loggers[name].set_name(f"log_{name}")
     wrench_port = None
     if plan.wrench is not None or disturbance is not None:
         body = plant.GetBodyByName(ModelNames(mech.n).platform).index()
@@ -242,6 +275,7 @@ def build_simulation(
         monitor=monitor,
         drives=bodies,
         gear=gear,
+        loggers=loggers,
     )
 
 
