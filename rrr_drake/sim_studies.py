@@ -301,7 +301,9 @@ class TorqueCheck:
 
     Attributes:
         t: the sampled step times from the plan's start, (N,), s.
-        tau: the applied (output-side) torques logged there, (N, n), N m.
+        tau: the applied output-side torques logged there (the controller's ``tau``: at joints
+            i1; with drives the motor-side actuation is :func:`rrr_drake.drive.motor_torques`
+            of it, not checked here), (N, n), N m.
         tau_reference: the expected torques, (N, n), N m.
         max_abs: max |tau - tau_reference|, N m; max_rel: max over samples of that sample's
             largest difference over its largest |tau_reference|.
@@ -317,6 +319,7 @@ class TorqueCheck:
 def applied_torque_check(setup, *, stride: int = TORQUE_CHECK_STRIDE) -> TorqueCheck:
     """:class:`TorqueCheck` of a run built with ``log_steps=True`` (computed-torque), run."""
     from rrr_drake.drake_reference import DrakeReference
+    from rrr_drake.drive import without_drives
 
     t, state = setup.logged("plant_state")
     _, a_cmd = setup.logged("a_cmd")
@@ -328,7 +331,9 @@ def applied_torque_check(setup, *, stride: int = TORQUE_CHECK_STRIDE) -> TorqueC
     xi = np.array([s.twist(vk) for vk in v])
     k = np.rint(t[sel] / plan.h).astype(int)
     wrench = None if plan.wrench is None else plan.wrench[k]
-    b = DrakeReference(setup.controller_system.mech).solve(x, xi, a_cmd[sel], wrench).b
+    # The torques at joints i1 (output side): the links' and the platform's, not the rotors'.
+    model = without_drives(setup.controller_system.mech)
+    b = DrakeReference(model).solve(x, xi, a_cmd[sel], wrench).b
     ref = np.empty((len(sel), plan.n))
     for j, qk in enumerate(q):
         J, _, B = kin(qk)

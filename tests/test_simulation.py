@@ -335,18 +335,24 @@ def test_inverse_dynamics_at_the_plan_state_fails_both_checks(mech, paper):
     assert tc.max_rel > FAULT_FACTOR * TORQUE_CHECK_RTOL
 
 
-def test_applied_torques_are_drakes_inverse_dynamics_with_a_wrench(paper):
-    """Every step of short runs at the coarsest step, a planned external wrench, gravity, an
-    asymmetric 4- and 3-chain design (n = 3: no null direction)."""
+@pytest.mark.parametrize("which", ["asym4", "asym3", "4rrr-geared"])
+def test_applied_torques_are_drakes_inverse_dynamics(which):
+    """Every step of short runs: an asymmetric 4- and 3-chain design (n = 3: no null direction)
+    under gravity with a planned external wrench at the coarsest step, and a geared one (its
+    output-side torques; the gear meshes need h = 1e-4 s)."""
     traj = preset("circle").with_wrench((5.0, -3.0, 0.1))
-    for n in (4, 3):
-        mech = asymmetric(n)
-        plan = make_plan(mech, traj, time_step=1e-3, t_end=0.04)
-        setup = build_simulation(mech, plan, controller="computed-torque",
-                                 offset=(0.002, -0.001, 0.02), log_steps=True)  # fmt: skip
-        assert run(setup).completed
-        tc = applied_torque_check(setup, stride=1)
-        assert len(tc.t) == plan.steps + 1 and tc.max_rel <= TORQUE_CHECK_RTOL
+    if which == "4rrr-geared":
+        mech, h, t_end = load_mechanism(which), 1e-4, 0.01
+    else:
+        mech, h, t_end = asymmetric(int(which[-1])), 1e-3, 0.04
+    plan = make_plan(mech, traj, time_step=h, t_end=t_end)
+    setup = build_simulation(mech, plan, controller="computed-torque",
+                             offset=(0.002, -0.001, 0.02), log_steps=True)  # fmt: skip
+    assert run(setup).completed
+    tc = applied_torque_check(setup, stride=1)
+    assert len(tc.t) == plan.steps + 1 and tc.max_rel <= TORQUE_CHECK_RTOL
+    with pytest.raises(SimulationError, match="no logger 'missing'"):
+        setup.logged("missing")
 
 
 def test_singular_configuration_stops_the_run_and_keeps_the_log(mech, paper):
