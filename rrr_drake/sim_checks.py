@@ -110,8 +110,11 @@ def _conv_rows(cs: ConvergenceStudy) -> list[CheckResult]:
                 rel.max() <= LEADING_TERM_TOL,
                 "feedforward error against a h T / 2 (a pure translation at the trajectory's "
                 f"constant acceleration stepped the same way): ratios "
-                f"{', '.join(f'{v:.4f}' for v in ratio)}",
+                f"{', '.join(f'{v:.4f}' for v in ratio)}; the translation's term is not the "
+                "mechanism's (its rotating links move the constant by a few per cent), so this "
+                "is a figure against a stated band",
                 unit="m",
+                kind="expectation",
             )
         )
     return rows
