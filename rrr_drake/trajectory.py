@@ -9,6 +9,9 @@ Presets (all analytic, so they can also be evaluated at any time with :meth:`Tra
   the paper's Sec. 3.2, Fig. 4-5, whose duration the text does not give).
 * ``circle``: a circle of radius 30 mm about the origin in 2 s with the platform rotating
   phi = 0.3 sin(2 pi t / 2 s) rad.
+* ``sway``: one cycle of y(t) = -0.06 sin(2 pi t / 6 s) m with x = phi = 0, 6 s, 601 samples:
+  the motion of the paper's Fig. 4-5 reproduction (see :mod:`rrr_drake.figures`). The platform
+  passes through home at t = 0, 3 and 6 s.
 
 CSV files: header ``t,x,y,phi,vx,vy,omega,ax,ay,alpha`` and optional ``fx,fy,mz`` (any
 order, comma-separated, UTF-8 with or without a byte-order mark). A file whose columns
@@ -31,7 +34,7 @@ from rrr_drake.errors import TrajectoryError
 
 CSV_COLUMNS = ("t", "x", "y", "phi", "vx", "vy", "omega", "ax", "ay", "alpha")
 WRENCH_COLUMNS = ("fx", "fy", "mz")
-PRESETS = ("paper", "preload", "circle")
+PRESETS = ("paper", "preload", "circle", "sway")
 ALLOWED_COLUMNS = CSV_COLUMNS + WRENCH_COLUMNS
 
 #: The (value, derivative) column pairs the consistency check integrates.
@@ -64,6 +67,11 @@ TRAPEZOID_SAFETY = 6.0
 #: The paper's acceleration, m/s^2 (98,000 mm/s^2, Sec. 3.1) and duration, s.
 PAPER_ACCELERATION = 98.0
 PAPER_DURATION = 0.04
+
+#: The ``sway`` preset: amplitude (x, y, phi) in m, m, rad, and period, s. A 6 s cycle puts the
+#: trough of the preload between the two peaks at t = 3 s, where the paper's Fig. 4 has it.
+SWAY_AMPLITUDE = (0.0, -0.06, 0.0)
+SWAY_PERIOD = 6.0
 
 Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
@@ -212,14 +220,38 @@ def circle(
     return _from_evaluator(name, fn, np.linspace(0.0, period, n_samples))
 
 
+def sinusoid(
+    *,
+    amplitude=SWAY_AMPLITUDE,
+    period: float = SWAY_PERIOD,
+    center=(0.0, 0.0, 0.0),
+    n_samples: int = 601,
+    name: str = "sway",
+) -> Trajectory:
+    """One cycle of x(t) = center + amplitude sin(2 pi t / period), per coordinate (x, y, phi)."""
+    if not period > 0 or n_samples < 2:
+        raise TrajectoryError(f"{name}: need period > 0 and n_samples >= 2")
+    w = 2 * np.pi / period
+    a, c = np.asarray(amplitude, dtype=float), np.asarray(center, dtype=float)
+
+    def fn(t):
+        t = np.asarray(t, dtype=float)[:, None]
+        s, co = np.sin(w * t), np.cos(w * t)
+        return c + a * s, a * w * co, -a * w**2 * s
+
+    return _from_evaluator(name, fn, np.linspace(0.0, period, n_samples))
+
+
 def preset(name: str, **kwargs) -> Trajectory:
-    """A built-in trajectory by name (``paper``, ``preload``, ``circle``)."""
+    """A built-in trajectory by name (``paper``, ``preload``, ``circle``, ``sway``)."""
     if name == "paper":
         return constant_acceleration(**kwargs)
     if name == "preload":
         return point_to_point(**kwargs)
     if name == "circle":
         return circle(**kwargs)
+    if name == "sway":
+        return sinusoid(**kwargs)
     raise TrajectoryError(f"unknown trajectory preset {name!r} (presets: {', '.join(PRESETS)})")
 
 

@@ -62,12 +62,9 @@ def mechanisms(draw, n_min: int = 3, n_max: int = 6) -> Mechanism:
     return Mechanism(chains=tuple(chains), platform=platform, gravity=gravity, name=f"random-{n}")
 
 
-@st.composite
-def states(draw, mech: Mechanism, n_samples: int = 4):
-    """(x, xi, xi_dot, wrench), each (n_samples, 3): reachable and well-conditioned poses."""
-    seed = draw(st.integers(0, 2**31 - 1))
-    rng = np.random.default_rng(seed)
-    x = rng.uniform(-1, 1, (n_samples, 3)) * [0.03, 0.03, 0.2]
+def _assume_usable(mech: Mechanism, x: np.ndarray) -> None:
+    """Reject unless every pose of x is reachable, REACH_MARGIN inside the annuli and
+    WELL_CONDITIONED."""
     assume(bool(np.all(reachable(mech, x))))
     P = inverse_kinematics(mech, x, continuous=False)
     L = np.linalg.norm(P.p_WC - mech.base, axis=-1)
@@ -75,7 +72,30 @@ def states(draw, mech: Mechanism, n_samples: int = 4):
     assume(bool(np.all(gap > REACH_MARGIN)))
     jac = screw_jacobian(mech, P)
     assume(bool(np.all(condition_number(jac.J) < WELL_CONDITIONED)))
+
+
+@st.composite
+def states(draw, mech: Mechanism, n_samples: int = 4):
+    """(x, xi, xi_dot, wrench), each (n_samples, 3): reachable and well-conditioned poses."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, (n_samples, 3)) * [0.03, 0.03, 0.2]
+    _assume_usable(mech, x)
     xi = rng.normal(size=(n_samples, 3)) * [0.3, 0.3, 1.0]
     xi_dot = rng.normal(size=(n_samples, 3)) * [10.0, 10.0, 50.0]
     wrench = rng.normal(size=(n_samples, 3)) * [2.0, 2.0, 0.1]
     return x, xi, xi_dot, wrench
+
+
+@st.composite
+def sine_paths(draw, mech: Mechanism, n_samples: int = 25):
+    """A smooth closed path: one cycle of x = c + a sin(2 pi t / T + phase) per coordinate,
+    T in 0.5-6 s, reachable and well-conditioned at every sample. Returns (t, x, xi, xi_dot)."""
+    c = np.array([draw(st.floats(-1, 1, **REAL)) for _ in range(3)]) * [0.02, 0.02, 0.1]
+    a = np.array([draw(st.floats(-1, 1, **REAL)) for _ in range(3)]) * [0.03, 0.03, 0.2]
+    ph = np.array([draw(st.floats(0, 2 * np.pi, **REAL)) for _ in range(3)])
+    w = 2 * np.pi / draw(st.floats(0.5, 6.0, **REAL))
+    t = np.linspace(0.0, 2 * np.pi / w, n_samples)[:, None]
+    x = c + a * np.sin(w * t + ph)
+    _assume_usable(mech, x)
+    return t[:, 0], x, a * w * np.cos(w * t + ph), -a * w**2 * np.sin(w * t + ph)

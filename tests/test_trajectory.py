@@ -122,6 +122,19 @@ def test_circle_geometry_and_rotation():
     assert traj.t[-1] == 2.0
 
 
+def test_sway_is_one_cycle_along_y_through_home():
+    traj = preset("sway")
+    assert traj.n_samples == 601 and traj.t[0] == 0.0 and traj.t[-1] == 6.0
+    # y = -0.06 sin(2 pi t / 6): home at t = 0, 3, 6 s; y = -0.06 m at 1.5 s, +0.06 m at 4.5 s.
+    np.testing.assert_allclose(traj.x[:, 1], -0.06 * np.sin(np.pi * traj.t / 3), atol=EXACT_TOL)
+    np.testing.assert_array_equal(traj.x[:, [0, 2]], 0.0)
+    np.testing.assert_array_equal(traj.xi[:, [0, 2]], 0.0)
+    x, _, _ = traj.at(np.array([0.0, 1.5, 3.0, 4.5, 6.0]))
+    np.testing.assert_allclose(x[:, 1], [0.0, -0.06, 0.0, 0.06, 0.0], atol=EXACT_TOL)
+    with pytest.raises(TrajectoryError, match="period > 0"):
+        preset("sway", period=0.0)
+
+
 @pytest.mark.parametrize("name", PRESETS)
 def test_derivatives_match_finite_differences(name):
     traj = preset(name)
@@ -381,7 +394,7 @@ def test_every_preset_written_as_csv_passes_the_check(name, dt):
 @pytest.mark.parametrize("name", PRESETS)
 def test_swapped_position_and_velocity_fail_naming_the_pair(name):
     traj = preset(name)
-    col = {"paper": 1, "preload": 1, "circle": 2}[name]  # a coordinate that moves
+    col = {"paper": 1, "preload": 1, "circle": 2, "sway": 2}[name]  # a coordinate that moves
     text = _columns_swapped(traj, col, col + 3)
     with pytest.raises(TrajectoryError) as info:
         parse_trajectory_csv(text, source="swap.csv")

@@ -39,5 +39,5 @@ def run(args: argparse.Namespace) -> int:
     for p in paths:
         wrote(p, indent="")
     for f in findings:
-        print(f"  [{f['id']}] reproduced: {f['reproduced']}: {f['ours']}")
+        print(f"  [{f['id']}] reproduced: {f['reproduced']} ({f['figures']}): {f['ours']}")
     return 0

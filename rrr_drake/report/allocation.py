@@ -132,7 +132,14 @@ def _loaded_preload_figure(mech: Mechanism, traj: Trajectory) -> Figure:
 def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[Section, str]:
     """Allocation strategies side by side and the paper's Fig. 2-5; returns the solver name."""
     from rrr_drake.allocation import allocate, summarize
-    from rrr_drake.figures import figure_data, paper_findings, render_figures
+    from rrr_drake.figures import (
+        COUNTERPART_TRAJECTORY,
+        FIG45_TAU_MIN,
+        FIG45_TRAJECTORY,
+        figure_data,
+        paper_findings,
+        render_figures,
+    )
 
     plt = pyplot()
     s = Section("allocation", "Allocation strategies")
@@ -236,13 +243,36 @@ def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[S
             Figure(f"paper_{name}", figure_png(fig), f"Paper figure reproduced: {name}")
         )
     findings = paper_findings(
-        tau_4rrr=data.tau_4rrr, tau_3rrr=data.tau_3rrr, power=data.power, unbounded=data.unbounded
+        tau_4rrr=data.tau_4rrr,
+        tau_3rrr=data.tau_3rrr,
+        reproduction=data.reproduction,
+        counterpart=data.counterpart,
+        unbounded=data.unbounded,
     )
+
+    def counterpart(f, key):
+        return f["counterpart"][key] if "counterpart" in f else "-"
+
     s.blocks.append(
         Table(
-            ["finding", "paper", "ours", "reproduced", "why"],
-            [[f["id"], f["paper"], f["ours"], f["reproduced"], f.get("why", "")] for f in findings],
-            caption="The paper's stated findings against our numbers",
+            ["finding", "paper", "ours", "reproduced", "tau_min = 0", "there", "reason there"],
+            [
+                [
+                    f["id"],
+                    f["paper"],
+                    f["ours"],
+                    f"{f['reproduced']} ({f['figures']})" + (f": {f['why']}" if f["why"] else ""),
+                    counterpart(f, "ours"),
+                    counterpart(f, "reproduced"),
+                    counterpart(f, "why"),
+                ]
+                for f in findings
+            ],
+            caption=f"The paper's stated findings against our numbers. Fig. 4-5 are reproduced "
+            f"on the '{FIG45_TRAJECTORY}' move with a dead band tau_min = {FIG45_TAU_MIN:g} N m "
+            "(Eq. 33), the internal force in the paper's orientation of B (mu' = -mu); the "
+            f"tau_min = 0 counterpart is the '{COUNTERPART_TRAJECTORY}' move with the same "
+            "floor, and its reason says why no setting without a dead band gives them.",
         )
     )
     return s, solver
