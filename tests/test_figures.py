@@ -46,7 +46,8 @@ DEAD_BAND = 0.3
 
 #: The reproduction's mu' against the dead-band formula evaluated here (SVD null vector, SVD
 #: pseudo-inverse, a division by |B'_i| ~ 0.5): both sides are rounding away from the exact
-#: value, ~1e-15 of the torque scale (~1 N m) for the closed form; 1e-12 N m leaves margin.
+#: value, ~1e-15 of the torque scale (~1 N m) for the closed form (1.8e-15 N m measured);
+#: 1e-12 N m leaves margin.
 IDENTITY_ATOL = 1e-12  # N m
 
 #: Min-norm against power under the same bounds, both through the MathematicalProgram: each
