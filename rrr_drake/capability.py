@@ -1,36 +1,62 @@
 """Acceleration capability: the largest platform acceleration every direction of the plane can get.
 
-At a pose ``x`` at rest (twist 0) with no angular acceleration, the platform wrench the motors
-must supply is affine in the in-plane acceleration ``a = (a_x, a_y)``:
+At a pose ``x`` at rest (twist 0) with no angular acceleration, the platform wrench the chains
+need at O' and the actuated accelerations are affine in the in-plane acceleration
+``a = (a_x, a_y)``:
 
-.. math:: b(a) = g + A a, \\quad A = \\partial b / \\partial (a_x, a_y) \\ (3 \\times 2),
+.. math:: b(a) = g + A a, \\quad \\ddot\\theta(a) = Q a,
 
-with ``g = b(x, 0, 0)`` the wrench that holds the platform against gravity (and the external
-load, none here). The motors reach every wrench of the zonotope
+with ``g = b(x, 0, 0)`` the wrench that holds the platform against gravity, ``A = db/da``
+(3 x 2) and ``Q = d thetaddot / da`` (n x 2), from the screw inverse dynamics.
 
-.. math:: Z = \\{ J^T \\tau : |\\tau_i| \\le l_i \\} = \\sum_i l_i [-1, 1] j_i,
+**Limits.** Motor i has the output limit ``|tau_i| <= l_i`` and, with a
+``motor_torque_limit`` L_i, the limit ``|u_i| <= L_i`` on its shaft torque
+``u_i = tau_i / N_i + r_i`` (:func:`rrr_drake.drive.motor_torques`; ``r_i`` is that torque at
+``tau_i = 0``: the rotor term ``I_r N_i thetaddot_i``, friction being zero at rest). So tau_i
+lies in the output box intersected with a motor box shifted by the rotor term,
 
-``j_i`` the rows of ``J`` (the generators). A zonotope in R^3 with generators in general
-position has its facets parallel to pairs of generators, so with ``c_ij = j_i x j_j``
+.. math:: \\max(-l_i, N_i(-L_i - r_i)) \\le \\tau_i \\le \\min(l_i, N_i(L_i - r_i)),
 
-.. math:: Z = \\{ b : |c_{ij}^T b| \\le h(c_{ij}) = \\sum_k l_k |c_{ij}^T j_k| \\ \\forall i<j \\}.
+and r is linear in a. The reachable wrenches are the zonotope ``J^T [lo, hi]``: its generators
+``j_k`` (the rows of J) are fixed, only its centre and widths move with r. Its facets are
+normal to pairs of generators, ``c = j_i x j_j`` (both signs), with support
 
-The capability is the radius of the largest disk ``|a| <= r`` whose image ``g + A a`` stays in
-the polytope ``{b : C b <= h}``; over a disk ``max c^T (g + A a) = c^T g + r |A^T c|``, so
+.. math:: h_c = \\sum_k |s_k| \\min(l_k, N_k L_k - \\operatorname{sign}(s_k) N_k r_k),
+          \\quad s_k = c^T j_k
 
-.. math:: r = \\min_k (h_k - c_k^T g) / |A^T c_k|
+(``s_i = s_j = 0``). The minimum of two affine terms is the minimum over which limit binds, so
+with S the set of motors whose motor limit is taken, ``c^T b <= h_c`` for all b is
 
-exactly (0 where ``g`` itself is outside: the motors cannot even hold the platform at rest).
+.. math:: c^T b + \\sum_{k \\in S} s_k N_k r_k
+          \\le \\sum_{k \\notin S} |s_k| l_k + \\sum_{k \\in S} |s_k| N_k L_k
+          \\quad \\text{for every } S,
 
-With a required preload (n = 4, ``mu = B^T tau >= mu_min``, ``B`` the unit null direction of
-``J^T`` of :func:`rrr_drake.allocation.null_direction`), ``tau = tau_p(b) + mu B`` with
-``tau_p = J (J^T J)^-1 b``; the motor box leaves ``mu`` an interval, nonempty iff ``b`` is in
-Z, and it reaches ``mu_min`` iff for every motor with ``B_i != 0``
+linear in (b, r): ``2^m`` half-spaces per normal and sign, m <= n - 2 the motors outside the
+pair that have a motor limit. S = {} is the zonotope of the output limits alone; S = every
+motor is the zonotope of the joint torques ``tau + N^2 I_r thetaddot`` within ``N L`` (the
+rotors' inertia added to the load). The box must not be empty: ``|N_k r_k| <= l_k + N_k L_k``.
+With motor limits the wrench set is no longer one zonotope in b; it is the polytope
+``{(b, r) : C b + D r <= h}`` of :func:`limit_halfspaces`, exact for generators in general
+position.
 
-.. math:: \\operatorname{sign}(B_i)\\, \\tau_{p,i}(b) \\le l_i - \\mu_{min} |B_i|,
+**Preload** (n = 4, ``mu = B^T tau >= mu_min``, ``B`` the unit null direction of ``J^T`` of
+:func:`rrr_drake.allocation.null_direction`): ``tau = P b + mu B`` with
+``P = J (J^T J)^-1``; the box leaves mu an interval, nonempty iff b is in the zonotope, and it
+reaches ``mu_min`` iff, for every motor with ``s_k = sign(B_k) != 0``,
 
-``n`` more half-spaces, linear in ``b``. The same disk formula gives the capability with
-preload. Everything is batched over poses. Units: a in m/s^2, tau in N m, b in (N, N, N m).
+.. math:: s_k P_k b \\le l_k - \\mu_{min} |B_k|, \\quad
+          s_k P_k b + s_k N_k r_k \\le N_k L_k - \\mu_{min} |B_k|,
+
+two more half-spaces per motor (the second only with a motor limit).
+
+**Capability.** With ``b = g + A a`` and ``r = R a`` the half-spaces become ``E a <= f`` in
+the plane of accelerations, and the capability is the radius of the largest disk ``|a| <= r``
+inside them, ``r = min_m f_m / |E_m|`` exactly (0 where some ``f_m < 0``: the motors cannot
+even hold the platform at rest). The half-space that attains the minimum says which limit
+binds: ``output``, ``motor`` or both (``output+motor``). Everything is batched over poses.
+:mod:`rrr_drake.capability_certificate` checks the radius both ways with radial LPs. Units: a
+in m/s^2, tau and l in N m at the output, u, r and L in N m at the motor shaft, b in
+(N, N, N m).
 """
 
 from __future__ import annotations
@@ -41,6 +67,7 @@ from itertools import combinations
 import numpy as np
 
 from rrr_drake.allocation import null_direction
+from rrr_drake.drive import gear_ratios, motor_torque_limits, motor_torques
 from rrr_drake.errors import RRRError
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.screw import inverse_dynamics
@@ -49,24 +76,39 @@ from rrr_drake.screw import inverse_dynamics
 #: parallel: it spans no facet (its normal is round-off), so it bounds nothing.
 PARALLEL_REL = 1.0e-12
 
+#: Poses per block of the half-space computation: a block holds (poses x half-spaces x (n + 6))
+#: floats, 2^(n-2) n (n-1) + 4 n half-spaces per pose (64 for n = 4), so memory stays bounded
+#: in the grid size.
+POSE_BLOCK = 256
+
+#: Which limits a half-space is made of (:attr:`LimitHalfspaces.binds`).
+BINDS = ("output", "motor", "output+motor")
+
 
 @dataclass(frozen=True)
 class RestDynamics:
-    """The affine map a -> b at rest, per pose.
+    """The affine maps a -> b and a -> thetaddot at rest, per pose.
 
     Attributes:
         J: Jacobians, (N, n, 3), rad/m and rad/rad.
         A: d b / d (a_x, a_y), (N, 3, 2), kg and kg m.
         g: b at rest with a = 0 (gravity load), (N, 3), N and N m.
+        Q: d thetaddot / d (a_x, a_y), (N, n, 2), rad/m (thetaddot(0) = 0 at rest).
     """
 
     J: np.ndarray
     A: np.ndarray
     g: np.ndarray
+    Q: np.ndarray
+
+    def take(self, k) -> RestDynamics:
+        """The poses ``k`` (an index array or slice)."""
+        return RestDynamics(J=self.J[k], A=self.A[k], g=self.g[k], Q=self.Q[k])
 
 
 def rest_dynamics(mech: Mechanism, x: np.ndarray) -> RestDynamics:
-    """J, A and g at the poses ``x`` (N, 3) from the screw inverse dynamics (b is affine in a).
+    """J, A, g and Q at the poses ``x`` (N, 3) from the screw inverse dynamics (b and thetaddot
+    are affine in a at rest).
 
     Raises:
         UnreachablePoseError: a pose that some chain cannot reach.
@@ -80,127 +122,269 @@ def rest_dynamics(mech: Mechanism, x: np.ndarray) -> RestDynamics:
         mech, np.tile(x, (3, 1)), np.zeros((3 * N, 3)), acc, continuous=False, with_cond=False
     )
     b = dyn.b.reshape(3, N, 3)
-    A = np.stack((b[1] - b[0], b[2] - b[0]), axis=-1)
-    return RestDynamics(J=np.ascontiguousarray(dyn.J[:N]), A=A, g=b[0].copy())
+    q = np.asarray(dyn.theta_ddot).reshape(3, N, mech.n)
+    return RestDynamics(
+        J=np.ascontiguousarray(dyn.J[:N]),
+        A=np.stack((b[1] - b[0], b[2] - b[0]), axis=-1),
+        g=b[0].copy(),
+        Q=np.stack((q[1] - q[0], q[2] - q[0]), axis=-1),
+    )
 
 
-def _limits(limits, n: int) -> np.ndarray:
+def _limits(limits, n: int, what: str = "torque limits") -> np.ndarray:
     lim = np.broadcast_to(np.asarray(limits, dtype=float), (n,))
     if not np.all(lim > 0):
-        raise RRRError(f"torque limits must be positive, got {lim.tolist()}")
+        raise RRRError(f"{what} must be positive, got {lim.tolist()}")
     return lim
 
 
-def zonotope_halfspaces(J: np.ndarray, limits) -> tuple[np.ndarray, np.ndarray]:
-    """Half-space form ``C b <= h`` of the zonotope {J^T tau : |tau_i| <= l_i}.
+@dataclass(frozen=True)
+class LimitHalfspaces:
+    """The wrenches the motors reach within their output and motor limits, per pose:
+    ``{(b, r) : C b + D r <= h}`` (the module docstring derives it).
+
+    ``r`` is the motor-shaft torque each drive needs at zero output torque,
+    ``motor_torques(mech, 0, thetadot, thetaddot)`` of :mod:`rrr_drake.drive` (the rotor
+    inertia's ``I_r N thetaddot`` and friction), N m; for a state and an acceleration it is
+    affine in thetaddot, so along a path the half-spaces stay linear in the path acceleration.
+
+    Attributes:
+        C: (N, m, 3) on b, the wrench at O' (N, N, N m).
+        D: (N, m, n) on r, N m at the motor shafts (zero without motor limits).
+        h: (N, m), inf for a half-space that bounds nothing (parallel pair, no limit).
+        binds: (m,) which limits each half-space is made of, one of :data:`BINDS`.
+    """
+
+    C: np.ndarray
+    D: np.ndarray
+    h: np.ndarray
+    binds: tuple[str, ...]
+
+
+def limit_halfspaces(
+    J: np.ndarray, limits, *, gear_ratio=1.0, motor_limits=np.inf, mu_min: float | None = None
+) -> LimitHalfspaces:
+    """Half-spaces of {J^T tau : |tau_i| <= l_i, |tau_i / N_i + r_i| <= L_i (, B^T tau >= mu_min)}.
 
     Args:
-        J: (N, n, 3); limits: (n,) or scalar, N m (inf allowed: no bound from that motor).
-
-    Returns:
-        C (N, m, 3), h (N, m), m = n (n - 1): both signs of every pair normal j_i x j_j; a
-        parallel pair has h = inf.
-    """
-    J = np.asarray(J, dtype=float)
-    n = J.shape[1]
-    lim = _limits(limits, n)
-    pairs = list(combinations(range(n), 2))
-    c = np.stack([np.cross(J[:, i], J[:, j]) for i, j in pairs], axis=1)  # (N, P, 3)
-    size = np.stack(
-        [np.linalg.norm(J[:, i], axis=-1) * np.linalg.norm(J[:, j], axis=-1) for i, j in pairs],
-        axis=1,
-    )
-    with np.errstate(invalid="ignore"):  # inf * 0 for a motor with no limit and c^T j_k = 0
-        h = np.nansum(lim * np.abs(np.einsum("npk,nik->npi", c, J)), axis=-1)
-    h = np.where(np.linalg.norm(c, axis=-1) > PARALLEL_REL * size, h, np.inf)
-    return np.concatenate((c, -c), axis=1), np.concatenate((h, h), axis=1)
-
-
-def preload_halfspaces(J: np.ndarray, limits, mu_min: float) -> tuple[np.ndarray, np.ndarray]:
-    """Half-spaces of {J^T tau : |tau_i| <= l_i, B^T tau >= mu_min} for n = 4 (see the module).
+        J: (N, n, 3).
+        limits: output limits l, (n,) or scalar, N m (inf: none).
+        gear_ratio: N per motor, (n,) or scalar.
+        motor_limits: L per motor, (n,) or scalar, N m at the shaft (inf: none).
+        mu_min: require the preload mu >= mu_min (4 chains only); None: no preload.
 
     Raises:
-        AllocationError: J not 4-chain or rank deficient (from ``null_direction``).
+        AllocationError: a preload with J not 4-chain or rank deficient (``null_direction``).
     """
     J = np.asarray(J, dtype=float)
-    n = J.shape[1]
+    N_poses, n = J.shape[:2]
     lim = _limits(limits, n)
-    C, h = zonotope_halfspaces(J, lim)
-    B = null_direction(J)  # (N, 4)
-    JtJ = np.einsum("nik,nil->nkl", J, J)
-    P = np.einsum("nik,nkl->nil", J, np.linalg.inv(JtJ))  # tau_p = P b, (N, n, 3)
-    s = np.sign(B)
-    C_mu = s[..., None] * P
-    with np.errstate(invalid="ignore"):
-        h_mu = np.where(s != 0, lim - float(mu_min) * np.abs(B), np.inf)
-    return np.concatenate((C, C_mu), axis=1), np.concatenate((h, h_mu), axis=1)
+    ratio = _limits(gear_ratio, n, "gear ratios")
+    L = _limits(motor_limits, n, "motor torque limits")
+    motor = np.isfinite(L)
+    NL = ratio * L
+    C, D, h, binds = [], [], [], []
+
+    def row(c, d, hh, bind):
+        C.append(c)
+        D.append(d)
+        h.append(hh)
+        binds.append(bind)
+
+    zero_d = np.zeros((N_poses, n))
+    for i, j in combinations(range(n), 2):
+        c = np.cross(J[:, i], J[:, j])  # (N, 3)
+        size = np.linalg.norm(J[:, i], axis=-1) * np.linalg.norm(J[:, j], axis=-1)
+        parallel = np.linalg.norm(c, axis=-1) <= PARALLEL_REL * size
+        s = np.einsum("nk,nik->ni", c, J)
+        s[:, [i, j]] = 0.0  # c is orthogonal to its own generators (round-off otherwise)
+        others = [k for k in range(n) if k not in (i, j)]
+        choosable = [k for k in others if motor[k]]
+        with np.errstate(invalid="ignore"):  # inf * 0: no limit on a motor c does not see
+            out_terms = np.where(s == 0, 0.0, np.abs(s) * lim)
+            mot_terms = np.where(s == 0, 0.0, np.abs(s) * NL)
+        for size_S in range(len(choosable) + 1):
+            for S in combinations(choosable, size_S):
+                S = list(S)
+                use = np.zeros(n, dtype=bool)
+                use[S] = True
+                hh = np.where(use, mot_terms, out_terms).sum(axis=1)
+                hh = np.where(parallel, np.inf, hh)
+                d = zero_d.copy()
+                d[:, S] = s[:, S] * ratio[S]
+                bind = "output" if not S else "motor" if len(S) == len(others) else BINDS[2]
+                row(c, d, hh, bind)
+                row(-c, -d, hh, bind)
+    for k in np.flatnonzero(motor):  # the box is not empty: |N_k r_k| <= l_k + N_k L_k
+        d = zero_d.copy()
+        d[:, k] = ratio[k]
+        for sign in (1.0, -1.0):
+            row(np.zeros((N_poses, 3)), sign * d, np.full(N_poses, lim[k] + NL[k]), BINDS[2])
+    if mu_min is not None:
+        B = null_direction(J)  # (N, 4)
+        P = np.einsum("nik,nkl->nil", J, np.linalg.inv(np.einsum("nik,nil->nkl", J, J)))
+        sB = np.sign(B)
+        for k in range(n):
+            cut = float(mu_min) * np.abs(B[:, k])
+            c = sB[:, k, None] * P[:, k]
+            row(c, zero_d, np.where(sB[:, k] != 0, lim[k] - cut, np.inf), "output")
+            if motor[k]:
+                d = zero_d.copy()
+                d[:, k] = sB[:, k] * ratio[k]
+                row(c, d, np.where(sB[:, k] != 0, NL[k] - cut, np.inf), "motor")
+    return LimitHalfspaces(
+        C=np.stack(C, axis=1), D=np.stack(D, axis=1), h=np.stack(h, axis=1), binds=tuple(binds)
+    )
 
 
-def _disk_terms(C, h, A, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per half-space: the radius at which the disk reaches it, (N, m), its growth direction
-    A^T c (N, m, 2) and |A^T c| (N, m). -inf where g violates a half-space nothing moves."""
-    slack = h - np.einsum("nmk,nk->nm", C, g)
-    w = np.einsum("nmk,nkj->nmj", C, A)
-    grow = np.linalg.norm(w, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(grow > 0, slack / grow, np.where(slack >= 0, np.inf, -np.inf))
-    return np.where(np.isnan(r), np.inf, r), w, grow  # NaN: inf slack over zero growth
+def mechanism_halfspaces(
+    mech: Mechanism, J: np.ndarray, *, limits=None, motor_limits=None, mu_min=None
+) -> LimitHalfspaces:
+    """:func:`limit_halfspaces` with the mechanism's limits and gear ratios.
 
-
-def disk_radius(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """Largest r >= 0 with ``g + A a`` in {C b <= h} for every |a| <= r, (N,).
-
-    0 where ``g`` itself violates a half-space; inf where nothing bounds the disk.
+    Args:
+        limits: output limits, N m; default ``mech.torque_limits``.
+        motor_limits: motor-shaft limits, N m; default each chain's ``motor_torque_limit``
+            (inf where none; pass ``np.inf`` for the output limits alone).
     """
-    return np.maximum(_disk_terms(C, h, A, g)[0].min(axis=1), 0.0)
+    return limit_halfspaces(
+        J,
+        mech.torque_limits if limits is None else limits,
+        gear_ratio=gear_ratios(mech),
+        motor_limits=motor_torque_limits(mech) if motor_limits is None else motor_limits,
+        mu_min=mu_min,
+    )
 
 
-def worst_direction(C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """The unit in-plane acceleration direction along which the disk of :func:`disk_radius`
-    first touches the boundary, (N, 2) (NaN where nothing bounds it)."""
-    r, w, grow = _disk_terms(C, h, A, g)
-    k = np.argmin(r, axis=1)
-    rows = np.arange(C.shape[0])
+def rotor_terms(mech: Mechanism, rd: RestDynamics) -> tuple[np.ndarray, np.ndarray]:
+    """r at a = 0 (N, n) and R = dr/da (N, n, 2) at rest, from :func:`drive.motor_torques`
+    at zero output torque (N m at the motor shafts per m/s^2)."""
+    zero = np.zeros(rd.Q.shape[:2])
+    r0 = motor_torques(mech, zero, zero, zero)
+    R = np.stack([motor_torques(mech, zero, zero, rd.Q[..., j]) - r0 for j in (0, 1)], -1)
+    return r0, R
+
+
+@dataclass(frozen=True)
+class AccelerationHalfspaces:
+    """The accelerations a = (a_x, a_y) reachable at rest: ``{a : E a <= f}`` per pose.
+
+    Attributes:
+        E: (N, m, 2), f: (N, m) (f in the units of the limit, E per m/s^2).
+        binds: (m,) which limits each half-space is made of, one of :data:`BINDS`.
+    """
+
+    E: np.ndarray
+    f: np.ndarray
+    binds: tuple[str, ...]
+
+
+def acceleration_halfspaces(
+    mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None
+) -> AccelerationHalfspaces:
+    """The polytope of accelerations at rest with output and motor limits (b = g + A a and
+    r = r0 + R a substituted into :func:`mechanism_halfspaces`)."""
+    hs = mechanism_halfspaces(mech, rd.J, limits=limits, motor_limits=motor_limits, mu_min=mu_min)
+    r0, R = rotor_terms(mech, rd)
+    E = np.einsum("nmk,nkj->nmj", hs.C, rd.A) + np.einsum("nmk,nkj->nmj", hs.D, R)
+    f = hs.h - np.einsum("nmk,nk->nm", hs.C, rd.g) - np.einsum("nmk,nk->nm", hs.D, r0)
+    return AccelerationHalfspaces(E=E, f=f, binds=hs.binds)
+
+
+def _disk_terms(E: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per half-space: the radius at which the disk reaches it (N, m) and |E| (N, m);
+    -inf where a = 0 violates a half-space nothing moves."""
+    grow = np.linalg.norm(E, axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = w[rows, k] / grow[rows, k, None]
+        r = np.where(grow > 0, f / grow, np.where(f >= 0, np.inf, -np.inf))
+    return np.where(np.isnan(r), np.inf, r), grow  # NaN: inf slack over zero growth
+
+
+def disk_radius(E: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Largest r >= 0 with every |a| <= r in {E a <= f}, (N,).
+
+    0 where a = 0 itself violates a half-space; inf where nothing bounds the disk.
+    """
+    return np.maximum(_disk_terms(E, f)[0].min(axis=1), 0.0)
+
+
+def binding_halfspace(E: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Index of the half-space the disk of :func:`disk_radius` touches first, (N,)."""
+    return np.argmin(_disk_terms(E, f)[0], axis=1)
+
+
+def worst_direction(E: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The unit acceleration direction along which the disk of :func:`disk_radius` first
+    touches the boundary, (N, 2) (NaN where nothing bounds it)."""
+    r, grow = _disk_terms(E, f)
+    k = np.argmin(r, axis=1)
+    rows = np.arange(E.shape[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = E[rows, k] / grow[rows, k, None]
     return np.where(np.isfinite(r[rows, k])[:, None], d, np.nan)
 
 
-def ray_length(
-    C: np.ndarray, h: np.ndarray, A: np.ndarray, g: np.ndarray, u: np.ndarray
-) -> np.ndarray:
-    """Largest s >= 0 with ``g + s A u`` in {C b <= h}, per pose; u (2,) or (N, 2).
+def ray_length(E: np.ndarray, f: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Largest s >= 0 with ``s u`` in {E a <= f}, per pose; u (2,) or (N, 2).
 
-    0 where ``g`` is outside; inf along a direction nothing bounds.
+    0 where a = 0 is outside; inf along a direction nothing bounds.
     """
-    u = np.broadcast_to(np.asarray(u, dtype=float), (C.shape[0], 2))
-    slack = h - np.einsum("nmk,nk->nm", C, g)
-    rate = np.einsum("nmk,nkj,nj->nm", C, A, u)
+    u = np.broadcast_to(np.asarray(u, dtype=float), (E.shape[0], 2))
+    rate = np.einsum("nmj,nj->nm", E, u)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(rate > 0, slack / rate, np.inf)
+        s = np.where(rate > 0, f / rate, np.inf)
     s = np.where(np.isnan(s), np.inf, s)
     out = np.maximum(s.min(axis=1), 0.0)
-    return np.where(np.all(slack >= 0, axis=1), out, 0.0)
+    return np.where(np.all(f >= 0, axis=1), out, 0.0)
+
+
+@dataclass(frozen=True)
+class Capability:
+    """Capability at a batch of poses.
+
+    Attributes:
+        radius: m/s^2, (N,).
+        binds: (N,) which limits bind at each pose (:data:`BINDS`; "" where nothing bounds).
+    """
+
+    radius: np.ndarray
+    binds: np.ndarray
+
+
+def capability_at(
+    mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None
+) -> Capability:
+    """The capability at the poses of ``rd`` and which limit binds, in blocks of
+    :data:`POSE_BLOCK` poses (memory bounded in the number of poses)."""
+    N = rd.J.shape[0]
+    radius, binds = np.empty(N), np.empty(N, dtype=object)
+    for start in range(0, N, POSE_BLOCK):
+        sl = slice(start, min(N, start + POSE_BLOCK))
+        hs = acceleration_halfspaces(
+            mech, rd.take(sl), limits=limits, motor_limits=motor_limits, mu_min=mu_min
+        )
+        r = disk_radius(hs.E, hs.f)
+        k = binding_halfspace(hs.E, hs.f)
+        radius[sl] = r
+        binds[sl] = np.where(np.isfinite(r), np.asarray(hs.binds, dtype=object)[k], "")
+    return Capability(radius=radius, binds=binds.astype(str))
 
 
 def acceleration_capability(
-    mech: Mechanism, x: np.ndarray, *, limits=None, mu_min: float | None = None
+    mech: Mechanism, x: np.ndarray, *, limits=None, motor_limits=None, mu_min: float | None = None
 ) -> np.ndarray:
     """Capability (m/s^2) at the poses ``x`` (N, 3), at rest with alpha = 0, (N,).
 
     Args:
         mech: the mechanism.
         x: poses; each must be reachable with J of full rank.
-        limits: torque limits, N m; default ``mech.torque_limits``.
+        limits: output torque limits, N m; default ``mech.torque_limits``.
+        motor_limits: motor-shaft limits, N m; default the chains' ``motor_torque_limit``
+            (``np.inf``: the output limits alone).
         mu_min: require the preload mu >= mu_min (4 chains only); None: no preload.
     """
     rd = rest_dynamics(mech, x)
-    lim = mech.torque_limits if limits is None else limits
-    if mu_min is None:
-        C, h = zonotope_halfspaces(rd.J, lim)
-    else:
-        C, h = preload_halfspaces(rd.J, lim, mu_min)
-    return disk_radius(C, h, rd.A, rd.g)
+    return capability_at(mech, rd, limits=limits, motor_limits=motor_limits, mu_min=mu_min).radius
 
 
 # --------------------------------------------------------------------------- maps
@@ -217,10 +401,13 @@ class CapabilityMap:
         cond: cond(J), (len(ys), len(xs)); NaN where unreachable.
         sigma_min_Jx: smallest singular value of J_x (rows: the unit actuation wrenches at O',
             force parts dimensionless, moment part in m), same shape.
-        capability: acceleration capability, m/s^2, where reachable with cond(J) <= cond_limit.
+        capability: acceleration capability, m/s^2, where reachable with cond(J) <= cond_limit,
+            within the output and the motor torque limits.
         capability_preload: the same with mu >= mu_min required; NaN for 3 chains.
+        binds, binds_preload: which limits bind at each point (:data:`BINDS`; "" off the map).
         cond_limit: the cond(J) above which no capability is computed.
         mu_min: the preload bound, N m.
+        motor_limited: whether any motor-shaft limit entered.
     """
 
     mechanism: str
@@ -231,8 +418,11 @@ class CapabilityMap:
     sigma_min_Jx: np.ndarray
     capability: np.ndarray
     capability_preload: np.ndarray
+    binds: np.ndarray
+    binds_preload: np.ndarray
     cond_limit: float
     mu_min: float
+    motor_limited: bool
 
 
 def capability_map(
@@ -244,23 +434,30 @@ def capability_map(
     mu_min: float = 0.2,
     cond_limit: float = 1.0e4,
     limits=None,
+    motor_limits=None,
 ) -> CapabilityMap:
     """cond(J), sigma_min(J_x) (from :func:`rrr_drake.workspace.conditioning_map`) and the
-    capability with and without preload over the same grid, batched over the grid."""
+    capability with and without preload over the same grid, batched over the grid.
+
+    ``limits`` and ``motor_limits`` as in :func:`acceleration_capability`.
+    """
     from rrr_drake.workspace import conditioning_map
 
     cm = conditioning_map(mech, half_width=half_width, resolution=resolution, phi=phi)
     X, Y = np.meshgrid(cm.xs, cm.ys)
     ok = (cm.cond <= cond_limit).ravel()
-    cap = np.full(X.size, np.nan)
-    cap_mu = np.full(X.size, np.nan)
+    cap, cap_mu = np.full(X.size, np.nan), np.full(X.size, np.nan)
+    binds, binds_mu = np.full(X.size, "", dtype=object), np.full(X.size, "", dtype=object)
+    kw = {"limits": limits, "motor_limits": motor_limits}
     if np.any(ok):
         poses = np.stack((X.ravel()[ok], Y.ravel()[ok], np.full(int(ok.sum()), phi)), -1)
         rd = rest_dynamics(mech, poses)
-        lim = mech.torque_limits if limits is None else limits
-        cap[ok] = disk_radius(*zonotope_halfspaces(rd.J, lim), rd.A, rd.g)
+        free = capability_at(mech, rd, **kw)
+        cap[ok], binds[ok] = free.radius, free.binds
         if mech.n == 4:
-            cap_mu[ok] = disk_radius(*preload_halfspaces(rd.J, lim, mu_min), rd.A, rd.g)
+            pre = capability_at(mech, rd, mu_min=mu_min, **kw)
+            cap_mu[ok], binds_mu[ok] = pre.radius, pre.binds
+    L = motor_torque_limits(mech) if motor_limits is None else motor_limits
     return CapabilityMap(
         mechanism=mech.name,
         xs=cm.xs,
@@ -270,73 +467,9 @@ def capability_map(
         sigma_min_Jx=cm.sigma_min_Jx,
         capability=cap.reshape(X.shape),
         capability_preload=cap_mu.reshape(X.shape),
+        binds=binds.astype(str).reshape(X.shape),
+        binds_preload=binds_mu.astype(str).reshape(X.shape),
         cond_limit=float(cond_limit),
         mu_min=float(mu_min),
+        motor_limited=bool(np.any(np.isfinite(np.broadcast_to(L, (mech.n,))))),
     )
-
-
-# --------------------------------------------------------------------------- LP certificate
-
-
-def lp_ray_length(
-    rd: RestDynamics, k: int, u: np.ndarray, limits, *, mu_min: float | None = None
-) -> float | None:
-    """max s with J^T tau = g + s A u, |tau_i| <= l_i (and B^T tau >= mu_min) at pose k of
-    ``rd``, solved as an LP by Drake's MathematicalProgram; None if infeasible (even at s = 0).
-
-    An independent computation of :func:`ray_length` (no half-spaces), for certificates.
-    """
-    from pydrake.solvers import MathematicalProgram, Solve
-
-    J, A, g = rd.J[k], rd.A[k], rd.g[k]
-    n = J.shape[0]
-    lim = _limits(limits, n)
-    prog = MathematicalProgram()
-    tau = prog.NewContinuousVariables(n, "tau")
-    s = prog.NewContinuousVariables(1, "s")[0]
-    slope = A @ np.asarray(u, dtype=float)
-    prog.AddLinearEqualityConstraint(np.hstack((J.T, -slope[:, None])), g, np.append(tau, s))
-    prog.AddBoundingBoxConstraint(-lim, lim, tau)
-    prog.AddBoundingBoxConstraint(0.0, LP_S_MAX, s)
-    if mu_min is not None:
-        B = null_direction(J[None])[0]
-        prog.AddLinearConstraint(B[None, :], [float(mu_min)], [np.inf], tau)
-    prog.AddLinearCost(-s)
-    result = Solve(prog)
-    return float(result.GetSolution(s)) if result.is_success() else None
-
-
-#: Upper bound on the LP's s, m/s^2 (a box keeps the LP bounded where nothing limits a).
-LP_S_MAX = 1.0e6
-
-
-def lp_check(
-    mech: Mechanism, m: CapabilityMap, *, points: int = 5, seed: int = 0, limits=None
-) -> dict:
-    """Certificate of a map: at ``points`` random mapped grid points, the LP along the worst
-    direction of the disk against the exact radius, with and without preload.
-
-    Returns:
-        ``{"points": k, "max_rel_diff": ..., "max_rel_diff_preload": ... or None}``.
-    """
-    X, Y = np.meshgrid(m.xs, m.ys)
-    mapped = np.isfinite(m.capability) & (m.capability > 0)
-    if mech.n == 4:
-        mapped &= np.isfinite(m.capability_preload) & (m.capability_preload > 0)
-    ok = np.flatnonzero(mapped.ravel())
-    pick = np.random.default_rng(seed).choice(ok, size=min(points, ok.size), replace=False)
-    poses = np.stack((X.ravel()[pick], Y.ravel()[pick], np.full(pick.size, m.phi)), -1)
-    rd = rest_dynamics(mech, poses)
-    lim = mech.torque_limits if limits is None else limits
-    out = {"points": int(pick.size), "max_rel_diff": None, "max_rel_diff_preload": None}
-    cases = [("max_rel_diff", None)] + ([("max_rel_diff_preload", m.mu_min)] if mech.n == 4 else [])
-    for key, mu in cases:
-        C, h = zonotope_halfspaces(rd.J, lim) if mu is None else preload_halfspaces(rd.J, lim, mu)
-        r = disk_radius(C, h, rd.A, rd.g)
-        u = worst_direction(C, h, rd.A, rd.g)
-        diffs = []
-        for k in range(pick.size):
-            s = lp_ray_length(rd, k, u[k], lim, mu_min=mu)
-            diffs.append(np.inf if s is None else abs(s - r[k]) / r[k])
-        out[key] = float(max(diffs)) if diffs else None
-    return out

@@ -1,14 +1,16 @@
-"""Acceleration capability (exact zonotope half-spaces) against LPs solved by MathematicalProgram.
+"""Acceleration capability (exact half-spaces) against LPs solved by MathematicalProgram and by
+HiGHS (the radial certificate).
 
-Independent checks: the LP maximises the acceleration along a direction over the motor box
-(and the preload bound) with J^T tau = b(a) taken from the screw inverse dynamics directly; the
-half-space formulas never enter it.
+Independent checks: the LPs maximise the acceleration along a direction over the torque boxes
+with J^T tau = b(a) and the motor torques of :func:`rrr_drake.drive.motor_torques` at the
+accelerations of the screw inverse dynamics directly; the half-spaces never enter them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,13 +20,21 @@ from sample_mechanisms import asymmetric
 from rrr_drake.allocation import null_direction
 from rrr_drake.capability import (
     acceleration_capability,
+    acceleration_halfspaces,
+    capability_at,
     disk_radius,
-    preload_halfspaces,
+    mechanism_halfspaces,
     ray_length,
     rest_dynamics,
+    rotor_terms,
     worst_direction,
-    zonotope_halfspaces,
 )
+from rrr_drake.capability_certificate import (
+    LP_RTOL,
+    certificate_c,
+    radial_certificate,
+)
+from rrr_drake.drive import motor_torques
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
@@ -38,20 +48,70 @@ LIMIT = 20.0  # N m, the presets' torque limit
 MU_MIN = 0.2  # N m, the paper's preload bound
 
 POSES = np.array([[0.0, 0.0, 0.0], [0.04, -0.03, 0.1], [-0.06, 0.05, -0.2]])
+MECHANISMS = Path(__file__).parent / "mechanisms"
+
+
+def _with_motor_limits(mech, motor_limits, *, torque_limit=None):
+    chains = tuple(
+        dataclasses.replace(
+            c,
+            motor_torque_limit=L,
+            torque_limit=c.torque_limit if torque_limit is None else torque_limit,
+        )
+        for c, L in zip(mech.chains, np.broadcast_to(motor_limits, (mech.n,)))
+    )
+    return dataclasses.replace(mech, chains=chains, name=f"{mech.name}-motor-limited")
+
+
+def asym_geared(n: int = 4):
+    """The asymmetric mechanism under gravity with unequal drives (ratios 30-100, rotor
+    inertias 2e-6-2e-5 kg m^2, from tests/mechanisms/asym4-geared-all.toml), an output limit
+    of 12 N m and unequal motor limits: every kind of limit binds somewhere."""
+    drives = [c.drive for c in load_mechanism(MECHANISMS / "asym4-geared-all.toml").chains]
+    base = asymmetric(n)
+    chains = tuple(dataclasses.replace(c, drive=drives[i % 4]) for i, c in enumerate(base.chains))
+    mech = dataclasses.replace(base, chains=chains)
+    return _with_motor_limits(mech, [0.3, 0.5, 0.4, 0.6][:n], torque_limit=12.0)
+
+
+def geared_preset(motor_limit: float):
+    return _with_motor_limits(load_mechanism("4rrr-geared"), motor_limit)
+
+
+def _mech(name):
+    if name == "4rrr":
+        return load_mechanism("4rrr")
+    if name.startswith("asym") and name.endswith("geared"):
+        return asym_geared(int(name[4]))
+    return asymmetric(int(name[-1]))
 
 
 def _lp_along(mech, x, u, *, mu_min=None):
-    """max s with J^T tau = b(x, 0, s u), |tau_i| <= LIMIT (and B^T tau >= mu_min)."""
+    """max s with J^T tau = b(x, 0, s u) within the output limits, and with drives the motor
+    limits on motor_torques(tau, 0, s thetaddot(u)) (and B^T tau >= mu_min)."""
     zero = np.zeros((1, 3))
     b0 = inverse_dynamics(mech, x[None], zero, zero, continuous=False).b[0]
     dyn = inverse_dynamics(mech, x[None], zero, np.array([[u[0], u[1], 0.0]]), continuous=False)
-    J, slope = dyn.J[0], dyn.b[0] - b0
+    J, slope, qdd = dyn.J[0], dyn.b[0] - b0, dyn.theta_ddot[0]
+    n = mech.n
     prog = MathematicalProgram()
-    tau = prog.NewContinuousVariables(mech.n, "tau")
+    tau = prog.NewContinuousVariables(n, "tau")
     s = prog.NewContinuousVariables(1, "s")[0]
     prog.AddLinearEqualityConstraint(np.hstack((J.T, -slope[:, None])), b0, np.append(tau, s))
-    prog.AddBoundingBoxConstraint(-LIMIT, LIMIT, tau)
+    lim = np.where(np.isfinite(mech.torque_limits), mech.torque_limits, 1.0e9)
+    prog.AddBoundingBoxConstraint(-lim, lim, tau)
     prog.AddBoundingBoxConstraint(0.0, 1.0e6, s)
+    for i, c in enumerate(mech.chains):
+        if c.motor_torque_limit is not None:
+            # motor torque i as an affine function of (tau_i, s), from the drive's own formula
+            e = np.zeros((1, n))
+            e[0, i] = 1.0
+            z = np.zeros((1, n))
+            m0 = motor_torques(mech, z, z, z)[0, i]
+            per_tau = motor_torques(mech, e, z, z)[0, i] - m0
+            per_s = motor_torques(mech, z, z, qdd[None])[0, i] - m0
+            L = c.motor_torque_limit
+            prog.AddLinearConstraint(np.array([[per_tau, per_s]]), [-L - m0], [L - m0], [tau[i], s])
     if mu_min is not None:
         B = null_direction(J[None])[0]
         prog.AddLinearConstraint(B[None, :], [mu_min], [np.inf], tau)
@@ -62,21 +122,29 @@ def _lp_along(mech, x, u, *, mu_min=None):
     return result.GetSolution(s)
 
 
-def _halfspaces(J, mu_min):
-    return zonotope_halfspaces(J, LIMIT) if mu_min is None else preload_halfspaces(J, LIMIT, mu_min)
+def _with_limit(mech, limit=LIMIT):
+    return dataclasses.replace(
+        mech, chains=tuple(dataclasses.replace(c, torque_limit=limit) for c in mech.chains)
+    )
 
 
 @pytest.mark.parametrize(
     "name,mu_min",
-    [("4rrr", None), ("4rrr", MU_MIN), ("asym4", None), ("asym4", MU_MIN), ("asym3", None)],
-)
+    [
+        ("4rrr", None), ("4rrr", MU_MIN), ("asym4", None), ("asym4", MU_MIN), ("asym3", None),
+        ("asym4-geared", None), ("asym4-geared", MU_MIN), ("asym3-geared", None),
+    ],
+)  # fmt: skip
 def test_capability_matches_lp(name, mu_min):
-    # the asymmetric mechanisms are under gravity: their rest load g is not zero
-    mech = load_mechanism("4rrr") if name == "4rrr" else asymmetric(int(name[-1]))
+    # the asymmetric mechanisms are under gravity: their rest load g is not zero; the geared ones
+    # have output and motor limits, and the rotors' inertia in the motor torques
+    mech = _mech(name)
+    if "geared" not in name:
+        mech = _with_limit(mech)
     rd = rest_dynamics(mech, POSES)
-    C, h = _halfspaces(rd.J, mu_min)
-    r = disk_radius(C, h, rd.A, rd.g)
-    u_worst = worst_direction(C, h, rd.A, rd.g)
+    hs = acceleration_halfspaces(mech, rd, mu_min=mu_min)
+    r = disk_radius(hs.E, hs.f)
+    u_worst = worst_direction(hs.E, hs.f)
     angles = np.linspace(0.0, 2 * np.pi, 13)[:-1]
     for k, x in enumerate(POSES):
         assert 0.0 < r[k] < np.inf
@@ -88,11 +156,106 @@ def test_capability_matches_lp(name, mu_min):
         for a in angles:
             u = np.array([np.cos(a), np.sin(a)])
             s = _lp_along(mech, x, u, mu_min=mu_min)
-            ray = ray_length(C[k : k + 1], h[k : k + 1], rd.A[k : k + 1], rd.g[k : k + 1], u)[0]
+            ray = ray_length(hs.E[k : k + 1], hs.f[k : k + 1], u)[0]
             assert ray == pytest.approx(s, rel=CAPABILITY_RTOL)
             assert s >= r[k] * (1 - CAPABILITY_RTOL)
-    full = acceleration_capability(mech, POSES, limits=LIMIT, mu_min=mu_min)
+    full = acceleration_capability(mech, POSES, mu_min=mu_min)
     np.testing.assert_array_equal(full, r)
+
+
+#: The motor-limited capability of the 4rrr-geared preset at the centre with
+#: motor_torque_limit = 0.5 N m: a target of 115 m/s^2 from an earlier radial LP over 720
+#: directions, within 0.5 % (the precision it was quoted with).
+GEARED_05_TARGET = 115.0
+GEARED_05_RTOL = 5.0e-3
+
+
+def test_motor_limits_bind_on_the_geared_preset_at_the_centre():
+    centre = np.zeros((1, 3))
+    mech = geared_preset(0.5)
+    rd = rest_dynamics(mech, centre)
+    cap = capability_at(mech, rd)
+    # independent: the radial LP over 720 directions brackets it (r <= t_min <= r sec(pi/K))
+    cert = radial_certificate(mech, rd, cap.radius, directions=720)
+    assert cert.ok, (cert.r, cert.t_min)
+    assert cap.radius[0] == pytest.approx(GEARED_05_TARGET, rel=GEARED_05_RTOL)  # expectation
+    # which limit binds, against the capability with one kind of limit removed: the motor limit
+    # alone gives the same radius, the output limit alone a larger one
+    motor_only = capability_at(mech, rd, limits=np.inf).radius[0]
+    output_only = capability_at(mech, rd, motor_limits=np.inf).radius[0]
+    assert cap.binds[0] == "motor"
+    assert motor_only == pytest.approx(cap.radius[0], rel=1e-12)
+    assert output_only > 1.4 * cap.radius[0]
+    # with the preset's 1.11 N m the output limit binds and the motors cost nothing
+    preset = load_mechanism("4rrr-geared")
+    cap_preset = capability_at(preset, rest_dynamics(preset, centre))
+    assert cap_preset.binds[0] == "output"
+    assert cap_preset.radius[0] == pytest.approx(output_only, rel=1e-12)
+
+
+@pytest.mark.parametrize("mu_min", [None, MU_MIN])
+def test_binding_labels_match_the_capability_with_a_limit_removed(mu_min):
+    # Over poses where each kind binds: "output" -> removing the motor limits changes nothing;
+    # "motor" -> removing the output limits changes nothing; "output+motor" -> removing either
+    # raises the capability.
+    mech = asym_geared(4)
+    rng = np.random.default_rng(7)
+    x = np.column_stack([rng.uniform(-0.05, 0.05, (40, 2)), rng.uniform(-0.2, 0.2, 40)])
+    rd = rest_dynamics(mech, x)
+    cap = capability_at(mech, rd, mu_min=mu_min)
+    no_motor = capability_at(mech, rd, mu_min=mu_min, motor_limits=np.inf).radius
+    no_output = capability_at(mech, rd, mu_min=mu_min, limits=np.inf).radius
+    held = cap.radius > 0  # elsewhere 12 N m cannot hold the platform against gravity
+    assert held.sum() >= 20
+    for r, b, rm, ro in zip(cap.radius[held], cap.binds[held], no_motor[held], no_output[held]):
+        assert b in ("output", "motor", "output+motor")
+        if b == "motor":
+            assert ro == pytest.approx(r, rel=1e-12) and rm > r
+        if b == "output":
+            assert rm == pytest.approx(r, rel=1e-12)
+        if b == "output+motor":
+            assert rm > r * (1 + 1e-9) and ro > r * (1 + 1e-9)
+    if mu_min is None:  # this design shows all three
+        assert set(cap.binds[held]) == {"output", "motor", "output+motor"}
+
+
+@pytest.mark.parametrize("name,mu_min", [("asym4-geared", None), ("asym4-geared", MU_MIN),
+                                         ("asym3-geared", None), ("4rrr", None)])  # fmt: skip
+def test_certificate_holds_both_ways_and_catches_a_dropped_facet_and_a_short_radius(name, mu_min):
+    mech = _mech(name)
+    if "geared" not in name:
+        mech = _with_limit(mech)
+    rd = rest_dynamics(mech, POSES)
+    K = 360
+    r = capability_at(mech, rd, mu_min=mu_min).radius
+    cert = radial_certificate(mech, rd, r, directions=K, mu_min=mu_min)
+    assert cert.ok, cert.excess
+    assert cert.bound == pytest.approx(certificate_c(K) / K**2)
+    assert np.all(cert.excess <= cert.bound + LP_RTOL) and np.all(cert.excess >= -LP_RTOL)
+    # Fault: drop the facet pair (both signs, every choice of binding limits) that the disk
+    # touches first at each pose (every such pair where symmetry makes several touch at once).
+    # The radius grows and the rays that leave through the dropped facet are shorter than it:
+    # the lower side fails.
+    hs = mechanism_halfspaces(mech, rd.J, mu_min=mu_min)
+    r0, R = rotor_terms(mech, rd)
+    E = np.einsum("nmk,nkj->nmj", hs.C, rd.A) + np.einsum("nmk,nkj->nmj", hs.D, R)
+    f = hs.h - np.einsum("nmk,nk->nm", hs.C, rd.g) - np.einsum("nmk,nk->nm", hs.D, r0)
+    np.testing.assert_array_equal(disk_radius(E, f), r)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = np.where(np.linalg.norm(E, axis=-1) > 0, f / np.linalg.norm(E, axis=-1), np.inf)
+    faulty = np.empty_like(r)
+    for p in range(len(r)):
+        unit = hs.C[p] / np.maximum(np.linalg.norm(hs.C[p], axis=-1, keepdims=True), 1e-300)
+        keep = np.ones(len(unit), dtype=bool)
+        for k in np.flatnonzero(reach[p] <= r[p] * (1 + 1e-9)):
+            keep &= np.abs(np.abs(unit @ unit[k]) - 1.0) > 1e-9  # every row along +-that normal
+        faulty[p] = disk_radius(E[p : p + 1, keep], f[p : p + 1, keep])[0]
+    assert np.all(faulty > r * (1 + 1e-3))
+    bad = radial_certificate(mech, rd, faulty, directions=K, mu_min=mu_min)
+    assert not bad.lower_ok and not bad.ok
+    # Fault the other way: a radius short by 1e-4 (ten times the bound) fails the upper side.
+    short = radial_certificate(mech, rd, r * (1 - 1e-4), directions=K, mu_min=mu_min)
+    assert short.lower_ok and not short.upper_ok
 
 
 def test_preload_shrinks_capability_and_zero_when_load_cannot_be_held():
@@ -109,8 +272,10 @@ def test_zero_capability_where_the_rest_load_cannot_be_held():
     # a 3 kg platform under gravity: at the home pose of the asymmetric 4-chain mechanism the
     # motors cannot hold it within 20 N m (the LP has no solution even at a = 0)
     base = asymmetric(4)
-    mech = dataclasses.replace(base, platform=dataclasses.replace(base.platform, mass=3.0))
-    cap = acceleration_capability(mech, POSES, limits=LIMIT)
+    mech = _with_limit(
+        dataclasses.replace(base, platform=dataclasses.replace(base.platform, mass=3.0))
+    )
+    cap = acceleration_capability(mech, POSES)
     for k, x in enumerate(POSES):
         s = _lp_along(mech, x, np.array([1.0, 0.0]))
         assert (cap[k] == 0.0) == (s is None)
@@ -122,7 +287,7 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
 
     out = tmp_path / "ws"
     args = ["workspace", "-m", "4rrr", "--compare", "3rrr", "--out", str(out)]
-    assert main([*args, "--resolution", "9"]) == 0
+    assert main([*args, "--resolution", "9", "--lp-directions", "360"]) == 0
     names = {p.name for p in out.iterdir()}
     assert names == {
         "4rrr_maps.png", "3rrr_maps.png", "capability_compare.png", "4rrr_workspace.csv",
@@ -138,10 +303,13 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     assert centre[4] == pytest.approx(want, rel=CSV_RTOL)
     # the command's own certificate: LPs at grid points against the exact radius
     doc = json.loads((out / "workspace.json").read_text())
-    assert doc["4rrr"]["lp_check"]["points"] == 5
-    assert doc["4rrr"]["lp_check"]["max_rel_diff"] <= CAPABILITY_RTOL
-    assert doc["4rrr"]["lp_check"]["max_rel_diff_preload"] <= CAPABILITY_RTOL
-    assert doc["3rrr"]["lp_check"]["max_rel_diff_preload"] is None
+    check = doc["4rrr"]["lp_check"]
+    assert check["points"] in (5, 6) and check["directions"] == 360  # 5 random and the centre
+    assert check["ok"] and check["capability"]["ok"] and check["preload"]["ok"]
+    for part in (check["capability"], check["preload"]):
+        assert -LP_RTOL <= part["min_excess"] <= part["max_excess"] <= check["bound"] + LP_RTOL
+    assert doc["3rrr"]["lp_check"]["preload"] is None
+    assert doc["4rrr"]["binds_centre"] == "output" and not doc["4rrr"]["motor_limited"]
     (line3,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("3rrr: reachable")]
     assert "nan" not in line3 and "with preload n/a: 3 chains" in line3
     # bad input: one line, exit 2, nothing written
@@ -150,6 +318,27 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     assert main(["workspace", "--out", str(bad), "--resolution", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--resolution" in err and not bad.exists()
+    assert main(["workspace", "--out", str(bad), "--lp-directions", "100"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--lp-directions" in err and not bad.exists()
+
+
+def test_workspace_command_uses_the_motor_limits(tmp_path, capsys):
+    from rrr_drake.cli import main
+    from rrr_drake.mechanism import mechanism_to_toml
+
+    path = tmp_path / "geared.toml"
+    path.write_text(mechanism_to_toml(geared_preset(0.5)))
+    out = tmp_path / "ws"
+    args = ["workspace", "-m", str(path), "--out", str(out), "--resolution", "5"]
+    assert main([*args, "--half-width", "0.02", "--lp-check", "2"]) == 0
+    doc = json.loads((out / "workspace.json").read_text())
+    (s,) = doc.values()
+    assert s["motor_limited"] and s["binds_centre"] == "motor" and s["lp_check"]["ok"]
+    assert s["capability_centre"] == pytest.approx(GEARED_05_TARGET, rel=GEARED_05_RTOL)
+    printed = capsys.readouterr().out
+    assert "capability (output and motor torque limits) at the centre 115 m/s^2" in printed
+    assert "motor limits bind" in printed
 
 
 #: Direction scan with 3601 directions: the largest |tau_i| is smooth at its maximum over the

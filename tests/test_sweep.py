@@ -264,3 +264,52 @@ def test_a_five_chain_base_is_refused_before_any_work(tmp_path):
     text = "base = 'five.toml'\ntrajectories = ['paper']\nsamples = 2\n"
     with pytest.raises(SweepError, match="5 chains"):
         parse_spec(text, source="spec.toml", base_dir=tmp_path)
+
+
+def test_capability_column_uses_the_motor_limits(tmp_path):
+    # The geared preset with a motor limit that binds (0.5 N m) and its own (1.11 N m, where
+    # the output limit binds): the column against the radial LP (HiGHS, no half-spaces) at every
+    # usable grid point; its minimum over the grid lies in [column, column (1 + c / K^2)].
+    from rrr_drake.capability import rest_dynamics
+    from rrr_drake.capability_certificate import LP_RTOL, radial_certificate
+
+    spec = parse_spec(
+        """
+base = "4rrr-geared"
+trajectories = ["paper"]
+grid = true
+[workspace]
+resolution = 3
+half_width = 0.02
+[[parameters]]
+name = "motor_limit"
+path = "chains.*.motor_torque_limit"
+values = [0.5, 1.11]
+""",
+        source="spec",
+    )
+    rows = run_sweep(spec, tmp_path / "o", workers=1).table.to_pylist()
+    assert [r["motor_limit"] for r in rows] == [0.5, 1.11]
+    ws = spec.workspace
+    caps = []
+    for r in rows:
+        base = load_mechanism("4rrr-geared")
+        mech = dataclasses.replace(
+            base,
+            chains=tuple(
+                dataclasses.replace(c, motor_torque_limit=r["motor_limit"]) for c in base.chains
+            ),
+        )
+        cm = conditioning_map(mech, half_width=ws.half_width, resolution=ws.resolution)
+        usable = cm.cond <= ws.cond_limit
+        X, Y = np.meshgrid(cm.xs, cm.ys)
+        poses = np.stack((X[usable], Y[usable], np.zeros(usable.sum())), -1)
+        rd = rest_dynamics(mech, poses)
+        for col, mu in (("accel_capability", None), ("accel_capability_preload", ws.preload_min)):
+            cert = radial_certificate(
+                mech, rd, np.full(len(poses), r[col]), mu_min=mu, directions=360
+            )
+            assert cert.t_min.min() >= r[col] * (1 - LP_RTOL)
+            assert cert.t_min.min() <= r[col] * (1 + cert.bound + LP_RTOL)
+        caps.append(r["accel_capability"])
+    assert caps[0] < 0.75 * caps[1]  # the motor limit costs a third of the capability

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rrr_drake.capability_certificate import DIRECTIONS, LP_RTOL
 from rrr_drake.commands._common import add_mechanism, finite_float, wrote
 from rrr_drake.errors import InputError
 from rrr_drake.text import counted
@@ -21,6 +22,10 @@ HELP = (
     "workspace maps over a grid of positions: cond(J), sigma_min(J_x) and the acceleration "
     "capability with and without preload (PNG, CSV, JSON)"
 )
+
+#: Fewest radial-LP directions: the certificate's upper side allows r (1 + c / K^2), c ~ 4.93,
+#: so 360 directions resolve the radius to 4e-5.
+MIN_DIRECTIONS = 360
 
 CSV_HEADER = ("x", "y", "cond", "sigma_min_jx", "accel_capability", "accel_capability_preload")
 
@@ -46,8 +51,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--lp-check", type=int, default=5, metavar="K",
-        help="check the capability at K random grid points against a MathematicalProgram LP "
+        help="certify the capability at K random grid points and the centre with radial LPs "
         "(default 5; 0: none)",
+    )  # fmt: skip
+    p.add_argument(
+        "--lp-directions", type=int, default=DIRECTIONS, metavar="D",
+        help=f"directions of each point's radial LP, at least {MIN_DIRECTIONS} "
+        f"(default {DIRECTIONS})",
     )  # fmt: skip
     p.add_argument(
         "--cond-limit", type=finite_float, default=1.0e4,
@@ -60,7 +70,8 @@ def _slug(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rrr_drake.capability import capability_map, lp_check
+    from rrr_drake.capability import capability_map
+    from rrr_drake.capability_certificate import lp_check
     from rrr_drake.capability_plots import write_workspace_figures
     from rrr_drake.io import atomic_write_text, csv_text
     from rrr_drake.mechanism import load_mechanism
@@ -73,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--mu-min {args.mu_min:g}: must be >= 0")
     if args.lp_check < 0:
         raise InputError(f"--lp-check {args.lp_check}: must be >= 0")
+    if args.lp_directions < MIN_DIRECTIONS:
+        raise InputError(f"--lp-directions {args.lp_directions}: must be >= {MIN_DIRECTIONS}")
     if not args.cond_limit > 1:
         raise InputError(f"--cond-limit {args.cond_limit:g}: must exceed 1")
     mechs = [load_mechanism(args.mechanism)]
@@ -101,34 +114,49 @@ def run(args: argparse.Namespace) -> int:
         written.append(csv_path)
         summary[name] = _summary(m)
         if args.lp_check:
-            summary[name]["lp_check"] = lp_check(mech, m, points=args.lp_check)
+            summary[name]["lp_check"] = lp_check(
+                mech, m, points=args.lp_check, directions=args.lp_directions
+            )
     paths = write_workspace_figures(maps, out)
     clean = {k: {kk: _nan_to_none(v) for kk, v in s.items()} for k, s in summary.items()}
     atomic_write_text(out / "workspace.json", json.dumps(clean, indent=2) + "\n")
     written += [*paths, out / "workspace.json"]
+    failed = False
     for mech, (name, s) in zip(mechs, summary.items()):
         preload = (
             f"with preload {s['capability_preload_centre']:.4g} m/s^2"
+            + _binds_text(s["binds_preload_centre"])
             if mech.n > 3
             else f"with preload n/a: {mech.n} chains, no actuation redundancy, no preload"
         )
+        limits = "output and motor torque limits" if s["motor_limited"] else "output torque limits"
         print(
             f"{name}: reachable {s['reachable_fraction']:.3f} of the grid, "
-            f"min sigma_min(J_x) {s['min_sigma_min_jx']:.4g}, capability at the centre "
-            f"{s['capability_centre']:.4g} m/s^2 ({preload})"
+            f"min sigma_min(J_x) {s['min_sigma_min_jx']:.4g}, capability ({limits}) at the "
+            f"centre {s['capability_centre']:.4g} m/s^2{_binds_text(s['binds_centre'])} "
+            f"({preload})"
         )
         if "lp_check" in s:
             c = s["lp_check"]
-            pre = c["max_rel_diff_preload"]
-            print(
-                f"{name}: LP check (MathematicalProgram) at "
-                f"{counted(c['points'], 'grid point')}, worst "
-                f"direction: max relative difference {c['max_rel_diff']:.2g}"
-                + ("" if pre is None else f" (with preload {pre:.2g})")
+            parts = [("", c["capability"])] + (
+                [(" with preload", c["preload"])] if c["preload"] else []
             )
+            for label, part in parts:
+                verdict = "ok" if part["ok"] else "FAILED"
+                print(
+                    f"{name}: certificate{label} (radial LP, {c['directions']} directions, at "
+                    f"{counted(c['points'], 'grid point')}): t_min / r - 1 in "
+                    f"[{part['min_excess']:.2g}, {part['max_excess']:.2g}], allowed "
+                    f"[{-LP_RTOL:.0e}, c / K^2 = {c['bound']:.2g}] (c = {c['c']:.4f}): {verdict}"
+                )
+                failed |= not part["ok"]
     for p in written:
         wrote(p, indent="")
-    return 0
+    return 1 if failed else 0
+
+
+def _binds_text(binds: str | None) -> str:
+    return "" if binds is None else f", {binds} limits bind"
 
 
 def _nan_to_none(v):
@@ -139,7 +167,7 @@ def _summary(m) -> dict:
     def centre(a):
         j = int(np.argmin(np.abs(m.xs)))
         i = int(np.argmin(np.abs(m.ys)))
-        return float(a[i, j])
+        return a[i, j].item()
 
     def stat(fn, a):
         return float(fn(a)) if np.any(np.isfinite(a)) else float("nan")
@@ -156,4 +184,18 @@ def _summary(m) -> dict:
         "capability_preload_centre": centre(m.capability_preload),
         "capability_max": stat(np.nanmax, m.capability),
         "capability_preload_max": stat(np.nanmax, m.capability_preload),
+        "motor_limited": m.motor_limited,
+        "binds_centre": centre(m.binds) or None,
+        "binds_preload_centre": centre(m.binds_preload) or None,
+        "binds_fraction": _fractions(m.binds),
+        "binds_preload_fraction": _fractions(m.binds_preload),
     }
+
+
+def _fractions(binds) -> dict:
+    """Fraction of the mapped grid points where each kind of limit binds."""
+    from rrr_drake.capability import BINDS
+
+    mapped = binds != ""
+    total = int(mapped.sum())
+    return {b: (float((binds == b).sum() / total) if total else None) for b in BINDS}
