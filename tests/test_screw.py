@@ -67,6 +67,17 @@ LINALG_RTOL = 1e-10
 #: scipy's SLSQP stops at ftol; 1e-12 on the objective gives tau to ~1e-6 relative.
 SLSQP_RTOL = 1e-5
 
+
+def slsqp_maxiter(n: int) -> int:
+    """SLSQP's iteration limit on min tau^T W tau s.t. J^T tau = b with exact gradients (the
+    objective's and the constraint's Jacobian J^T): a quasi-Newton method on a quadratic with
+    linear constraints ends in at most n + 1 iterations with exact line searches; twice that
+    for inexact ones (2-3 measured, whatever the BLAS kernel). Without the constraint's
+    Jacobian SLSQP differences it (errors ~1e-8) and, depending on the kernel's rounding,
+    stalls against ftol until a limit of 200."""
+    return 2 * (n + 1)
+
+
 #: Platform-only static load (link masses 1e-300 kg, their weights far below rounding): the
 #: force is -m_p g computed once more (0 measured), the moment a cross product of 0.1 m and
 #: ~10 N numbers (2.2e-16 relative measured).
@@ -373,9 +384,15 @@ def test_weighted_torques_minimise_tau_w_tau(name):
             lambda z: z @ (w * z),
             tau0[k],
             jac=lambda z: 2 * w * z,
-            constraints=[{"type": "eq", "fun": lambda z, k=k: J[k].T @ z - b[k]}],
+            constraints=[
+                {
+                    "type": "eq",
+                    "fun": lambda z, k=k: J[k].T @ z - b[k],
+                    "jac": lambda z, k=k: J[k].T,
+                }
+            ],
             method="SLSQP",
-            options={"ftol": 1e-14, "maxiter": 200},
+            options={"ftol": 1e-14, "maxiter": slsqp_maxiter(mech.n)},
         )
         assert res.success, res.message
         np.testing.assert_allclose(tau[k], res.x, rtol=0, atol=SLSQP_RTOL * np.abs(tau[k]).max())
