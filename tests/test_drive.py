@@ -36,7 +36,7 @@ from rrr_drake.trajectory import preset
 #: divides E_r's errors by h again; against peak motor powers of ~400-800 W.
 FD_STEP = 1.0e-5
 FD_OUTER_STEP = 1.0e-4
-#: The power balance at each motor shaft, relative to the largest motor power of the run: the
+#: The drive law in power form at each motor shaft, relative to the largest motor power: the
 #: FD stages above and the CSV's 12 digits on tau, tau_motor and thetadot; 1.2e-9 measured
 #: (3-RRR), 1e-8 allowed. The rotor's share is ~0.5 of the peak power, so a misplaced gear
 #: ratio or inertia fails by orders of magnitude.
@@ -187,12 +187,15 @@ def _fd_theta_dot(mech, traj, t) -> np.ndarray:
 
 
 @pytest.mark.parametrize("name", ["4rrr-geared", "3rrr-geared"])
-def test_id_tau_motor_balances_the_power_at_each_motor_shaft(tmp_path, name):
-    """Energy balance per drive, from the CSV: the motor's power tau_motor N thetadot goes into
-    the link (tau thetadot), into the rotor's kinetic energy E_r = I_r (N thetadot)^2 / 2
-    (its rate by finite differences in time of FD rates of the IK angles) and into friction
-    at the motor shaft (Coulomb c |N thetadot|, viscous d (N thetadot)^2). No part of the
-    library's motor-torque formula enters."""
+def test_id_tau_motor_is_the_drive_law_at_finite_difference_rates(tmp_path, name):
+    """The CSV's tau_motor against the drive law written out here in power form, with the
+    rates and accelerations from finite differences of the IK angles (independent of the screw
+    kinematics): tau_motor N thetadot = tau thetadot + dE_r/dt + c |N thetadot|
+    + d (N thetadot)^2, E_r = I_r (N thetadot)^2 / 2 the rotor's kinetic energy (its rate by
+    finite differences in time). Multiplied by the motor speed this is the law itself, term by
+    term, not an energy balance of a simulated run: it checks the kinematic inputs of the rotor
+    term (thetaddot, the gear ratio's placement, the friction's speed) and the CSV, not the
+    law."""
     out = tmp_path / "id.csv"
     assert main(["id", "-m", name, "-t", "paper", "-o", str(out)]) == 0
     header, data = _read(out)

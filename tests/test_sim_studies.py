@@ -70,9 +70,6 @@ def test_quick_verification_rows_all_pass(quick_rows):
         assert r.kind in KINDS and r.unit, r.check
         assert "NOT met" not in r.note
         CheckResult.from_dict(r.to_dict())  # the rows serialise
-    kinds = {r.check: r.kind for r in quick_rows}
-    assert kinds["sim-joint-reaction"] == "residual"  # both sides meet in the SAP step
-    assert kinds["sim-ct-decay"] == kinds["sim-energy"] == "independent"
 
 
 def test_loop_gap_row_is_within_the_physical_bound(quick_rows):

@@ -46,9 +46,12 @@ START_POSE_TOL = 1e-15
 #: Feedforward error ratio when h halves: first order predicts 2; measured 2.004 (1e-3 -> 5e-4).
 HALVING_RATIO = 2.0
 HALVING_TOL = 0.1
-#: Feedforward error against the translation's leading term a h T / 2; the rotating links
-#: shift the constant by ~3 %, so 8 % separates "that term" from anything else.
-LEADING_TERM_RTOL = 0.08
+#: Feedforward error against the translation's leading term a h T / 2 (the stepping's velocity
+#: offset a h / 2 carried over the run). A target, not a derived bound: the term leaves out the
+#: links' rotation and inertia, which shift the constant by a few per cent (3.2 % measured);
+#: 10 % is what separates it from the nearest wrong constants (a h T, a h T / 4: 50-100 %
+#: off); the order in h is held by HALVING_RATIO.
+LEADING_TERM_RTOL = 0.10
 #: feedforward-pd lags the plan by a h / w (the PD against the stepping's velocity offset
 #: a h / 2); measured within 0.1 % at h = 1e-4 s, allowed 2 %.
 LAG_PREDICTION_RTOL = 0.02

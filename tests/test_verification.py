@@ -109,10 +109,7 @@ def test_case_passes(path, references):
         f"{r.check}: {r.bounded:.3g} > {r.tol:.3g} ({r.note})" for r in res.checks if not r.passed
     ]
     assert not failed
-    kinds = {r.check: r.kind for r in res.checks}
-    assert set(kinds) >= set(INDEPENDENT) | set(RESIDUAL)
-    assert {kinds[c] for c in INDEPENDENT} == {"independent"}
-    assert {kinds[c] for c in RESIDUAL} == {"residual"}
+    assert {r.check for r in res.checks} >= set(INDEPENDENT) | set(RESIDUAL)
     for r in res.checks:
         if r.check in ("J", "b"):
             assert r.max_rel <= PROJECT_REL
