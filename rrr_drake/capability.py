@@ -76,10 +76,11 @@ from rrr_drake.screw import inverse_dynamics
 #: parallel: it spans no facet (its normal is round-off), so it bounds nothing.
 PARALLEL_REL = 1.0e-12
 
-#: Poses per block of the half-space computation: a block holds (poses x half-spaces x (n + 6))
-#: floats, 2^(n-2) n (n-1) + 4 n half-spaces per pose (64 for n = 4), so memory stays bounded
-#: in the grid size.
-POSE_BLOCK = 256
+#: Floats per block of the half-space computation (16 MB): a block of P poses holds
+#: P m (n + 6) of them, m <= n (n - 1) 2^(n-2) + 4 n half-spaces per pose (64 for n = 4, 3616
+#: for n = 8), so memory stays bounded in the grid size and the number of chains.
+BLOCK_FLOATS = 2**21
+
 
 #: Which limits a half-space is made of (:attr:`LimitHalfspaces.binds`).
 BINDS = ("output", "motor", "output+motor")
@@ -354,12 +355,14 @@ class Capability:
 def capability_at(
     mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None
 ) -> Capability:
-    """The capability at the poses of ``rd`` and which limit binds, in blocks of
-    :data:`POSE_BLOCK` poses (memory bounded in the number of poses)."""
-    N = rd.J.shape[0]
+    """The capability at the poses of ``rd`` and which limit binds, in blocks of poses of at
+    most :data:`BLOCK_FLOATS` floats (memory bounded in the number of poses)."""
+    N, n = rd.J.shape[:2]
+    rows = n * (n - 1) * 2 ** max(n - 2, 0) + 4 * n
+    block = max(1, BLOCK_FLOATS // (rows * (n + 6)))
     radius, binds = np.empty(N), np.empty(N, dtype=object)
-    for start in range(0, N, POSE_BLOCK):
-        sl = slice(start, min(N, start + POSE_BLOCK))
+    for start in range(0, N, block):
+        sl = slice(start, min(N, start + block))
         hs = acceleration_halfspaces(
             mech, rd.take(sl), limits=limits, motor_limits=motor_limits, mu_min=mu_min
         )

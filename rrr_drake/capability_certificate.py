@@ -95,6 +95,7 @@ def radial_ray_lengths(
     m = motor_torques(mech, np.zeros((K, n)), np.zeros((K, n)), d @ Q.T) - u0  # (K, n)
     blocks_eq, blocks_ub, rhs_ub = [], [], []
     motor = np.flatnonzero(np.isfinite(L))
+    B = None if mu_min is None else null_direction(J[None])[0]
     for j in range(K):
         blocks_eq.append(np.hstack((J.T, -(A @ d[j])[:, None])))
         rows, rhs = [], []
@@ -103,7 +104,6 @@ def radial_ray_lengths(
             rows += [Mu, -Mu]
             rhs += [L[motor] - u0[motor], L[motor] + u0[motor]]
         if mu_min is not None:
-            B = null_direction(J[None])[0]
             rows.append(np.append(-B, 0.0)[None])
             rhs.append([-float(mu_min)])
         if rows:

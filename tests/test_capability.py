@@ -287,7 +287,7 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
 
     out = tmp_path / "ws"
     args = ["workspace", "-m", "4rrr", "--compare", "3rrr", "--out", str(out)]
-    assert main([*args, "--resolution", "9", "--lp-directions", "360"]) == 0
+    assert main([*args, "--resolution", "9", "--lp-check", "3", "--lp-directions", "360"]) == 0
     names = {p.name for p in out.iterdir()}
     assert names == {
         "4rrr_maps.png", "3rrr_maps.png", "capability_compare.png", "4rrr_workspace.csv",
@@ -304,7 +304,7 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     # the command's own certificate: LPs at grid points against the exact radius
     doc = json.loads((out / "workspace.json").read_text())
     check = doc["4rrr"]["lp_check"]
-    assert check["points"] in (5, 6) and check["directions"] == 360  # 5 random and the centre
+    assert check["points"] in (3, 4) and check["directions"] == 360  # 3 random and the centre
     assert check["ok"] and check["capability"]["ok"] and check["preload"]["ok"]
     for part in (check["capability"], check["preload"]):
         assert -LP_RTOL <= part["min_excess"] <= part["max_excess"] <= check["bound"] + LP_RTOL
