@@ -45,6 +45,7 @@ from rrr_drake.capability import (
     rest_dynamics,
 )
 from rrr_drake.drive import motor_torque_limits, motor_torques
+from rrr_drake.errors import ConvergenceError, InputError
 from rrr_drake.mechanism import Mechanism
 
 #: Directions of the workspace command's certificate (K >= 360 for the bound to be tight).
@@ -122,7 +123,7 @@ def radial_ray_lengths(
     if res.status == 2:  # infeasible: no tau even at t = 0
         return None
     if res.status != 0:
-        raise RuntimeError(f"radial LP at pose {k}: {res.message}")
+        raise ConvergenceError(f"radial LP at pose {k}: {res.message}")
     return res.x.reshape(K, n + 1)[:, -1]
 
 
@@ -189,7 +190,7 @@ def radial_certificate(
 ) -> RadialCertificate:
     """Check radii ``r`` (P,) at the poses of ``rd`` against K radial LPs each."""
     if directions < 3:
-        raise ValueError(f"directions {directions}: need at least 3")
+        raise InputError(f"directions {directions}: need at least 3")
     d = unit_directions(directions)
     t_min = np.empty(len(r))
     for k in range(len(r)):
