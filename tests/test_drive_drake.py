@@ -129,5 +129,11 @@ def test_verify_passes_the_drive_cases():
     report = run_verification(paths, progress=False, max_samples=101, sim_studies=False)
     assert [c.name for c in report.cases] == list(DRIVE_CASES)
     for case in report.cases:
-        assert {r.check for r in case.checks} >= {"J", "b", "tau", "energy", "force-balance"}
+        assert {r.check for r in case.checks} >= {
+            "J",
+            "b",
+            "tau",
+            "force-balance",
+            "audit-gear-ratio",
+        }
         assert case.passed, [(r.check, r.max_rel, r.tol) for r in case.checks if not r.passed]

@@ -52,12 +52,19 @@ INDEPENDENT = (
     "b",
     "tau",
     "loop-pos",
-    "energy",
-    "loop-vel-fd",
-    "loop-acc-fd",
     "vel-fd",
     "acc-fd",
     "working-mode",
+)
+#: The model audit's rows, in the first case of each mechanism file (run_case alone: all).
+AUDIT = (
+    "audit-gravity",
+    "audit-mass",
+    "audit-inertia",
+    "audit-com",
+    "audit-base",
+    "audit-links",
+    "audit-attach",
 )
 RESIDUAL = ("loop-vel", "loop-acc", "force-balance")
 
@@ -110,8 +117,8 @@ def test_case_passes(path, references):
     ]
     assert not failed
     kinds = {r.check: r.kind for r in res.checks}
-    assert set(kinds) >= set(INDEPENDENT) | set(RESIDUAL)
-    assert {kinds[c] for c in INDEPENDENT} == {"independent"}
+    assert set(kinds) >= set(INDEPENDENT) | set(RESIDUAL) | set(AUDIT)
+    assert {kinds[c] for c in INDEPENDENT + AUDIT} == {"independent"}
     assert {kinds[c] for c in RESIDUAL} == {"residual"}
     for r in res.checks:
         if r.check in ("J", "b"):
@@ -132,6 +139,7 @@ def test_the_near_singular_case_is_reported():
     # A finite, reported error, not a hidden one: above zero (cond ~4e3 amplifies rounding) and
     # within the suite's TAU_TOL (2e-14 measured at this pose).
     assert 0 < tau.max_rel <= TAU_TOL
+    assert row.kind == "expectation"  # a figure against a stated bound, not a cross-check
 
 
 def _write(tmp_path, name, text):
@@ -160,7 +168,7 @@ def test_csv_trajectory_relative_to_the_case_file(tmp_path):
     )
     res = run_case(load_case(p))
     assert res.n_samples == 21 and res.passed
-    assert "energy" not in {r.check for r in res.checks}  # a sampled trajectory has no .at
+    assert "vel-fd" not in {r.check for r in res.checks}  # a sampled trajectory has no .at
 
 
 def test_quick_mode_and_json_contract(tmp_path):
@@ -200,7 +208,7 @@ def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
         "case", "check", "kind", "max", "abs", "unit", "max", "rel", "tol", "on", "result"
     ]  # fmt: skip
     rows = [ln for ln in lines if ln.startswith(("3rrr-paper ", "4rrr-wrench "))]
-    n_rows = 2 * (len(INDEPENDENT) + len(RESIDUAL))
+    n_rows = 2 * (len(INDEPENDENT) + len(RESIDUAL) + len(AUDIT))
     assert len(rows) == n_rows and all(ln.endswith("PASS") for ln in rows)
     assert sum(" resid " in ln for ln in rows) == 2 * len(RESIDUAL)
     assert "about 1e-9 relative or better" in text.out
@@ -208,10 +216,14 @@ def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["passed"] is True
     counts = d["counts"]
-    assert counts == {"independent": 2 * len(INDEPENDENT), "residual": 2 * len(RESIDUAL)}
+    assert counts == {
+        "independent": 2 * (len(INDEPENDENT) + len(AUDIT)),
+        "residual": 2 * len(RESIDUAL),
+        "expectation": 0,
+    }
     assert lines[-2] == (
         f"verify: PASS: {counts['independent']} independent checks, {counts['residual']} "
-        "solver residuals (2 cases)"
+        "solver residuals, 0 expectations (2 cases)"
     )
 
 
@@ -333,16 +345,21 @@ def test_counts_keep_the_kinds_apart(monkeypatch):
         return [
             CheckResult("sim-a", "gap", 1e-7, 1e-2, 5e-2, True, kind="independent", unit="m"),
             CheckResult("sim-a", "solve", 1e-14, 1e-14, 1e-12, False, kind="residual"),
+            CheckResult("sim-a", "target", 1e-5, 0.1, 1e-4, False, kind="expectation"),
+            CheckResult("sim-a", "verdict", 0, 0, 0, True, kind="expectation", tol_on="abs"),
         ]
 
     _fake_sim_studies(monkeypatch, checks)
     report = run_verification(CASES[:1], quick=True, progress=False)
     n_suite = len(report.cases[0].checks)
-    assert report.counts == {"independent": n_suite - len(RESIDUAL) + 1, "residual": 4}
+    n_indep = n_suite - len(RESIDUAL) + 1
+    assert report.counts == {"independent": n_indep, "residual": 4, "expectation": 2}
     assert format_counts(report) == (
-        f"FAIL: 0 of {n_suite - len(RESIDUAL) + 1} independent checks and 1 of 4 solver "
-        "residuals failed"
+        f"FAIL: 0 of {n_indep} independent checks, 1 of 4 solver residuals and 1 of 2 "
+        "expectations failed"
     )
+    text = verification.format_table(report)
+    assert sum(" expect " in ln for ln in text.splitlines()) == 2
 
 
 #: Stencil weights applied to t^m at h = 1/8: the weights are rational numbers rounded once
@@ -373,8 +390,8 @@ def test_a_flipped_working_mode_fails_the_working_mode_row():
     traj = preset("circle", period=0.5, n_samples=11)
     ref = DrakeReference(flipped)  # same links, so the same Drake model
     points = ref.chain_points(ref.positions(traj.x))
-    assert working_mode_row("t", flipped, points).passed
-    row = working_mode_row("t", mech, points)
+    assert working_mode_row("t", flipped.elbow, points).passed
+    row = working_mode_row("t", mech.elbow, points)
     assert not row.passed and row.max_abs == traj.n_samples and row.tol_on == "abs"
     assert row.unit == "count" and row.max_rel == 1 / mech.n  # one chain of n, exactly
 

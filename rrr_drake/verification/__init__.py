@@ -3,8 +3,10 @@
 Every case (``verify/cases/*.toml``, :mod:`~rrr_drake.verification.cases`) gives a mechanism and
 a trajectory; :func:`run_case` compares the two formulations on every sample and adds the rows
 measured from Drake's frame poses (:mod:`~rrr_drake.verification.case_checks`,
-:mod:`~rrr_drake.verification.frame_checks`). Every row has a kind, ``independent`` or
-``residual``, and the suite counts them apart (:mod:`~rrr_drake.verification.text`).
+:mod:`~rrr_drake.verification.frame_checks`) and the model audit, the plant as built against the
+mechanism file as written (:mod:`~rrr_drake.verification.audit`). Every row has a kind,
+``independent``, ``residual`` or ``expectation`` (:data:`rrr_drake.checks.KINDS`), and the suite
+counts them apart (:mod:`~rrr_drake.verification.text`).
 Tolerances and their reasons: :mod:`~rrr_drake.verification.tolerances`.
 """
 
@@ -27,14 +29,14 @@ from rrr_drake.verification.suite import (
 )
 from rrr_drake.verification.text import format_counts, format_summary, format_table
 from rrr_drake.verification.tolerances import (
+    AUDIT_TOL,
     B_TOL,
     DEFAULT_EXPECT_COND_MIN,
-    ENERGY_FD_STEP,
-    ENERGY_TOL,
     FD_ACCELERATION_TOL,
     FD_STEP,
     FD_VELOCITY_TOL,
     FORCE_BALANCE_TOL,
+    HAND_TAU_TOL,
     J_TOL,
     LOOP_ACCELERATION_TOL,
     LOOP_POSITION_TOL,
@@ -47,11 +49,11 @@ from rrr_drake.verification.tolerances import (
 )
 
 __all__ = [
+    "AUDIT_TOL",
+    "HAND_TAU_TOL",
     "B_TOL",
     "DEFAULT_CASES_DIR",
     "DEFAULT_EXPECT_COND_MIN",
-    "ENERGY_FD_STEP",
-    "ENERGY_TOL",
     "FD_ACCELERATION_TOL",
     "FD_STEP",
     "FD_VELOCITY_TOL",

@@ -1,7 +1,8 @@
 """The checks of one case: the screw formulation against the Drake reference, sample by sample.
 
-Rows and their kinds (``independent``: the two sides share no solve; ``residual``: the residual
-of a solve that produced one of its sides):
+Rows and their kinds (:data:`rrr_drake.checks.KINDS`; ``independent``: the two sides share no
+solve, no formula and no data beyond the inputs; ``residual``: the residual of a solve that
+produced one of its sides; ``expectation``: one figure against a stated target):
 
 * ``J`` (independent): the screw Jacobian (Eq. 4-8) with Drake's actuated rows B^T V;
 * ``b`` (independent): the screw/virtual-work wrench (Eq. 9-16) with Drake's V^T tau_tree;
@@ -9,16 +10,23 @@ of a solve that produced one of its sides):
 * ``loop-pos`` (independent): the loop gap measured from Drake's frame poses at the IK angles;
 * ``loop-vel``, ``loop-acc`` (residual): |A v|, |A vdot + Adot v| of the solves that gave v, vdot;
 * ``force-balance`` (residual): tau_tree - B tau - A^T lambda after lambda was fitted;
-* ``energy`` (independent): the screw torques' power sum(tau_i thetadot_i) against Drake's
-  dT/dt - P_gravity - P_external, dT/dt by central differences of CalcKineticEnergy in time;
-* ``loop-vel-fd``, ``loop-acc-fd``, ``vel-fd``, ``acc-fd``, ``working-mode`` (independent): from
-  Drake's frame positions along the trajectory (:mod:`rrr_drake.verification.frame_checks`);
-* ``cond`` (cases with ``expect_singular``): cond(J) reported, not hidden.
+* ``vel-fd``, ``acc-fd`` (independent): Drake's solved velocities and accelerations against
+  finite differences of its frame positions (:mod:`rrr_drake.verification.frame_checks`);
+* ``audit-*``, ``working-mode`` (independent): the plant as built against the mechanism file as
+  written (:mod:`rrr_drake.verification.audit`);
+* ``tau-expected`` (independent, cases with ``expect_tau``): both formulations' torques
+  against the values the case file derives by hand;
+* ``cond`` (expectation, cases with ``expect_singular``): cond(J) reported, not hidden.
+
+Two rows that earlier versions had are gone because another row implies them: the loop
+velocity and acceleration by finite differences (the IK closes every loop at every t, so they
+differ from zero only by the gap ``loop-pos`` bounds), and the energy balance sum(tau_i
+thetadot_i) = dT/dt - P_g - P_ext (with theta_dot = J xi it is xi . b, which the ``b`` row
+already holds sample by sample).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -30,13 +38,13 @@ from rrr_drake.checks import CheckResult, compare, scaled_error
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT, perp, platform_points
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.trajectory import Trajectory
+from rrr_drake.verification.audit import audit_rows, described_elbow
 from rrr_drake.verification.cases import Case
 from rrr_drake.verification.frame_checks import fd_rows, working_mode_row
 from rrr_drake.verification.tolerances import (
     B_TOL,
-    ENERGY_FD_STEP,
-    ENERGY_TOL,
     FORCE_BALANCE_TOL,
+    HAND_TAU_TOL,
     J_TOL,
     LOOP_ACCELERATION_TOL,
     LOOP_POSITION_TOL,
@@ -104,13 +112,19 @@ def _point_kinematics(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np
 
 
 def run_case(
-    case: Case, *, max_samples: int | None = None, references: dict | None = None
+    case: Case,
+    *,
+    max_samples: int | None = None,
+    references: dict | None = None,
+    audited: set | None = None,
 ) -> CaseResult:
     """Run every check of one case.
 
     Args:
         max_samples: subsample the trajectory to at most this many samples (None: all).
         references: a cache {mechanism: DrakeReference} shared between cases.
+        audited: keys of the plant audit rows already reported by earlier cases (updated; see
+            :func:`~rrr_drake.verification.audit.plant_rows`); None: report them all.
 
     Raises:
         RRRError: the case cannot be evaluated (unreachable pose, model error, ...).
@@ -210,20 +224,14 @@ def run_case(
             "(a residual); rel. to the peak |tau_tree|",
         ),
     ]
-    energy = _energy_row(case, traj, ref, tau_s, dyn.theta_dot, dr)
-    if energy is not None:
-        rows.append(energy)
     if traj.evaluator is not None:
-        rows += fd_rows(
-            name,
-            traj,
-            ref,
-            dr,
-            time_scale=case.time_scale,
-            v_scale=_peak(v_C),
-            a_scale=_peak(a_C),
-        )
-    rows.append(working_mode_row(name, mech, ref.chain_points(dr.q)))
+        rows += fd_rows(name, traj, ref, dr, time_scale=case.time_scale, length=L)
+    points = ref.chain_points(dr.q)
+    if case.mechanism_file is not None:  # a case built in code has no file to audit against
+        rows += audit_rows(name, ref, case, dr.q, points, seen=audited)
+    rows.append(working_mode_row(name, _elbow(case), points))
+    if case.expect_tau is not None:
+        rows.append(_expected_tau_row(case, traj, tau_s, dr.tau))
     if case.expect_singular:
         rows.append(_cond_row(case, dr.cond, rows))
     return CaseResult(
@@ -243,42 +251,27 @@ def run_case(
     )
 
 
-def _energy_row(case, traj, ref, tau, theta_dot, dr) -> CheckResult | None:
-    """Motor power against dT/dt - P_gravity - P_external (None for a sampled trajectory)."""
-    if traj.evaluator is None:
-        return None
-    h = ENERGY_FD_STEP * case.time_scale
+def _elbow(case: Case) -> np.ndarray:
+    """The working modes to hold Drake's model to: the file's own, else the mechanism's."""
+    return case.mechanism.elbow if case.mechanism_file is None else described_elbow(case)
 
-    def T_at(dt: float) -> np.ndarray:
-        x, xi, _ = traj.at(traj.t + dt)
-        return ref.kinetic_energy(x, xi)
 
-    T = {k: T_at(k * h) for k in (-4, -2, -1, 1, 2, 4)}
-
-    def d5(m: int) -> np.ndarray:  # 5-point central difference with step m h, O(h^4)
-        return (8.0 * (T[m] - T[-m]) - (T[2 * m] - T[-2 * m])) / (12.0 * m * h)
-
-    dT = d5(1)
-    fd_err = np.abs(d5(2) - dT) / 15.0  # Richardson: the O(h^4) error of dT
-    P_motor = np.einsum("ni,ni->n", tau, theta_dot)
-    expected = dT - dr.gravity_power - dr.external_power
-    scale = _peak(dT, dr.gravity_power, dr.external_power)
-    row = compare(
+def _expected_tau_row(case: Case, traj: Trajectory, tau_s, tau_d) -> CheckResult:
+    """Both formulations' min-norm torques against the case file's ``expect_tau``."""
+    want = np.broadcast_to(np.asarray(case.expect_tau, dtype=float), tau_s.shape)
+    err = np.maximum(np.abs(tau_s - want), np.abs(tau_d - want)).max(axis=1)
+    peak = _peak(want)
+    return scaled_error(
         case.name,
-        "energy",
-        P_motor[:, None],
-        expected[:, None],
-        tol=ENERGY_TOL,
-        scale=scale,
-        unit="W",
+        "tau-expected",
+        err,
+        scale=peak,
+        tol=HAND_TAU_TOL,
+        unit="N m",
+        note=f"screw and Drake min-norm torques against the case file's expect_tau (statics or "
+        f"Newton-Euler of the platform by hand from the mechanism file's numbers, see the case "
+        f"file); rel. to the peak {peak:.4g} N m",
     )
-    note = (
-        f"the screw torques' power sum tau_i thetadot_i vs Drake's dT/dt - P_g - P_ext (T from "
-        f"CalcKineticEnergy, 5-point central difference, h = {h:.3g} s); rel. to the peak "
-        f"power {scale:.3g} W; Richardson estimate of the FD error "
-        f"{(float(np.max(fd_err)) / scale if scale > 0 else 0.0):.1e}"
-    )
-    return dataclasses.replace(row, note=note)
 
 
 def _cond_row(case: Case, cond: np.ndarray, rows: Sequence[CheckResult]) -> CheckResult:
@@ -301,7 +294,7 @@ def _cond_row(case: Case, cond: np.ndarray, rows: Sequence[CheckResult]) -> Chec
         DEFAULT_COND_LIMIT,
         bool(reached and worst <= DEFAULT_COND_LIMIT),
         note,
-        kind="independent",
+        kind="expectation",
         unit="",
         tol_on="abs",
     )

@@ -11,6 +11,7 @@ wrench, and expectations. Case file keys::
     gravity = [0.0, -9.81]                # optional: replaces the mechanism's gravity
     wrench = [2.0, -1.0, 0.1]             # optional: constant external wrench at O', world
     expect_singular = true                # optional, with expect_cond_min = 1000.0
+    expect_tau = [1.0, -2.0, 0.5]         # optional: torques derived by hand, N m (one per chain)
     quick_samples = 41                    # optional: samples kept by --quick
     [trajectory]                          # either a preset with its keyword parameters ...
     preset = "circle"
@@ -37,7 +38,7 @@ import numpy as np
 
 from rrr_drake.errors import InputError
 from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
-from rrr_drake.mechanism import Mechanism, load_mechanism
+from rrr_drake.mechanism import Mechanism, load_mechanism, preset_path
 from rrr_drake.trajectory import Trajectory, load_trajectory
 from rrr_drake.trajectory import preset as trajectory_preset
 from rrr_drake.verification.tolerances import DEFAULT_EXPECT_COND_MIN, QUICK_MAX_SAMPLES
@@ -66,6 +67,7 @@ _CASE_KEYS = {
     "pose",
     "expect_singular",
     "expect_cond_min",
+    "expect_tau",
     "quick_samples",
 }
 _POSE_KEYS = {"x", "xi", "xi_dot", "time_scale"}
@@ -84,8 +86,13 @@ class Case:
         expect_singular: the case sits near a singularity on purpose (adds a ``cond`` row).
         expect_cond_min: the cond(J) that such a case must reach.
         quick_samples: samples kept in quick mode.
+        expect_tau: torques the case file states (derived by hand), N m, (n,); adds a
+            ``tau-expected`` row.
         source: the case file.
         mechanism_spec, trajectory_spec: what the file said (for the report).
+        mechanism_file: the mechanism's TOML file (a preset's file in the package, or the
+            path the case names); the model audit reads it directly.
+        gravity_override: the case file's ``gravity`` as written (None without one).
     """
 
     name: str
@@ -96,9 +103,12 @@ class Case:
     expect_singular: bool = False
     expect_cond_min: float = DEFAULT_EXPECT_COND_MIN
     quick_samples: int = QUICK_MAX_SAMPLES
+    expect_tau: tuple[float, ...] | None = None
     source: str = "<memory>"
     mechanism_spec: str = ""
     trajectory_spec: str = ""
+    mechanism_file: Path | None = None
+    gravity_override: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
@@ -168,12 +178,14 @@ def case_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> Case:
     if "mechanism" not in data or not isinstance(data["mechanism"], str):
         raise CaseError(f"{source}: mechanism: expected a preset name or a path string")
     mech_spec = data["mechanism"]
-    mech = load_mechanism(
-        mech_spec if mech_spec in MECHANISM_PRESETS else _resolve(mech_spec, base)
-    )
+    mech_file = preset_path(mech_spec) if mech_spec in MECHANISM_PRESETS else None
+    mech = load_mechanism(mech_spec if mech_file else _resolve(mech_spec, base))
+    mech_file = mech_file or _resolve(mech_spec, base)
+    gravity_override = None
     if "gravity" in data:
         g = _vector(data["gravity"], 2, f"{source}: gravity")
-        mech = dataclasses.replace(mech, gravity=(float(g[0]), float(g[1])))
+        gravity_override = (float(g[0]), float(g[1]))
+        mech = dataclasses.replace(mech, gravity=gravity_override)
 
     has_traj, has_pose = "trajectory" in data, "pose" in data
     if has_traj == has_pose:
@@ -229,6 +241,11 @@ def case_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> Case:
     cond_min = data.get("expect_cond_min", DEFAULT_EXPECT_COND_MIN)
     if isinstance(cond_min, bool) or not isinstance(cond_min, (int, float)):
         raise CaseError(f"{source}: expect_cond_min: expected a number")
+    expect_tau = None
+    if "expect_tau" in data:
+        expect_tau = tuple(
+            float(v) for v in _vector(data["expect_tau"], mech.n, f"{source}: expect_tau")
+        )
     quick = data.get("quick_samples", QUICK_MAX_SAMPLES)
     if isinstance(quick, bool) or not isinstance(quick, int) or quick < 1:
         raise CaseError(f"{source}: quick_samples: expected a positive integer, got {quick!r}")
@@ -241,9 +258,12 @@ def case_from_dict(data: Mapping[str, Any], *, source: str = "<dict>") -> Case:
         expect_singular=expect_singular,
         expect_cond_min=float(cond_min),
         quick_samples=quick,
+        expect_tau=expect_tau,
         source=source,
         mechanism_spec=mech_spec,
         trajectory_spec=traj_spec,
+        mechanism_file=mech_file,
+        gravity_override=gravity_override,
     )
 
 

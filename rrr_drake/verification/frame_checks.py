@@ -15,9 +15,13 @@ import numpy as np
 
 from rrr_drake.checks import CheckResult, scaled_error
 from rrr_drake.kinematics import cross2
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.trajectory import Trajectory
-from rrr_drake.verification.tolerances import FD_ACCELERATION_TOL, FD_STEP, FD_VELOCITY_TOL
+from rrr_drake.verification.tolerances import (
+    FD_ACCELERATION_TOL,
+    FD_SCALE_FLOOR,
+    FD_STEP,
+    FD_VELOCITY_TOL,
+)
 
 #: Offsets (in steps h) of the stencils: central inside the time range, one-sided at its ends.
 _CENTRAL = (-2, -1, 0, 1, 2)
@@ -65,17 +69,21 @@ def _norm_max(e: np.ndarray) -> np.ndarray:
 
 
 def fd_rows(
-    name: str, traj: Trajectory, ref, dr, *, time_scale: float, v_scale: float, a_scale: float
+    name: str, traj: Trajectory, ref, dr, *, time_scale: float, length: float
 ) -> list[CheckResult]:
-    """loop-vel-fd, loop-acc-fd, vel-fd, acc-fd for a trajectory with an evaluator.
+    """vel-fd, acc-fd for a trajectory with an evaluator.
+
+    (The loop velocity and acceleration by finite differences are not rows: the IK closes every
+    loop at every t, so they differ from zero only by the gap that ``loop-pos`` bounds.)
 
     Args:
         ref: the :class:`~rrr_drake.drake_reference.DrakeReference` of the case.
         dr: its solve along ``traj`` (for the Drake velocities and accelerations of the points
             at the solved v, vdot).
         time_scale: s; the step is FD_STEP times this.
-        v_scale, a_scale: the case's peak speed and acceleration of the points C_i (m/s,
-            m/s^2), the scales of the loop rows.
+        length: m, the mechanism's longest link: the scales are floored at FD_SCALE_FLOOR of
+            length / time_scale (speed) and length / time_scale^2 (acceleration), so that a
+            pose at rest (every speed zero) is measured against the motion's own scale.
     """
     h = FD_STEP * time_scale
     N = traj.n_samples
@@ -99,72 +107,57 @@ def fd_rows(
     return [
         scaled_error(
             name,
-            "loop-vel-fd",
-            _norm_max(vel_fd[:, 1] - vel_fd[:, 2]),
-            scale=v_scale,
-            tol=FD_VELOCITY_TOL,
-            unit="m/s",
-            note=f"loop velocity |d/dt p_W(tip of link i2) - d/dt p_W(C_i)|, both by finite "
-            f"differences of Drake's frame positions at the IK of the trajectory ({stencil}); "
-            f"rel. to the peak speed of C_i, {v_scale:.3g} m/s",
-        ),
-        scaled_error(
-            name,
-            "loop-acc-fd",
-            _norm_max(acc_fd[:, 1] - acc_fd[:, 2]),
-            scale=a_scale,
-            tol=FD_ACCELERATION_TOL,
-            unit="m/s^2",
-            note=f"loop acceleration |d2/dt2 p_W(tip of link i2) - d2/dt2 p_W(C_i)|, both by "
-            f"finite differences of Drake's frame positions ({stencil}); rel. to the peak "
-            f"acceleration of C_i, {a_scale:.3g} m/s^2",
-        ),
-        scaled_error(
-            name,
             "vel-fd",
             _norm_max(vel - vel_fd),
-            scale=float(np.max(np.linalg.norm(vel_fd, axis=-1))),
+            scale=max(
+                float(np.max(np.linalg.norm(vel_fd, axis=-1))),
+                FD_SCALE_FLOOR * length / time_scale,
+            ),
             tol=FD_VELOCITY_TOL,
             unit="m/s",
             note=f"Drake's velocities Jv v of {pts} at the reference's solved v against "
-            f"finite differences of their positions ({stencil}); rel. to their peak speed",
+            f"finite differences of their positions ({stencil}); rel. to their peak speed (at "
+            f"least {FD_SCALE_FLOOR:g} x longest link / time scale)",
         ),
         scaled_error(
             name,
             "acc-fd",
             _norm_max(acc - acc_fd),
-            scale=float(np.max(np.linalg.norm(acc_fd, axis=-1))),
+            scale=max(
+                float(np.max(np.linalg.norm(acc_fd, axis=-1))),
+                FD_SCALE_FLOOR * length / time_scale**2,
+            ),
             tol=FD_ACCELERATION_TOL,
             unit="m/s^2",
             note=f"Drake's accelerations Jv vdot + Jdot v of {pts} at the solved v, vdot "
             f"against finite differences of their positions ({stencil}); rel. to their peak "
-            "acceleration",
+            f"acceleration (at least {FD_SCALE_FLOOR:g} x longest link / time scale^2)",
         ),
     ]
 
 
-def working_mode_row(name: str, mech: Mechanism, points) -> CheckResult:
+def working_mode_row(name: str, elbow, points) -> CheckResult:
     """Every chain on every sample in its described working mode, measured on Drake's frames.
 
     The side of B_i with respect to the directed line O_i -> C_i is the sign of
     (C_i - O_i) x (B_i - O_i) with O_i, B_i the joint axes and C_i the tip of link i2 in
     Drake's model (``points``: :class:`~rrr_drake.drake_reference.ChainPoints` at the samples);
-    the description's ``elbow`` says +1 (left) or -1 (right).
+    ``elbow`` (n,) says +1 (left) or -1 (right): the suite passes the mechanism file's own
+    values, read without the loader (:func:`~rrr_drake.verification.audit.described_elbow`).
     """
+    elbow = np.asarray(elbow, dtype=float)
     d_C = points.p_Wtip[..., :2] - points.p_WO[..., :2]
     d_B = points.p_WB[..., :2] - points.p_WO[..., :2]
     # sin of the angle at O_i from O_i -> C_i to O_i -> B_i, signed by the elbow: > 0 in mode.
     margin = (
-        mech.elbow
-        * cross2(d_C, d_B)
-        / (np.linalg.norm(d_C, axis=-1) * np.linalg.norm(d_B, axis=-1))
+        elbow * cross2(d_C, d_B) / (np.linalg.norm(d_C, axis=-1) * np.linalg.norm(d_B, axis=-1))
     )
     wrong = ~(margin > 0.0)
     count = int(np.count_nonzero(wrong))
     k, i = np.unravel_index(int(np.argmin(margin)), margin.shape)
     note = (
         f"side of B_i w.r.t. O_i -> C_i from Drake's joint frames and the tip of link i2 "
-        f"against the description's elbow {mech.elbow.astype(int).tolist()}: "
+        f"against the described elbow {elbow.astype(int).tolist()}: "
         f"{count} of {margin.size} chain-samples in the other mode; smallest margin "
         f"elbow sin(angle C_i O_i B_i) = {margin[k, i]:.3g} (chain {i + 1}, sample {k})"
     )

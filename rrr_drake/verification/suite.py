@@ -38,7 +38,7 @@ class VerificationReport:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Rows per kind: ``{"independent": N, "residual": M}`` (every row has one kind)."""
+        """Rows per kind, every kind of :data:`~rrr_drake.checks.KINDS` (each row has one)."""
         return {k: sum(r.kind == k for r in self.checks) for k in KINDS}
 
     def worst(self, check: str) -> CheckResult | None:
@@ -151,6 +151,7 @@ def run_verification(
     cases = [load_case(p) for p in case_files(case_paths)]
     results: list[CaseResult] = []
     refs: dict = {}
+    audited: set = set()
     with Progress(
         len(cases) + int(sim_studies), "verify", enabled=None if progress else False
     ) as bar:
@@ -159,7 +160,7 @@ def run_verification(
                 max_samples if max_samples is not None else (case.quick_samples if quick else None)
             )
             try:
-                results.append(run_case(case, max_samples=limit, references=refs))
+                results.append(run_case(case, max_samples=limit, references=refs, audited=audited))
             except RRRError as exc:
                 raise type(exc)(f"case {case.name} ({case.source}): {exc}") from None
             bar.update()

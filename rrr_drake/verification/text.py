@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import math
 
+from rrr_drake.checks import KINDS
 from rrr_drake.text import counted
 from rrr_drake.verification.suite import VerificationReport
 from rrr_drake.verification.tolerances import B_TOL, J_TOL, TOLERANCE_NOTES
 
-#: Short kind labels of the table.
-_KIND = {"independent": "indep", "residual": "resid"}
+#: Short kind labels of the table, and how the summary counts each kind.
+_KIND = {"independent": "indep", "residual": "resid", "expectation": "expect"}
+_NOUN = {
+    "independent": "independent check",
+    "residual": "solver residual",
+    "expectation": "expectation",
+}
 
 
 def _num(v: float) -> str:
@@ -23,34 +29,30 @@ def format_table(report: VerificationReport, *, notes: bool = False) -> str:
     wc = max([13] + [len(r.check) for r in report.checks])
     wu = max([4] + [len(r.unit) for r in report.checks])
     lines = [
-        f"{'case':<{w}}  {'check':<{wc}} {'kind':<5} {'max abs':>10} {'unit':<{wu}} "
+        f"{'case':<{w}}  {'check':<{wc}} {'kind':<6} {'max abs':>10} {'unit':<{wu}} "
         f"{'max rel':>10} {'tol':>10} {'on':<3}  result"
     ]
     for c in report.cases:
         for r in c.checks:
             lines.append(
-                f"{c.name:<{w}}  {r.check:<{wc}} {_KIND.get(r.kind, r.kind):<5} "
+                f"{c.name:<{w}}  {r.check:<{wc}} {_KIND.get(r.kind, r.kind):<6} "
                 f"{_num(r.max_abs)} {r.unit:<{wu}} {_num(r.max_rel)} {_num(r.tol)} "
                 f"{r.tol_on:<3}  {'PASS' if r.passed else 'FAIL'}"
             )
-            if r.note and (notes or not r.passed or r.check == "cond"):
+            if r.note and (notes or not r.passed or r.kind == "expectation"):
                 lines.append(f"{'':<{w}}    note: {r.note}")
     return "\n".join(lines)
 
 
 def format_counts(report: VerificationReport) -> str:
-    """``PASS: 64 independent checks, 33 solver residuals`` (with the failures on a FAIL)."""
+    """``PASS: 64 independent checks, 33 solver residuals, 2 expectations`` (with the failures
+    of each kind on a FAIL)."""
     counts = report.counts
     failed = {k: sum(not r.passed for r in report.checks if r.kind == k) for k in counts}
     if not any(failed.values()):
-        return (
-            f"PASS: {counted(counts['independent'], 'independent check')}, "
-            f"{counted(counts['residual'], 'solver residual')}"
-        )
-    return (
-        f"FAIL: {failed['independent']} of {counted(counts['independent'], 'independent check')} "
-        f"and {failed['residual']} of {counted(counts['residual'], 'solver residual')} failed"
-    )
+        return "PASS: " + ", ".join(counted(counts[k], _NOUN[k]) for k in KINDS)
+    parts = [f"{failed[k]} of {counted(counts[k], _NOUN[k])}" for k in KINDS]
+    return f"FAIL: {', '.join(parts[:-1])} and {parts[-1]} failed"
 
 
 def format_summary(report: VerificationReport) -> str:
@@ -75,8 +77,10 @@ def format_summary(report: VerificationReport) -> str:
     lines.append("tolerances:")
     lines += [f"  {t}" for t in TOLERANCE_NOTES]
     lines.append(
-        "kinds: independent = the two sides share no solve; residual = the residual of a solve "
-        "that produced one of its sides (counted apart, never as a cross-check)"
+        "kinds: independent = two computations that share no solve, no formula and no data "
+        "beyond the inputs; residual = the residual of a solve that produced one of its sides; "
+        "expectation = one figure against a stated target (each counted apart; neither of the "
+        "last two is a cross-check)"
     )
     lines.append(f"verify: {format_counts(report)} ({counted(len(report.cases), 'case')})")
     return "\n".join(lines)

@@ -36,17 +36,8 @@ LOOP_ACCELERATION_TOL = 1.0e-12
 #: J^T tau = b with the min-norm torques (rounding x cond(J)), the chain rows the lambda solve;
 #: measured <= 5e-15, 1e-12 covers cond(J) up to ~1e3 more than the suite's worst.
 FORCE_BALANCE_TOL = 1.0e-12
-#: Central-difference step of dT/dt, as a fraction of the case's time scale (duration).
-ENERGY_FD_STEP = 1.0e-4
-#: Energy balance over the case's peak power term. dT/dt is the 5-point central difference
-#: (error h^4 T^(5) / 30): with h = 1e-4 of the duration and the few harmonics of these smooth
-#: trajectories, T^(5) ~ (2 pi k / duration)^4 T', k <~ 4, gives ~1e-11 of the peak power;
-#: rounding adds ~eps T / h ~ 1e-12. Measured <= 5e-11 (the preload quintic, whose clipped ends
-#: are only C^3); 1e-9 leaves a factor 20. Each row's note gives a Richardson estimate of the
-#: FD error actually reached (D5(2h) against D5(h)).
-ENERGY_TOL = 1.0e-9
-#: Step of the finite differences in time of Drake's frame positions (rows loop-vel-fd,
-#: loop-acc-fd, vel-fd, acc-fd), as a fraction of the case's time scale. Interior samples use
+#: Step of the finite differences in time of Drake's frame positions (rows vel-fd, acc-fd), as
+#: a fraction of the case's time scale. Interior samples use
 #: the 5-point central stencil, the first and last sample a 6-point one-sided stencil inside
 #: the trajectory's time range (the presets are not smooth across their ends: the preload
 #: quintic is clipped, only C^2 there). Errors, relative to the case's peak speed V or
@@ -59,11 +50,30 @@ ENERGY_TOL = 1.0e-9
 #: (truncation on the circles, 2e-6 at 3 h; round-off on the paper's 0.04 s move and the single
 #: pose, 6e-9 - 2e-8, 1.5e-7 at h / 3, as 1/h^2). 1e-3 balances the two for the accelerations.
 FD_STEP = 1.0e-3
-#: vel-fd, loop-vel-fd: 20x the measured worst (5e-10); a velocity map wrong by 1e-7 of the
-#: peak speed in one passive rate shows.
+#: vel-fd: 20x the measured worst (5e-10); a velocity map wrong by 1e-7 of the peak speed in
+#: one passive rate shows.
 FD_VELOCITY_TOL = 1.0e-8
-#: acc-fd, loop-acc-fd: 30x the measured worst (3e-8).
+#: acc-fd: 30x the measured worst (3e-8).
 FD_ACCELERATION_TOL = 1.0e-6
+#: Model audit (rrr_drake.verification.audit): Drake's values read back from the plant against
+#: the mechanism file, relative to the largest value of the quantity. Masses, gravity, gear
+#: ratios and rotor inertias go through the SDF as shortest round-trip decimals and come back
+#: exact (measured 0); inertias about the centroid are one shift of Drake's spatial inertia
+#: (a few eps); lengths and attachments measured at the IK poses carry the rounding of Drake's
+#: pose composition (~1e-16 of a link). 1e-12 is ~4500 eps; a described value changed in its
+#: twelfth digit shows.
+AUDIT_TOL = 1.0e-12
+#: tau-expected: the hand-computed torques of the hand cases against both formulations. The
+#: derivations neglect the links they call negligible (1e-9 kg, 1e-12 kg m^2 in
+#: verify/mechanisms/hand*.toml): their weight and d'Alembert forces, ~1e-9 kg x (g + a)
+#: ~1e-7 N over the platform's ~1 N - 100 N, are < 1e-8 of the torques; rounding is ~1e-15.
+#: 1e-7 is 10x the neglected terms and 1e6 below any unit or sign error (a factor 2 or more).
+HAND_TAU_TOL = 1.0e-7
+#: Floor of the vel-fd / acc-fd scales, as a fraction of longest link / time scale (and / time
+#: scale^2): a pose at rest has no speed to be relative to. Every moving case's peak is above
+#: the floor (the slowest, the near-singular pose, 0.05 m/s against 0.02 m/s), so only the
+#: poses at rest use it; there the FD round-off (~eps |p| / h ~ 1e-13 m/s) stays ~1e-11 of it.
+FD_SCALE_FLOOR = 1.0e-2
 #: Samples kept per case by ``--quick`` unless the case sets ``quick_samples``.
 QUICK_MAX_SAMPLES = 41
 #: A case with expect_singular and no expect_cond_min must reach at least this cond(J).
@@ -77,16 +87,14 @@ TOLERANCES = {
     "loop-vel": LOOP_VELOCITY_TOL,
     "loop-acc": LOOP_ACCELERATION_TOL,
     "force-balance": FORCE_BALANCE_TOL,
-    "energy": ENERGY_TOL,
-    "energy_fd_step_fraction": ENERGY_FD_STEP,
     "rel_floor_fraction": REL_FLOOR,
     "cond_limit": DEFAULT_COND_LIMIT,
-    "loop-vel-fd": FD_VELOCITY_TOL,
-    "loop-acc-fd": FD_ACCELERATION_TOL,
     "vel-fd": FD_VELOCITY_TOL,
     "acc-fd": FD_ACCELERATION_TOL,
     "fd_step_fraction": FD_STEP,
     "working-mode": 0,
+    "audit": AUDIT_TOL,
+    "tau-expected": HAND_TAU_TOL,
 }
 
 #: One line per tolerance, printed under the table.
@@ -97,13 +105,14 @@ TOLERANCE_NOTES = (
     f"loop-pos: {LOOP_POSITION_TOL:.0e} of the longest link; loop-vel, loop-acc (solver "
     f"residuals): {LOOP_VELOCITY_TOL:.0e} of the peak speed / acceleration of the points C_i",
     f"force-balance (solver residual): {FORCE_BALANCE_TOL:.0e} of the peak generalized force",
-    f"energy: {ENERGY_TOL:.0e} of the peak power term (5-point central difference of Drake's "
-    f"T, h = {ENERGY_FD_STEP:.0e} x duration: truncation ~1e-11, rounding ~1e-12)",
-    f"loop-vel-fd, vel-fd: {FD_VELOCITY_TOL:.0e}; loop-acc-fd, acc-fd: "
-    f"{FD_ACCELERATION_TOL:.0e} of the peak speed / acceleration (finite differences of Drake's "
-    f"frame positions, h = {FD_STEP:.0e} x duration: truncation ~h^4, round-off ~eps |p| / h, "
-    "/ h^2)",
-    "working-mode: no chain on any sample on the other side of O_i -> C_i than its elbow",
+    f"vel-fd: {FD_VELOCITY_TOL:.0e}; acc-fd: {FD_ACCELERATION_TOL:.0e} of the peak speed / "
+    f"acceleration (finite differences of Drake's frame positions, h = {FD_STEP:.0e} x "
+    "duration: truncation ~h^4, round-off ~eps |p| / h, / h^2)",
+    f"audit-*: {AUDIT_TOL:.0e} of the largest described value (Drake's plant read back against "
+    "the mechanism file read with tomllib); working-mode: no chain on any sample on the other "
+    "side of O_i -> C_i than the file's elbow",
+    f"tau-expected: {HAND_TAU_TOL:.0e} of the peak hand-computed torque (the neglected link "
+    "masses leave < 1e-8)",
     f"relative errors of J, b, tau are per sample, the scale floored at {REL_FLOOR:.0e} x the "
     "case's peak",
 )

@@ -1,0 +1,151 @@
+"""The model audit sees what the two formulations cannot: a fault in the loader both read.
+
+Each test injects a fault into :func:`rrr_drake.mechanism.mechanism_from_dict` (the loader every
+command goes through), runs the suite's cases, and checks that the audit rows fail while the
+screw-vs-Drake cross-checks, which read the same faulty mechanism, still agree with each other.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+
+import rrr_drake.mechanism as mechanism_module
+from rrr_drake.errors import RRRError
+from rrr_drake.verification import case_files, load_case, run_case, run_verification
+
+#: Samples per case under a fault: the audit reads the plant once, the poses only place it.
+FAULT_SAMPLES = 3
+
+#: The cross-checks of the two formulations: under a loader fault both read the same wrong
+#: mechanism, so these agree with each other (that is what the audit is for).
+CROSS_CHECKS = ("J", "b", "tau", "loop-pos")
+
+
+def _flip_gravity(mech):
+    gx, gy = mech.gravity
+    return dataclasses.replace(mech, gravity=(-gx, -gy))
+
+
+def _rotate_attachments(mech):
+    chains = tuple(dataclasses.replace(c, attach=(-c.attach[1], c.attach[0])) for c in mech.chains)
+    return dataclasses.replace(mech, chains=chains)
+
+
+def _swap_link_masses(mech):
+    c = mech.chains[0]
+    l1 = dataclasses.replace(c.link1, mass=c.link2.mass)
+    l2 = dataclasses.replace(c.link2, mass=c.link1.mass)
+    chains = (dataclasses.replace(c, link1=l1, link2=l2),) + mech.chains[1:]
+    return dataclasses.replace(mech, chains=chains)
+
+
+def _inject(monkeypatch, fault):
+    real = mechanism_module.mechanism_from_dict
+
+    def faulty(data, *, source="<dict>"):
+        return fault(real(data, source=source))
+
+    monkeypatch.setattr(mechanism_module, "mechanism_from_dict", faulty)
+
+
+def _run_all():
+    """Every case under the fault: {case name: rows by check}, and the cases refused."""
+    results, refused = {}, []
+    for path in case_files():
+        try:
+            case = load_case(path)
+            res = run_case(case, max_samples=FAULT_SAMPLES)
+        except RRRError:  # the fault made a pose unreachable: verify stops (exit 2)
+            refused.append(path.stem)
+            continue
+        results[case.name] = {r.check: r for r in res.checks}
+    return results, refused
+
+
+def _case(name):
+    return load_case(next(p for p in case_files() if load_case(p).name == name))
+
+
+def _described_gravity_matters(name) -> bool:
+    """The case's gravity comes from its mechanism file (no override) and is not zero."""
+    case = _case(name)
+    return case.gravity_override is None and any(case.mechanism.gravity)
+
+
+def test_a_flipped_gravity_fails_the_audit(monkeypatch):
+    _inject(monkeypatch, _flip_gravity)
+    results, refused = _run_all()
+    assert not refused
+    exposed = [n for n in results if _described_gravity_matters(n)]
+    assert len(exposed) >= 2  # the hand cases carry their gravity in the mechanism file
+    for name in exposed:
+        rows = results[name]
+        assert not rows["audit-gravity"].passed, name
+        assert all(rows[c].passed for c in CROSS_CHECKS), name  # both read the flipped g
+    # Elsewhere the case file's gravity replaces the loader's, or the file's is zero: the
+    # plant is what the files say and the audit passes.
+    for name in set(results) - set(exposed):
+        assert results[name]["audit-gravity"].passed, name
+
+
+def test_rotated_attachments_fail_the_audit(monkeypatch):
+    _inject(monkeypatch, _rotate_attachments)
+    results, refused = _run_all()
+    assert len(results) >= 10
+    for name, rows in results.items():
+        assert all(rows[c].passed for c in CROSS_CHECKS), name
+        if "audit-attach" in rows:  # the first case of each mechanism file reads the plant
+            assert not rows["audit-attach"].passed, name
+    audited = [n for n, rows in results.items() if "audit-attach" in rows]
+    assert len(audited) >= 8
+    # A fault that moves a pose out of reach stops verify instead (exit 2), never passes.
+    assert set(refused) <= {p.stem for p in case_files()}
+
+
+def test_swapped_link_masses_fail_the_audit(monkeypatch):
+    _inject(monkeypatch, _swap_link_masses)
+    results, refused = _run_all()
+    assert not refused
+    audited = [n for n, rows in results.items() if "audit-mass" in rows]
+    assert len(audited) >= 8
+    for name in audited:
+        c = _case(name).mechanism.chains[0]
+        if c.link1.mass != c.link2.mass:  # equal masses (the hand4, hand5 links): no change
+            assert not results[name]["audit-mass"].passed, name
+        assert all(results[name][k].passed for k in CROSS_CHECKS), name
+
+
+def test_without_a_fault_every_audit_row_passes():
+    results, refused = _run_all()
+    assert not refused
+    for name, rows in results.items():
+        failed = [c for c, r in rows.items() if c.startswith("audit-") and not r.passed]
+        assert not failed, (name, failed)
+        assert "working-mode" in rows
+
+
+def test_no_two_independent_rows_repeat_each_other():
+    """In the verify JSON, no two cases hold the same independent row.
+
+    A row repeats another when its check name, its values (max_abs, max_rel) and its note are
+    the same: the note says what was compared on what (the mechanism file, the worst pose, the
+    step), so two rows that agree in all three are one computation counted twice. (Values alone
+    do not tell: an exact read-back gives 0 in every mechanism, and errors of one ulp of the
+    same link length coincide between different files.)
+    """
+    data = json.loads(run_verification(quick=True, progress=False).to_json())  # with sim rows
+    where = collections.defaultdict(list)
+    for c in data["cases"]:
+        for row in c["checks"]:
+            if row["kind"] == "independent":
+                key = (row["check"], row["max_abs"], row["max_rel"], row["note"])
+                where[key].append(c["name"])
+    twins = {k[0]: v for k, v in where.items() if len(v) > 1}
+    assert not twins
+    # The rows that are implied by another are gone, and every case audits its working mode.
+    checks = {row["check"] for c in data["cases"] for row in c["checks"]}
+    assert not checks & {"loop-vel-fd", "loop-acc-fd", "energy"}
+    assert all(any(r["check"] == "working-mode" for r in c["checks"]) for c in data["cases"])
+    assert set(data["counts"]) == {"independent", "residual", "expectation"}
