@@ -198,23 +198,35 @@ def test_failing_check_is_red_at_the_top():
     assert "<tr class='fail'>" in html
 
 
-def test_independent_checks_and_residuals_are_counted_apart():
-    rows = [_row("J", "independent"), _row("b", "independent"), _row("force-balance", "residual")]
+def test_the_three_kinds_are_counted_apart():
+    rows = [
+        _row("J", "independent"),
+        _row("b", "independent"),
+        _row("force-balance", "residual"),
+        _row("cond", "expectation"),
+    ]
     ver = {"cases": [{"name": "x", "n_samples": 3, "checks": rows}]}
-    assert check_counts(ver) == {"independent": 2, "residual": 1}
-    assert describe_counts(check_counts(ver)) == "2 independent checks, 1 solver residual"
+    assert check_counts(ver) == {"independent": 2, "residual": 1, "expectation": 1}
+    assert describe_counts(check_counts(ver)) == (
+        "2 independent checks, 1 solver residual, 1 expectation"
+    )
     sec, _ = section_agreement(ver)
     tables = [b for b in sec.blocks if isinstance(b, Table)]
     per_case = next(t for t in tables if "independent" in t.header)
     row = dict(zip(per_case.header, per_case.rows[0]))
-    assert (row["independent"], row["residuals"]) == ("2", "1")
+    assert (row["independent"], row["residuals"], row["expectations"]) == ("2", "1", "1")
     every = next(t for t in tables if "kind" in t.header)
     k = every.header.index("kind")
-    assert [r[k] for r in every.rows] == ["independent", "independent", "residual"]
+    assert [r[k] for r in every.rows] == ["independent", "independent", "residual", "expectation"]
     # A row of an older verify JSON, without a kind, is not counted as an independent check.
     old = {k: v for k, v in _row("tau", "independent").items() if k != "kind"}
     ver["cases"][0]["checks"].append(old)
-    assert check_counts(ver) == {"independent": 2, "residual": 1, "unclassified": 1}
+    assert check_counts(ver) == {
+        "independent": 2,
+        "residual": 1,
+        "expectation": 1,
+        "unclassified": 1,
+    }
 
 
 def test_cli_reads_a_verify_json_and_exits_nonzero_on_failure(tmp_path, capsys):

@@ -1,8 +1,10 @@
 """Report section: formulation agreement, screw theory against Drake, per verification case.
 
 Check rows carry a kind (:data:`rrr_drake.checks.KINDS`): ``independent`` when the two sides
-share no solve, ``residual`` when the row is the residual of a solve that produced one of its
-sides. The section counts the two apart and never adds residuals to the cross-checks.
+share no solve, no formula and no data beyond the inputs, ``residual`` when the row is the
+residual of a solve that produced one of its sides, ``expectation`` when it holds one figure
+against a stated target. The section counts the three apart and never adds residuals or
+expectations to the cross-checks.
 """
 
 from __future__ import annotations
@@ -81,7 +83,8 @@ def _cases(ver) -> list[_Case]:
 
 
 def check_counts(ver) -> dict[str, int]:
-    """Rows per kind, read from each row's ``kind``: ``{"independent": N, "residual": M}``.
+    """Rows per kind, read from each row's ``kind``: one entry per kind of
+    :data:`~rrr_drake.checks.KINDS` (zero when there is none).
 
     A ``verify --json`` written before rows had a kind adds an ``unclassified`` count.
     """
@@ -92,12 +95,18 @@ def check_counts(ver) -> dict[str, int]:
     return out
 
 
+#: How each kind is counted in words.
+KIND_NOUNS = {
+    "independent": "independent check",
+    "residual": "solver residual",
+    "expectation": "expectation",
+}
+
+
 def describe_counts(counts: dict[str, int]) -> str:
-    """``"64 independent checks, 33 solver residuals"`` (and any unclassified rows)."""
-    text = (
-        f"{counted(counts.get('independent', 0), 'independent check')}, "
-        f"{counted(counts.get('residual', 0), 'solver residual')}"
-    )
+    """``"64 independent checks, 33 solver residuals, 2 expectations"`` (and any unclassified
+    rows)."""
+    text = ", ".join(counted(counts.get(k, 0), KIND_NOUNS[k]) for k in KINDS)
     if counts.get(UNCLASSIFIED):
         text += f", {counted(counts[UNCLASSIFIED], 'row')} without a kind"
     return text
@@ -193,13 +202,17 @@ def section_agreement(ver) -> tuple[Section, list[str]]:
             "For every sample of every case: J, b and the min-norm tau of the paper's screw / "
             "virtual-work formulation against the Drake MultibodyPlant reference (loop-constraint "
             "Jacobians, CalcInverseDynamics on the tree, projection on the platform coordinates); "
-            "loop-closure residuals; an energy balance (the screw torques' power against the "
-            "rate of Drake's kinetic energy, less gravity and external power); and the "
+            "loop-closure residuals; Drake's velocities and accelerations against finite "
+            "differences of its frame positions; the model audit (Drake's plant as built against "
+            "the mechanism file as written, which the two formulations cannot check on each "
+            "other since both read it); torques derived by hand on the hand cases; and the "
             "simulation studies. Relative errors are per sample. Each row has a kind: "
-            "'independent' when its two sides share no solve, 'residual' when it is the "
-            "residual of a solve that produced one of its sides (it can only fail through "
-            f"ill-conditioning or a solver bug). In all: {describe_counts(counts)}; the "
-            "residuals are not counted as cross-checks."
+            "'independent' when its two sides share no solve, no formula and no data beyond the "
+            "inputs, 'residual' when it is the residual of a solve that produced one of its "
+            "sides (it can only fail through ill-conditioning or a solver bug), 'expectation' "
+            "when it holds one figure against a stated target. In all: "
+            f"{describe_counts(counts)}; residuals and expectations are not counted as "
+            "cross-checks."
         )
     )
     failures, rows, failed_rows = [], [], []
@@ -238,10 +251,10 @@ def section_agreement(ver) -> tuple[Section, list[str]]:
                 rel("J"),
                 rel("b"),
                 rel("tau"),
-                rel("energy"),
                 fmt(max(loops), 2) if loops else "-",
                 str(kinds.get("independent", 0)),
                 str(kinds.get("residual", 0)),
+                str(kinds.get("expectation", 0)),
                 "PASS" if ok else "FAIL",
             ]
         )
@@ -253,16 +266,16 @@ def section_agreement(ver) -> tuple[Section, list[str]]:
                 "J max rel",
                 "b max rel",
                 "tau max rel",
-                "energy max rel",
                 "loops max rel",
                 "independent",
                 "residuals",
+                "expectations",
                 "result",
             ],
             summary,
             failed_rows=tuple(summary_failed),
             caption="Per case: largest relative error over the samples (tolerances below), and "
-            "the number of independent checks and of solver residuals",
+            "the number of independent checks, of solver residuals and of expectations",
         )
     )
     s.blocks.append(
