@@ -147,5 +147,6 @@ def test_no_two_independent_rows_repeat_each_other():
     # The rows that are implied by another are gone, and every case audits its working mode.
     checks = {row["check"] for c in data["cases"] for row in c["checks"]}
     assert not checks & {"loop-vel-fd", "loop-acc-fd", "energy"}
-    assert all(any(r["check"] == "working-mode" for r in c["checks"]) for c in data["cases"])
+    suite = [c for c in data["cases"] if c["mechanism"] is not None]  # not the study groups
+    assert all(any(r["check"] == "working-mode" for r in c["checks"]) for c in suite)
     assert set(data["counts"]) == {"independent", "residual", "expectation"}

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.checks import CheckResult, scaled_error
+from rrr_drake.verification.cases import REPO_ROOT
 from rrr_drake.verification.tolerances import AUDIT_TOL
 
 if sys.version_info >= (3, 11):
@@ -51,11 +52,12 @@ def described(path: str | Path) -> dict:
 
 
 def _label(path: str | Path) -> str:
-    p = Path(path)
-    return "/".join(p.parts[-3:]) if len(p.parts) >= 3 else str(p)
+    """The file's path in the repository (a preset's: in the package), else its name."""
+    p = Path(path).resolve()
+    return p.relative_to(REPO_ROOT).as_posix() if p.is_relative_to(REPO_ROOT) else p.name
 
 
-def _rel_rows(name: str, check: str, built, wanted, *, unit: str, note: str) -> CheckResult:
+def _relative_row(name: str, check: str, built, wanted, *, unit: str, note: str) -> CheckResult:
     """|built - wanted| against the largest |wanted| (per quantity, over the bodies / chains)."""
     built, wanted = np.asarray(built, dtype=float), np.asarray(wanted, dtype=float)
     scale = float(np.max(np.abs(wanted))) if wanted.size else 0.0
@@ -145,7 +147,7 @@ def audit_rows(
         n_b = len(bodies)
         lengths = [c[f"link{j}"]["length"] for c in data["chains"] for j in (1, 2)]
         rows += [
-            _rel_rows(
+            _relative_row(
                 name,
                 "audit-mass",
                 mass,
@@ -154,7 +156,7 @@ def audit_rows(
                 note=f"mass of each of the {n_b} bodies from Drake's spatial inertias against "
                 f"{file} (rel. to the largest mass)",
             ),
-            _rel_rows(
+            _relative_row(
                 name,
                 "audit-inertia",
                 I_cm,
@@ -204,7 +206,7 @@ def audit_rows(
             ]
             drives = [{**_DIRECT_DRIVE, **c.get("drive", {})} for c in data["chains"]]
             rows += [
-                _rel_rows(
+                _relative_row(
                     name,
                     "audit-gear-ratio",
                     [a.gear_ratio(ctx) for a in actuators],
@@ -213,7 +215,7 @@ def audit_rows(
                     note=f"each actuator's gear ratio read back from Drake against {file} "
                     "(a chain without a drive table: 1)",
                 ),
-                _rel_rows(
+                _relative_row(
                     name,
                     "audit-rotor-inertia",
                     [a.rotor_inertia(ctx) for a in actuators],

@@ -3,7 +3,8 @@
 Relative errors of J, b and tau are per sample: error / (largest magnitude of the Drake value in
 that sample), the scale floored at REL_FLOOR times the case's peak so that samples at rest
 (where both formulations give an exact zero) do not divide by zero. The loop, force-balance,
-energy and finite-difference rows divide by the case's peak of the quantity they compare.
+finite-difference and audit rows divide by the case's peak (or largest described value) of the
+quantity they compare.
 """
 
 from __future__ import annotations
