@@ -12,6 +12,8 @@ import dataclasses
 import json
 
 import rrr_drake.mechanism as mechanism_module
+import rrr_drake.verification.suite as suite
+from rrr_drake.cli import main
 from rrr_drake.errors import RRRError
 from rrr_drake.verification import case_files, load_case, run_case, run_verification
 
@@ -88,6 +90,15 @@ def test_a_flipped_gravity_fails_the_audit(monkeypatch):
     # plant is what the files say and the audit passes.
     for name in set(results) - set(exposed):
         assert results[name]["audit-gravity"].passed, name
+
+
+def test_verify_exits_1_on_the_audit_under_a_loader_fault(monkeypatch, capsys):
+    _inject(monkeypatch, _flip_gravity)
+    monkeypatch.setattr(suite, "sim_study_results", lambda quick: [])  # the case alone
+    case = next(p for p in case_files() if p.stem == "hand4-translation")
+    assert main(["verify", "--quick", "--cases", str(case)]) == 1
+    failed = [ln.split()[1] for ln in capsys.readouterr().out.splitlines() if ln.endswith("FAIL")]
+    assert "audit-gravity" in failed and not {"J", "b", "tau"} & set(failed)
 
 
 def test_rotated_attachments_fail_the_audit(monkeypatch):
