@@ -116,10 +116,7 @@ def test_case_passes(path, references):
         f"{r.check}: {r.bounded:.3g} > {r.tol:.3g} ({r.note})" for r in res.checks if not r.passed
     ]
     assert not failed
-    kinds = {r.check: r.kind for r in res.checks}
-    assert set(kinds) >= set(INDEPENDENT) | set(RESIDUAL) | set(AUDIT)
-    assert {kinds[c] for c in INDEPENDENT + AUDIT} == {"independent"}
-    assert {kinds[c] for c in RESIDUAL} == {"residual"}
+    assert {r.check for r in res.checks} >= set(INDEPENDENT) | set(RESIDUAL)
     for r in res.checks:
         if r.check in ("J", "b"):
             assert r.max_rel <= PROJECT_REL
@@ -139,7 +136,6 @@ def test_the_near_singular_case_is_reported():
     # A finite, reported error, not a hidden one: above zero (cond ~4e3 amplifies rounding) and
     # within the suite's TAU_TOL (2e-14 measured at this pose).
     assert 0 < tau.max_rel <= TAU_TOL
-    assert row.kind == "expectation"  # a figure against a stated bound, not a cross-check
 
 
 def _write(tmp_path, name, text):

@@ -124,7 +124,7 @@ def run_case(
         max_samples: subsample the trajectory to at most this many samples (None: all).
         references: a cache {mechanism: DrakeReference} shared between cases.
         audited: keys of the plant audit rows already reported by earlier cases (updated; see
-            :func:`~rrr_drake.verification.audit.plant_rows`); None: report them all.
+            :func:`~rrr_drake.verification.audit.audit_rows`); None: report them all.
 
     Raises:
         RRRError: the case cannot be evaluated (unreachable pose, model error, ...).
@@ -231,7 +231,7 @@ def run_case(
         rows += audit_rows(name, ref, case, dr.q, points, seen=audited)
     rows.append(working_mode_row(name, _elbow(case), points))
     if case.expect_tau is not None:
-        rows.append(_expected_tau_row(case, traj, tau_s, dr.tau))
+        rows.append(_expected_tau_row(case, tau_s, dr.tau))
     if case.expect_singular:
         rows.append(_cond_row(case, dr.cond, rows))
     return CaseResult(
@@ -256,7 +256,7 @@ def _elbow(case: Case) -> np.ndarray:
     return case.mechanism.elbow if case.mechanism_file is None else described_elbow(case)
 
 
-def _expected_tau_row(case: Case, traj: Trajectory, tau_s, tau_d) -> CheckResult:
+def _expected_tau_row(case: Case, tau_s: np.ndarray, tau_d: np.ndarray) -> CheckResult:
     """Both formulations' min-norm torques against the case file's ``expect_tau``."""
     want = np.broadcast_to(np.asarray(case.expect_tau, dtype=float), tau_s.shape)
     err = np.maximum(np.abs(tau_s - want), np.abs(tau_d - want)).max(axis=1)
