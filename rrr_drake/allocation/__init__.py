@@ -25,8 +25,12 @@ for the whole move, by a shortest path). Sign patterns are in :func:`sign_patter
 Backends: ``mp`` solves each (sample, pattern) with one Drake ``MathematicalProgram`` and
 Clarabel; its status decides feasibility and its torques are returned as the solver found them.
 The exact ``closed-form`` backend (intervals on the line, batched numpy) then certifies them
-(:class:`Certificate`: the raw torque and cost gaps, every feasibility disagreement). Only
-n = 3 (tau unique, mu = 0) and n = 4 (one degree of redundancy) are supported.
+(:class:`Certificate`: the raw torque and cost gaps, every feasibility disagreement). n = 3
+has a unique tau (mu = 0) and n = 4 one degree of redundancy. For n > 4 the torques fill the
+plane tau = tau0 + N mu, mu in R^(n-3), with the null basis N of :func:`null_basis` (Muller
+2005); the preload asks every component mu_j for the branch's bound, and the exact backend is
+the enumeration of :mod:`~rrr_drake.allocation.enumeration` (every active set of the small QP;
+HiGHS for min-max).
 
 Modules: ``problem`` (settings, validation, :class:`AllocationProblem`), ``closed_form``,
 ``mp``, ``strategies`` (choice and ties), ``hold``, ``binding``, ``certificate``, ``solve``
@@ -48,11 +52,13 @@ from rrr_drake.allocation.problem import (
     ROUND_TOL,
     TIEBREAK_REL,
     AllocationProblem,
+    null_basis,
     null_direction,
     objective,
     pattern_index,
     power_tiebreak,
     prepare_problem,
+    reference_chains,
     sign_patterns,
     trapezoid_weights,
 )
@@ -93,11 +99,13 @@ __all__ = [
     "certify",
     "hold_path",
     "infeasible_ranges",
+    "null_basis",
     "null_direction",
     "objective",
     "pattern_index",
     "power_tiebreak",
     "prepare_problem",
+    "reference_chains",
     "segments",
     "sign_changes",
     "sign_patterns",

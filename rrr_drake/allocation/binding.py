@@ -2,6 +2,7 @@
 
 Constraint ids per (pattern, branch): i < n the tau_min bound of motor i + 1, n + i its tau_max
 bound, 2n the lower end of the preload branch (mu >= ...), 2n + 1 its upper end (mu <= ...).
+For n > 4, mu has d = n - 3 components and 2n + 2j, 2n + 2j + 1 are the ends for mu_{j+1}.
 """
 
 from __future__ import annotations
@@ -9,13 +10,15 @@ from __future__ import annotations
 import numpy as np
 
 from rrr_drake.allocation.closed_form import Segments, constraint_ids, motor_bounds
+from rrr_drake.allocation.enumeration import least_violation
 from rrr_drake.allocation.problem import ACTIVE_TOL, AllocationProblem
 
 
 def labels(problem: AllocationProblem) -> np.ndarray:
-    """Constraint labels, (P, nb, 2n + 2) strings, by constraint id."""
+    """Constraint labels, (P, nb, 2n + 2 max(d, 1)) strings, by constraint id."""
     n, P, nb = problem.n, problem.P, len(problem.branches)
-    L = np.empty((P, nb, 2 * n + 2), dtype=object)
+    m = max(problem.d, 1)
+    L = np.empty((P, nb, 2 * n + 2 * m), dtype=object)
     for p in range(P):
         s = problem.S[p]
         for br, (mlo, mhi) in enumerate(problem.branches):
@@ -23,25 +26,33 @@ def labels(problem: AllocationProblem) -> np.ndarray:
                 lo, hi = problem.tau_min[i], problem.tau_max[i]
                 L[p, br, i] = f"tau_{i + 1}>={lo:g}" if s[i] > 0 else f"tau_{i + 1}<={-lo:g}"
                 L[p, br, n + i] = f"tau_{i + 1}<={hi:g}" if s[i] > 0 else f"tau_{i + 1}>={-hi:g}"
-            L[p, br, 2 * n] = f"mu>={mlo:g}"
-            L[p, br, 2 * n + 1] = f"mu<={mhi:g}"
+            for j in range(m):
+                name = "mu" if m == 1 else f"mu_{j + 1}"
+                L[p, br, 2 * n + 2 * j] = f"{name}>={mlo:g}"
+                L[p, br, 2 * n + 2 * j + 1] = f"{name}<={mhi:g}"
     return L
 
 
 def active(
     problem: AllocationProblem, tau: np.ndarray, mu: np.ndarray, p: np.ndarray, br: np.ndarray
 ) -> np.ndarray:
-    """(N, 2n + 2) constraints whose slack at the torques is below ACTIVE_TOL (1 + |bound|).
+    """(N, 2n + 2 max(d, 1)) constraints whose slack at the torques is below
+    ACTIVE_TOL (1 + |bound|), in :func:`labels` order.
 
     Measured on the returned torques themselves (the same test for both backends).
     """
     st = problem.S[p] * tau  # s_i tau_i
+    N = st.shape[0]
     br_b = np.array(problem.branches)[br]  # (N, 2)
     tmin = np.broadcast_to(problem.tau_min, st.shape)
     tmax = np.broadcast_to(problem.tau_max, st.shape)
-    bounds = np.concatenate([tmin, tmax, br_b], axis=1)
-    m = mu[:, None]
-    slack = np.concatenate([st - tmin, tmax - st, m - br_b[:, :1], br_b[:, 1:] - m], axis=1)
+    m = mu.reshape(N, -1)  # (N, d), d = 1 for n <= 4
+    d = m.shape[1]
+    lo, hi = np.repeat(br_b[:, :1], d, axis=1), np.repeat(br_b[:, 1:], d, axis=1)
+    pre_b = np.stack([lo, hi], axis=2).reshape(N, 2 * d)  # mu_1 lo, mu_1 hi, mu_2 lo, ...
+    pre_s = np.stack([m - lo, hi - m], axis=2).reshape(N, 2 * d)
+    bounds = np.concatenate([tmin, tmax, pre_b], axis=1)
+    slack = np.concatenate([st - tmin, tmax - st, pre_s], axis=1)
     with np.errstate(invalid="ignore"):
         return np.isfinite(bounds) & (np.abs(slack) <= ACTIVE_TOL * (1.0 + np.abs(bounds)))
 
@@ -86,4 +97,15 @@ def diagnose(problem: AllocationProblem, seg: Segments, k: int) -> str:
     return (
         f"no pattern feasible; nearest {name}: {lo_l} conflicts with {hi_l} "
         f"(gap {gap[p, br]:.3g} N m in mu)"
+    )
+
+
+def diagnose_enumerated(problem: AllocationProblem, k: int) -> str:
+    """Why no pattern is feasible at sample k (n > 4): the pattern nearest to feasible by the
+    exact enumeration, and by how much its bounds are missed at best."""
+    viol = least_violation(problem, k)
+    p, br = np.unravel_index(int(np.argmin(viol)), viol.shape)
+    return (
+        f"no pattern feasible; nearest {problem.names[p]}: its bounds and preload are missed "
+        f"by {viol[p, br]:.3g} N m at the best point of J^T tau = b"
     )

@@ -45,6 +45,7 @@ def certify(
     residual: float,
     violation: float,
     cf_seconds: float,
+    reference: str = "closed form",
 ) -> Certificate:
     """Compare the MathematicalProgram's solutions with the closed form's.
 
@@ -60,7 +61,14 @@ def certify(
     both = ok_m & ok_c
     s = problem.scale
     gap = np.where(both, np.abs(mp.tau_branches - cf.tau_branches).max(axis=-1), 0.0)
-    gap_rel = gap / s[:, None, None]
+    unit = s[:, None, None]
+    if problem.n > 4:
+        # n > 4 with open torque limits: a sub-problem's optimum can lie far beyond the scale of
+        # tau0 (where two nearly parallel bounds meet), and both solvers reach it only to their
+        # tolerance relative to its own size
+        size = np.abs(np.where(both[..., None], cf.tau_branches, 0.0)).max(axis=-1)
+        unit = np.maximum(unit, size)
+    gap_rel = gap / unit
     max_gap = float(gap.max()) if gap.size else 0.0
     worst = None
     if both.any():
@@ -70,6 +78,8 @@ def certify(
     cost_c = objective(problem, np.where(both[..., None], cf.tau_branches, 0.0))
     cgap = np.where(both, np.abs(cost_m - cost_c), 0.0)
     cgap_rel = cgap / objective_scale(problem)[:, None, None]
+    if problem.n > 4:
+        cgap_rel = cgap / np.maximum(objective_scale(problem)[:, None, None], np.abs(cost_c))
 
     differ = ok_m != ok_c
     listed = []
@@ -109,4 +119,5 @@ def certify(
         agree_rel=AGREE_REL,
         mp_seconds=float(mp.seconds),
         closed_form_seconds=float(cf_seconds),
+        reference=reference,
     )

@@ -54,7 +54,8 @@ class _Program:
 
     Decision variables tau (n) (and the epigraph t for min-max). Bindings, updated in place:
     ``eq`` J^T tau = b (per sample), ``cost`` 0.5 tau^T Q tau (per sample), ``pre`` the preload
-    row B^T tau in [lo, hi] (per sample and branch) and ``box`` the pattern bounds (per pattern).
+    rows mu = N^+ tau in [lo, hi] (B^T tau for n = 4; per sample and branch) and ``box`` the
+    pattern bounds (per pattern).
     """
 
     def __init__(self, n: int, minmax: bool, preload: bool) -> None:
@@ -66,7 +67,10 @@ class _Program:
         self.box = prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), tau).evaluator()
         self.pre = None
         if preload:
-            self.pre = prog.AddLinearConstraint(np.ones((1, n)), [0.0], [np.inf], tau).evaluator()
+            d = max(n - 3, 1)
+            self.pre = prog.AddLinearConstraint(
+                np.ones((d, n)), np.zeros(d), np.full(d, np.inf), tau
+            ).evaluator()
         self.cost = None
         if minmax:
             t = prog.NewContinuousVariables(1, "t")
@@ -134,8 +138,10 @@ def solve_mp(problem: AllocationProblem, bar=None) -> tuple[np.ndarray, np.ndarr
     LB = problem.lb[None] / s[:, None, None]  # (N, P, n)
     UB = problem.ub[None] / s[:, None, None]
     BR = np.array(problem.branches)[None] / s[:, None, None]  # (N, nb, 2)
-    BRlo, BRhi = BR[..., :1].copy(), BR[..., 1:].copy()
-    Brow = problem.B[:, None, :].copy()  # (N, 1, n)
+    d = max(n - 3, 1)  # preload rows: every component of mu in the branch's interval
+    BRlo = np.repeat(BR[..., :1], d, axis=2)  # (N, nb, d)
+    BRhi = np.repeat(BR[..., 1:], d, axis=2)
+    Brow = np.ascontiguousarray(problem.Np)  # (N, d, n): mu = N^+ tau (B^T tau for n = 4)
     zeros = np.zeros(n)
     per_sample_q = prg.cost is not None and problem.method not in ("min-norm", "weighted")
     if prg.cost is not None:

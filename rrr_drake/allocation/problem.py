@@ -2,7 +2,9 @@
 
 Conventions: torques in N m, the null direction ``B`` (N, n) of J^T (zeros for n = 3), the
 minimum-norm torque ``tau0 = (J^T)^+ b`` (Eq. 19), and every torque of the balance on the line
-``tau0 + mu B`` (Eq. 21). Sign patterns are in :func:`sign_patterns` order.
+``tau0 + mu B`` (Eq. 21). For n > 4 the torques fill the plane ``tau0 + N mu`` with the null
+basis ``N`` (N, n, n - 3) of :func:`null_basis` and mu in R^(n - 3) (Muller 2005); for n = 4,
+N = B[..., None]. Sign patterns are in :func:`sign_patterns` order.
 """
 
 from __future__ import annotations
@@ -54,6 +56,11 @@ ACTIVE_TOL = 1.0e-8
 #: null_direction refuses a J whose cofactor vector is below this times max |J_ik|^3 (the
 #: scale of a 3x3 minor): rank deficient to rounding.
 RANK_TOL = 1.0e-12
+
+#: null_basis refuses a sample where the basis' entry on an extra chain, |det J_123| over the
+#: norm of its 4-chain cofactor vector (between 0 and 1), is below this: chains 1-3 singular,
+#: the columns dependent to within sqrt(RANK_TOL) (the cofactors are products of three J).
+BASIS_TOL = 1.0e-6
 
 #: Samples per block in the closed form (caps memory at a few tens of MB for any N).
 CHUNK = 4096
@@ -115,6 +122,80 @@ def null_direction(J: np.ndarray) -> np.ndarray:
     return C / norm[:, None]
 
 
+def reference_chains(J: np.ndarray) -> tuple[int, int, int]:
+    """The three chains (0-based) whose 3x3 Jacobian is best conditioned over the batch.
+
+    The triple maximising min over the samples of sigma_min / sigma_max of its rows of J: the
+    null basis of :func:`null_basis` is measured against it and degenerates only where it is
+    singular, so the best triple keeps the mu_j coordinates well scaled along the whole move.
+    Ties (e.g. a symmetric design) go to the first triple in lexicographic order.
+
+    Args:
+        J: (N, n, 3) Jacobians.
+    """
+    J = np.asarray(J, dtype=float)
+    n = J.shape[1]
+    if n <= 4:
+        return (0, 1, 2)
+    best, arg = -1.0, (0, 1, 2)
+    for T in itertools.combinations(range(n), 3):
+        sv = np.linalg.svd(J[:, list(T), :], compute_uv=False)
+        worst = float((sv[:, -1] / sv[:, 0]).min())
+        if worst > best * (1.0 + 1e-9):
+            best, arg = worst, T
+    return arg
+
+
+def null_basis(J: np.ndarray, reference: tuple[int, int, int] = (0, 1, 2)) -> np.ndarray:
+    """Null basis N (N, n, n - 3) of J^T: one column per chain outside ``reference``.
+
+    The column of chain c (the j-th chain not in ``reference``, in order) is
+    :func:`null_direction` of the 4-chain sub-Jacobian of the reference chains and c (rows in
+    ascending order), zero on the other chains: the internal force of the closed loop in which
+    chain c pushes against the three reference chains. It is unit and continuous in J; for
+    n = 4 it is B itself whatever the reference. The columns are independent where the
+    reference chains alone are not singular (their entries on the other chains form a diagonal
+    of +-det of the reference 3x3 minor).
+
+    Args:
+        J: (N, n, 3) Jacobians, n >= 4.
+        reference: the three reference chains, 0-based (:func:`reference_chains`).
+
+    Returns:
+        N (N, n, n - 3), J^T N = 0, unit columns.
+
+    Raises:
+        AllocationError: a 4-chain sub-Jacobian is rank deficient, or the reference chains are
+            singular (the columns are then dependent), at some sample.
+    """
+    J = np.asarray(J, dtype=float)
+    if J.ndim != 3 or J.shape[2] != 3 or J.shape[1] < 4:
+        raise AllocationError(f"null_basis: J must be (N, n >= 4, 3), got shape {J.shape}")
+    n = J.shape[1]
+    ref = sorted(int(i) for i in reference)
+    if len(set(ref)) != 3 or ref[0] < 0 or ref[-1] >= n:
+        raise AllocationError(f"null_basis: reference chains {reference}: want 3 of 0..{n - 1}")
+    others = [c for c in range(n) if c not in ref]
+    out = np.zeros(J.shape[:2] + (n - 3,))
+    for j, c in enumerate(others):
+        rows = sorted(ref + [c])
+        try:
+            out[:, rows, j] = null_direction(J[:, rows, :])
+        except AllocationError as exc:
+            chains = ", ".join(str(r + 1) for r in rows)
+            raise AllocationError(f"null_basis: chains {chains}: {exc}") from None
+    diag = np.abs(out[:, others, np.arange(n - 3)]).min(axis=1)
+    bad = ~(diag > BASIS_TOL)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        chains = ", ".join(str(r + 1) for r in ref)
+        raise AllocationError(
+            f"null_basis: the reference chains {chains} are singular at sample {k} (the "
+            "internal-force coordinates mu_j are measured against them)"
+        )
+    return out
+
+
 def trapezoid_weights(t: np.ndarray) -> np.ndarray:
     """Quadrature weights w with sum(w f) = trapezoid integral of f over t (ones for N = 1)."""
     t = np.asarray(t, dtype=float)
@@ -133,7 +214,7 @@ class AllocationProblem:
 
     Attributes:
         method: one of :data:`METHODS`.
-        n: number of motors (3 or 4).
+        n: number of motors (>= 3).
         names, S: the 2^n sign patterns, (P,) names and (P, n) signs.
         lb, ub: (P, n) bounds on tau in each pattern, N m.
         tau_min, tau_max: (n,) dead band and limits, N m.
@@ -143,10 +224,15 @@ class AllocationProblem:
         tiebreak: eps of the power tie-break, (rad/s)^2 (0 for other methods).
         J, b: (N, n, 3) Jacobians and (N, 3) platform wrenches.
         tau0: (N, n) Eq. 19 torques (J^T)^+ b.
-        B: (N, n) null directions (zeros for n = 3).
+        B: (N, n) null directions (n = 4; zeros for n = 3 and n > 4).
+        Nb: (N, n, d) null basis, d = n - 3 (:func:`null_basis`; B[..., None] for n = 4).
+        reference: the three chains (0-based) the basis is measured against
+            (:func:`reference_chains`; (0, 1, 2) for n <= 4).
+        Np: (N, d, n) its pseudo-inverse: mu = Np tau (Np tau0 = 0; B[:, None] for n = 4).
         t: (N,) sample times, s.
         scale: (N,) torque scale max(|tau0|_inf, mu_min, max tau_min), 1 where all are 0, N m.
-        mu_star: (N,) unconstrained optimum on the line of a quadratic objective, N m.
+        mu_star: (N,) unconstrained optimum on the line of a quadratic objective, N m
+            (n = 4; zeros otherwise).
     """
 
     method: str
@@ -168,10 +254,18 @@ class AllocationProblem:
     t: np.ndarray
     scale: np.ndarray
     mu_star: np.ndarray
+    Nb: np.ndarray
+    Np: np.ndarray
+    reference: tuple[int, int, int] = (0, 1, 2)
 
     @property
     def N(self) -> int:
         return int(self.J.shape[0])
+
+    @property
+    def d(self) -> int:
+        """Degree of actuation redundancy n - 3: the dimension of mu."""
+        return self.n - 3
 
     @property
     def P(self) -> int:
@@ -332,6 +426,7 @@ def prepare_problem(
     weights=None,
     t=None,
     tiebreak: float | None = None,
+    reference: tuple[int, int, int] | None = None,
 ) -> AllocationProblem:
     """Validate the settings and arrays and build the problem (arguments as ``allocate``).
 
@@ -347,11 +442,6 @@ def prepare_problem(
             f"preload sign {preload_sign!r}: expected one of {', '.join(PRELOAD_SIGNS)}"
         )
     n = mech.n
-    if n not in (3, 4):
-        raise AllocationError(
-            f"{mech.name}: allocation supports 3 or 4 chains (at most one degree of actuation "
-            f"redundancy), got {n}"
-        )
     J, b, theta_dot, t = _arrays(mech, J, b, theta_dot, t)
     N = J.shape[0]
     tmin, tmax = _bounds(mech, method, tau_min, tau_max, preload_min)
@@ -360,6 +450,15 @@ def prepare_problem(
     names, S = sign_patterns(n)
     tau0 = min_norm_torques(J, b)
     B = null_direction(J) if n == 4 else np.zeros((N, n))
+    if n == 4:
+        Nb, Np = B[:, :, None], B[:, None, :]
+    elif n > 4:
+        if reference is None:
+            reference = reference_chains(J)
+        Nb = null_basis(J, reference)
+        Np = np.linalg.pinv(Nb)
+    else:
+        Nb, Np = np.zeros((N, n, 0)), np.zeros((N, 0, n))
     floor = max(preload[0] if preload else 0.0, float(tmin.max()))
     scale = np.maximum(np.abs(tau0).max(axis=1), floor)
     scale = np.where(scale > 0, scale, 1.0)
@@ -390,6 +489,9 @@ def prepare_problem(
         t=t,
         scale=scale,
         mu_star=mu_star,
+        Nb=Nb,
+        Np=Np,
+        reference=tuple(sorted(reference)) if (n > 4 and reference is not None) else (0, 1, 2),
     )
 
 
@@ -404,6 +506,14 @@ def objective(problem: AllocationProblem, tau: np.ndarray) -> np.ndarray:
         return np.abs(tau).max(axis=-1)
     q = problem.q.reshape(problem.q.shape[:1] + (1,) * (tau.ndim - 2) + problem.q.shape[1:])
     return (q * tau**2).sum(axis=-1)
+
+
+def coords(problem: AllocationProblem, tau: np.ndarray) -> np.ndarray:
+    """The preload mu of torques tau (N, ..., n): B^T tau (N, ...) for n <= 4, N^+ tau
+    (N, ..., n - 3) for n > 4."""
+    if problem.n <= 4:
+        return np.einsum("n...i,ni->n...", tau, problem.B)
+    return np.einsum("n...i,nji->n...j", tau, problem.Np)
 
 
 def on_line(problem: AllocationProblem, mu: np.ndarray) -> np.ndarray:

@@ -17,7 +17,8 @@ class PatternSolutions:
     Attributes:
         tau: (N, P, n) torques of the chosen preload branch, N m (for 'mp' the solver's own
             answer), NaN where infeasible.
-        mu: (N, P) B^T tau, N m, NaN where infeasible.
+        mu: (N, P) B^T tau (n <= 4) or (N, P, n - 3) N^+ tau (n > 4), N m, NaN where
+            infeasible.
         cost: (N, P) objective of ``tau``, inf where infeasible.
         key: (N, P) what the choice of pattern minimises (see ``strategies``), inf where
             infeasible; ties within ``tie_tol`` (N,).
@@ -26,7 +27,8 @@ class PatternSolutions:
         failed: (N, P) bool, solves that ended neither solved nor infeasible.
         tau_branches: (N, P, nb, n) torques of every branch; feasible_branches and
             failed_branches (N, P, nb) the verdicts per branch.
-        names: pattern names; solver: 'Clarabel' or 'closed form'.
+        names: pattern names; solver: 'Clarabel', 'closed form', or for n > 4
+            'active-set enumeration' (quadratic methods) or 'HiGHS' (min-max).
         seconds: wall time of the solves, s.
     """
 
@@ -60,7 +62,8 @@ class Disagreement:
 
 @dataclass(frozen=True)
 class Certificate:
-    """The MathematicalProgram's answer checked against the exact closed form.
+    """The MathematicalProgram's answer checked against the exact closed form (n <= 4) or the
+    exact enumeration (n > 4, ``reference``).
 
     Sub-problem figures compare the two backends on every (sample, pattern, branch) that both
     call feasible; chosen figures compare the returned allocation with the closed form's own.
@@ -83,6 +86,8 @@ class Certificate:
         max_violation: largest bound violation of the returned torques, N m (0 if none).
         agree_rel: the torque tolerance for declaring agreement, relative to the torque scale.
         mp_seconds, closed_form_seconds: wall time of each backend on this problem, s.
+        reference: the exact backend compared with ('closed form'; for n > 4 'active-set
+            enumeration' or 'HiGHS').
     """
 
     n_subproblems: int
@@ -103,6 +108,7 @@ class Certificate:
     agree_rel: float
     mp_seconds: float
     closed_form_seconds: float
+    reference: str = "closed form"
 
     @property
     def agrees(self) -> bool:
@@ -132,6 +138,7 @@ class Certificate:
             "max_violation_N_m": self.max_violation,
             "mp_seconds": self.mp_seconds,
             "closed_form_seconds": self.closed_form_seconds,
+            **({} if self.reference == "closed form" else {"reference": self.reference}),
         }
 
 
@@ -142,7 +149,8 @@ class AllocationResult:
     Attributes:
         t: sample times (N,), s (the sample index when none was given).
         tau: motor torques (N, n), N m; NaN at infeasible samples.
-        mu: preload mu = B^T tau (N,), N m (0 for n = 3, which has no null direction).
+        mu: preload mu = B^T tau (N,), N m (0 for n = 3, which has no null direction); for
+            n > 4 its coordinates in the null basis, mu = N^+ tau (N, n - 3) (mu_1..mu_{n-3}).
         pattern: chosen sign pattern per sample, e.g. '-+-+' ('' where infeasible).
         cost: the minimised objective at tau (N,): N^2 m^2 (min-norm, weighted), N m (min-max),
             W^2 (power, including the tie-break term); NaN where infeasible.
@@ -156,7 +164,7 @@ class AllocationResult:
         switches: hold mode: (t, from_pattern, to_pattern) at each pattern change (t = first
             sample of the new pattern); per-sample mode: the pattern changes of the choice.
         hold_pattern: whether one pattern was held (fewest switches) rather than chosen per sample.
-        B: null directions (N, n) (zeros for n = 3).
+        B: null directions (N, n) (zeros for n = 3 and n > 4, see ``Nb``).
         tau_min, tau_max: the bounds used (n,), N m (0 and inf for power-unbounded).
         preload: the preload constraint used: (mu_min, sign), or None.
         tiebreak: eps of the power tie-break, (rad/s)^2 (0 for other methods).
@@ -164,6 +172,8 @@ class AllocationResult:
             infeasible (after a retry with default settings); counted as infeasible.
         certificate: for the 'mp' backend, its answer checked against the closed form
             (:class:`Certificate`); None for the closed form.
+        Nb: null basis (N, n, n - 3) (:func:`rrr_drake.allocation.null_basis`): tau =
+            (J^T)^+ b + Nb mu.
     """
 
     t: np.ndarray
@@ -185,13 +195,15 @@ class AllocationResult:
     tiebreak: float = 0.0
     solver_failures: int = 0
     certificate: Certificate | None = None
+    Nb: np.ndarray | None = None
+    reference: tuple[int, int, int] = (0, 1, 2)
 
     def __post_init__(self) -> None:
         N = self.t.shape[0]
         n = self.tau.shape[1] if self.tau.ndim == 2 else -1
         checks = {
             "tau": (self.tau, (N, n)),
-            "mu": (self.mu, (N,)),
+            "mu": (self.mu, (N,) if n <= 4 else (N, n - 3)),
             "pattern": (self.pattern, (N,)),
             "cost": (self.cost, (N,)),
             "status": (self.status, (N,)),

@@ -6,22 +6,26 @@ import time
 
 import numpy as np
 
-from rrr_drake.allocation.binding import active, binding_text, diagnose
+from rrr_drake.allocation.binding import active, binding_text, diagnose, diagnose_enumerated
 from rrr_drake.allocation.certificate import certify
 from rrr_drake.allocation.closed_form import Segments, closed_form_mu, segments
+from rrr_drake.allocation.enumeration import reference_name, solve_enumeration
 from rrr_drake.allocation.hold import hold_path
 from rrr_drake.allocation.mp import MP_FEAS_REL, SOLVER_NAME, solve_mp
 from rrr_drake.allocation.problem import (
     BACKENDS,
     FEAS_TOL,
     AllocationProblem,
+    coords,
     objective,
+    objective_scale,
     on_line,
     prepare_problem,
     trapezoid_weights,
 )
 from rrr_drake.allocation.result import AllocationResult, PatternSolutions
 from rrr_drake.allocation.strategies import (
+    TIE_RTOL,
     choose_branch,
     closed_form_key,
     closed_form_tie_tol,
@@ -49,13 +53,21 @@ def solve_problem(
     """Solve every (sample, pattern, branch) with ``backend`` and pick each pattern's branch.
 
     'mp': the solver's verdicts and torques, ranked by the cost of its torques; 'closed-form':
-    the exact segments and optima. ``progress`` advances over the samples (mp only).
+    the exact segments and optima (n <= 4), or for n > 4 the exact enumeration of
+    :mod:`rrr_drake.allocation.enumeration`, ranked by cost. ``progress`` advances over the
+    samples (mp, and the enumeration).
     """
     _check_backend(backend)
     t0 = time.perf_counter()
     if backend == "mp":
         X, ok, failed = solve_mp(problem, progress)
         key, tol, solver = mp_key(problem, X), mp_tie_tol(problem), SOLVER_NAME
+    elif problem.n > 4:
+        X, ok, _ = solve_enumeration(problem, progress)
+        key = objective(problem, np.where(ok[..., None], X, 0.0))
+        # exact to rounding (~1e-15 relative): ties only between equal optima
+        tol, solver = TIE_RTOL * objective_scale(problem), reference_name(problem)
+        failed = np.zeros_like(ok)
     else:
         seg = segments(problem) if seg is None else seg
         mu = closed_form_mu(problem, seg)
@@ -73,7 +85,7 @@ def solve_problem(
     feasible = pick(ok)
     return PatternSolutions(
         tau=tau,
-        mu=np.einsum("npi,ni->np", tau, problem.B),
+        mu=coords(problem, tau),
         cost=np.where(feasible, objective(problem, tau), np.inf),
         key=pick(key),
         tie_tol=tol,
@@ -132,7 +144,9 @@ def _contract(problem, tau, mu, p, br, ok):
     over = np.maximum(problem.tau_min - st, st - problem.tau_max).max(axis=1)
     if problem.has_preload:
         br_b = np.array(problem.branches)[br]
-        over = np.maximum(over, np.maximum(br_b[:, 0] - mu, mu - br_b[:, 1]))
+        m = mu.reshape(mu.shape[0], -1)  # (N, d): every component in the branch
+        pre = np.maximum(br_b[:, :1] - m, m - br_b[:, 1:]).max(axis=1)
+        over = np.maximum(over, pre)
     res, over = np.where(ok, res, 0.0), np.maximum(np.where(ok, over, 0.0), 0.0)
     return float(res.max()), float(over.max()), int(np.argmax(np.maximum(res, over)))
 
@@ -153,11 +167,12 @@ def allocate(
     backend: str = "mp",
     t=None,
     tiebreak: float | None = None,
+    reference: tuple[int, int, int] | None = None,
 ) -> AllocationResult:
     """Allocate motor torques with J^T tau = b along N samples.
 
     Args:
-        mech: the mechanism (n = 3 or 4 chains).
+        mech: the mechanism (n >= 3 chains).
         J: (N, n, 3) Jacobians; b: (N, 3) platform wrenches; theta_dot: (N, n) motor rates.
         method: one of :data:`METHODS` (see the package docstring).
         tau_min: dead band, N m, scalar or (n,): tau_min <= s_i tau_i in pattern s (>= 0).
@@ -174,6 +189,10 @@ def allocate(
         t: sample times (N,), for switch times, the hold cost weights and messages.
         tiebreak: absolute eps of the power tie-break, (rad/s)^2; default relative to the batch
             (:data:`TIEBREAK_REL`). Pass it when allocating sample by sample.
+        reference: n > 4: the three chains (0-based) the null basis and mu_j are measured
+            against; default the best conditioned over the batch
+            (:func:`~rrr_drake.allocation.problem.reference_chains`). Pass it, like
+            ``tiebreak``, when allocating a batch in parts.
 
     Raises:
         AllocationError: bad settings (unknown method, tau_min > tau_max, negative limits, a
@@ -183,22 +202,25 @@ def allocate(
     problem = prepare_problem(
         mech, J, b, theta_dot, method=method, tau_min=tau_min, tau_max=tau_max,
         preload_min=preload_min, preload_sign=preload_sign, weights=weights, t=t,
-        tiebreak=tiebreak,
+        tiebreak=tiebreak, reference=reference,
     )  # fmt: skip
     N, n = problem.N, problem.n
-    seg = segments(problem)
+    seg = segments(problem) if n <= 4 else None
     if backend == "mp":
         P, nb = problem.P, len(problem.branches)
         label = f"allocate {problem.method} ({SOLVER_NAME}, {P * nb} solves/sample)"
         with Progress(N, label) as bar:
             sol = solve_problem(problem, "mp", progress=bar)
+    elif n > 4:
+        with Progress(N, f"allocate {problem.method} ({reference_name(problem)})") as bar:
+            sol = solve_problem(problem, "closed-form", progress=bar)
     else:
         sol = solve_problem(problem, "closed-form", seg=seg)
     tau, p, ok = _chosen(problem, sol, hold_pattern)
     rows = np.arange(N)
     br = sol.branch[rows, p]
-    mu = np.einsum("ni,ni->n", np.where(ok[:, None], tau, 0.0), problem.B)
-    mu = np.where(ok, mu, np.nan)
+    mu = coords(problem, np.where(ok[:, None], tau, 0.0))
+    mu = np.where(ok.reshape((N,) + (1,) * (mu.ndim - 1)), mu, np.nan)
     cost = np.where(ok, objective(problem, np.where(ok[:, None], tau, 0.0)), np.nan)
 
     # The contract: J^T tau = b and every bound, to FEAS_TOL (closed form) or to the solver's
@@ -211,15 +233,21 @@ def allocate(
             f"{res:.3g}, bound violation {over:.3g} (allowed {allowed:.3g})"
         )
 
-    certificate = cf_ok = None
+    certificate = cf_ok = cf = None
     if backend == "mp":
         t0 = time.perf_counter()
-        cf = solve_problem(problem, "closed-form", seg=seg)
+        label = f"certify ({reference_name(problem)})"
+        if n > 4:
+            with Progress(N, label) as bar:
+                cf = solve_problem(problem, "closed-form", progress=bar)
+        else:
+            cf = solve_problem(problem, "closed-form", seg=seg)
         chosen_cf = _chosen(problem, cf, hold_pattern)
         cf_ok = chosen_cf[2]
         certificate = certify(
             problem, sol, cf, (tau, p, ok), chosen_cf,
             residual=res, violation=over, cf_seconds=time.perf_counter() - t0,
+            reference=cf.solver,
         )  # fmt: skip
 
     names = np.array(problem.names, dtype=object)
@@ -231,8 +259,10 @@ def allocate(
                 "no pattern feasible by the solver's verdict (the closed form finds a feasible "
                 "pattern: see the certificate)"
             )
-        else:
+        elif seg is not None:
             binding[k] = diagnose(problem, seg, int(k))
+        else:
+            binding[k] = diagnose_enumerated(problem, int(k))
 
     switches = []
     ch = np.flatnonzero(ok)
@@ -243,7 +273,7 @@ def allocate(
     return AllocationResult(
         t=problem.t,
         tau=tau,
-        mu=mu if n == 4 else np.where(ok, 0.0, np.nan),
+        mu=mu if n >= 4 else np.where(ok, 0.0, np.nan),
         pattern=pattern,
         cost=cost,
         status=np.where(ok, "ok", "infeasible"),
@@ -260,4 +290,6 @@ def allocate(
         tiebreak=problem.tiebreak,
         solver_failures=int(np.count_nonzero(sol.failed)),
         certificate=certificate,
+        Nb=problem.Nb,
+        reference=problem.reference,
     )

@@ -54,9 +54,11 @@ LARGE_N = 10_000
 
 
 def allocate_columns(n: int, *, drives: bool = False) -> list[str]:
-    """The ``allocate`` CSV header (a contract): t, tau_1..tau_n, mu, pattern, cost, status;
+    """The ``allocate`` CSV header (a contract): t, tau_1..tau_n, mu, pattern, cost, status
+    (for n > 4 mu_1..mu_{n-3}, the preload's coordinates in the null basis, in place of mu);
     with drives followed by tau_motor_1..n (the motor-shaft torques)."""
-    cols = ["t"] + numbered("tau", n) + ["mu", "pattern", "cost", "status"]
+    mu = ["mu"] if n <= 4 else numbered("mu", n - 3)
+    cols = ["t"] + numbered("tau", n) + mu + ["pattern", "cost", "status"]
     return cols + (numbered("tau_motor", n) if drives else [])
 
 
@@ -86,8 +88,17 @@ def print_summary(result: allocation.AllocationResult, s: dict) -> None:
         f"  energy {s['energy_J']:.6g} J (integral of sum_i |tau_i thetadot_i| dt, "
         "no credit for regeneration)"
     )
-    if n > 3:
+    if n == 4:
         print(f"  preload mu = B^T tau in [{s['mu_min']:.6g}, {s['mu_max']:.6g}] N m")
+    elif n > 4:
+        ref = result.reference
+        others = [c + 1 for c in range(n) if c not in ref]
+        against = ", ".join(str(c + 1) for c in ref)
+        which = ", ".join(f"mu_{j + 1}: chain {c}" for j, c in enumerate(others))
+        print(
+            f"  preload mu_1..mu_{n - 3} (tau = tau0 + N mu; {which}, against chains {against}) "
+            f"in [{s['mu_min']:.6g}, {s['mu_max']:.6g}] N m"
+        )
     pats = ", ".join(f"{k} x{v}" for k, v in sorted(s["patterns"].items(), key=lambda kv: -kv[1]))
     print(f"  sign patterns used: {pats}")
     if result.switches:
@@ -110,9 +121,10 @@ def print_certificate(cert: allocation.Certificate, solver: str, max_listed: int
         pat, k, t = cert.worst_tau_gap
         where = f", at {pat} sample {k}, t = {t:.6g} s"
     verdict = "agree" if cert.agrees else "DISAGREE"
+    unit = "torque scale" if cert.reference == "closed form" else "torque scale or |tau|"
     print(
-        f"  certificate, {solver} vs the closed form: {verdict} (tolerance {cert.agree_rel:g} "
-        f"of the torque scale)"
+        f"  certificate, {solver} vs the {cert.reference}: {verdict} (tolerance "
+        f"{cert.agree_rel:g} of the {unit})"
     )
     print(
         f"    feasibility disagreements: {cert.n_disagreements} of {cert.n_subproblems} "
@@ -120,11 +132,12 @@ def print_certificate(cert: allocation.Certificate, solver: str, max_listed: int
     )
     print(
         f"    torque gap max {cert.max_tau_gap:.3g} N m ({cert.max_tau_gap_rel:.2g} of the "
-        f"torque scale{where}); cost gap max {cert.max_cost_gap:.3g} {cert.cost_unit} "
+        f"{unit}{where}); cost gap max {cert.max_cost_gap:.3g} {cert.cost_unit} "
         f"({cert.max_cost_gap_rel:.2g} relative)"
     )
     print(
-        f"    returned torques vs the closed form's allocation: max {cert.max_chosen_tau_gap:.3g}"
+        f"    returned torques vs the {cert.reference}'s allocation: max "
+        f"{cert.max_chosen_tau_gap:.3g}"
         f" N m, cost excess {cert.max_chosen_cost_excess:.3g} {cert.cost_unit}, pattern differs "
         f"at {cert.n_pattern_differs} samples; |J^T tau - b| <= {cert.max_residual:.2g}, bound "
         f"violation <= {cert.max_violation:.2g} N m"
@@ -133,7 +146,7 @@ def print_certificate(cert: allocation.Certificate, solver: str, max_listed: int
         branch = f" branch {d.branch}" if d.branch else ""
         print(
             f"    disagreement: pattern {d.pattern}{branch} sample {d.sample} (t = {d.t:.6g} s): "
-            f"solver {d.mp}, closed form {d.closed_form}"
+            f"solver {d.mp}, {cert.reference} {d.closed_form}"
         )
     if cert.n_disagreements > max_listed:
         print(f"    ... {cert.n_disagreements - max_listed} more (all listed in --json)")
@@ -198,6 +211,9 @@ def run(args: argparse.Namespace) -> int:
         mu_min, sign = result.preload
         pre = {"positive": "mu >= {}", "negative": "mu <= -{}", "either": "|mu| >= {}"}[sign]
         pre = pre.format(f"{mu_min:g}") + " N m"
+        if result.n > 4:
+            every = {"positive": "every", "negative": "every", "either": "all of one sign,"}
+            pre = f"{every[sign]} mu_j, j = 1..{result.n - 3}: " + pre.replace("mu", "mu_j")
     print(
         f"  bounds: tau_min {_fmt(result.tau_min, '{:g} ').strip()} N m, "
         f"tau_max {_fmt(result.tau_max, '{:g} ').strip()} N m; preload {pre}"
