@@ -39,14 +39,23 @@ MP_FEAS_REL = 1.0e-8
 #: Clarabel settings besides the tolerances: the KKT systems are 4-8 dimensional and O(1)
 #: scaled, iterative refinement changed no digit of the torques here and costs a quarter of
 #: the time, so it is off; a solve that ends neither solved nor infeasible is retried once with
-#: Clarabel's defaults (refinement on, tolerances 1e-8). Infeasibility is detected with
-#: Clarabel's default tol_infeas_abs = tol_infeas_rel = 1e-8 (in scaled units).
+#: Clarabel's defaults (refinement on, tolerances 1e-8), and if that ends the same way once more
+#: with equilibration off (RETRY_NO_EQUILIBRATION). Infeasibility is detected with Clarabel's
+#: default tol_infeas_abs = tol_infeas_rel = 1e-8 (in scaled units).
 SETTINGS = {
     "tol_gap_abs": SOLVER_TOL,
     "tol_gap_rel": SOLVER_TOL,
     "tol_feas": SOLVER_TOL,
     "iterative_refinement_enable": 0,
 }
+
+
+#: The last retry: Clarabel's defaults with Ruiz equilibration off. Seen on a 6-RRR (the
+#: power objective's weights spread 30:1, two tau_min bounds active): with equilibration the
+#: solve stalls at the iteration limit 0.5 N m from the optimum, with defaults and with 1000
+#: iterations alike; without it it converges in 12 iterations to the exact enumeration's
+#: optimum. The programmes are already O(1) scaled, so equilibration has little to add.
+RETRY_NO_EQUILIBRATION = {"equilibrate_enable": 0}
 
 
 class _Program:
@@ -89,6 +98,9 @@ class _Program:
         for key, value in SETTINGS.items():
             self.options.SetOption(sid, key, value)
         self.fallback = SolverOptions()
+        self.last_resort = SolverOptions()
+        for key, value in RETRY_NO_EQUILIBRATION.items():
+            self.last_resort.SetOption(sid, key, value)
 
 
 @lru_cache(maxsize=16)
@@ -167,10 +179,12 @@ def solve_mp(problem: AllocationProblem, bar=None) -> tuple[np.ndarray, np.ndarr
                     set_box(LBk[p], UBk[p])
                     r = solve(prog, None, opts)
                     status = r.get_solution_result()
-                    if status not in infeasible and status != success:
-                        r = solve(prog, None, prg.fallback)
+                    for retry in (prg.fallback, prg.last_resort):
+                        if status in infeasible or status == success:
+                            break
+                        r = solve(prog, None, retry)
                         status = r.get_solution_result()
-                        failed[k, p, br] = status != success and status not in infeasible
+                    failed[k, p, br] = status != success and status not in infeasible
                     if status == success:
                         X[k, p, br] = sk * r.get_x_val()[:n]
             if bar is not None and k % 64 == 63:
