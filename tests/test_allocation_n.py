@@ -118,10 +118,8 @@ def test_mathematical_program_agrees_with_the_enumeration(n, kw):
     kw = dict(kw)
     if "weights" in kw:
         kw["weights"] = kw["weights"][:n]
-    if kw["method"] == "min-max":
-        sl = slice(0, None, 5)  # HiGHS is called once per sub-problem: fewer samples
-    else:
-        sl = slice(None)
+    # HiGHS is called once per sub-problem: fewer samples for min-max
+    sl = slice(0, None, 5) if kw["method"] == "min-max" else slice(None)
     r = al.allocate(
         mech, dyn.J[sl], dyn.b[sl], dyn.theta_dot[sl], t=traj.t[sl], hold_pattern=True, **kw
     )
