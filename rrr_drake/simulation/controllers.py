@@ -80,7 +80,7 @@ class PlanSource(LeafSystem):
             "xi_dot_ref": p.xi_dot,
             "tau_plan": p.tau,
             "tau_motor_plan": p.tau if tau_motor is None else np.asarray(tau_motor, float),
-            "mu_plan": p.mu[:, None],
+            "mu_plan": p.mu[:, None] if p.mu.ndim == 1 else p.mu,
             "wrench_plan": wrench,
         }
         if p.Lam is not None:
@@ -272,7 +272,7 @@ class ComputedTorqueController(_TorqueController):
         self._dynamics = SampleInverseDynamics(mech)
         for name in ("x_ref", "xi_ref", "xi_dot_ref"):
             self.DeclareVectorInputPort(name, 3)
-        self.DeclareVectorInputPort("mu_plan", 1)
+        self.DeclareVectorInputPort("mu_plan", max(mech.n - 3, 1))
         self.DeclareVectorInputPort("wrench_plan", 3)
         self._declare_torque_outputs(mech.n)
 
@@ -289,7 +289,8 @@ class ComputedTorqueController(_TorqueController):
         b, _, theta_ddot = self._dynamics(x, xi, a_cmd, w)
         tau = J @ np.linalg.solve(J.T @ J, b)
         if B is not None:
-            tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
+            mu = self.GetInputPort("mu_plan").Eval(context)
+            tau += mu[0] * B if B.ndim == 1 else B @ mu
         if not self.drives:
             return tau, tau
         theta_dot = state[s.nq :][s.v1]

@@ -147,7 +147,7 @@ def build_simulation(
     builder = DiagramBuilder()
     plant, bodies = add_plant(builder, mech, time_step=plan.h, reactions=cross_check)
     smap = StateMap.of(plant, mech.n)
-    kin = ActualKinematics(mech, smap)
+    kin = ActualKinematics(mech, smap, plan.reference)
     model = model or mech
     if model.n != mech.n:
         raise SimulationError("the controller's model must have the mechanism's chains")

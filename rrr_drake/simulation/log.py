@@ -22,12 +22,14 @@ CSV_FORMAT = "%.12g"
 
 def csv_columns(n: int, *, drives: bool = False) -> list[str]:
     """The ``simulate`` CSV header (a contract): t, the planned and simulated pose, the
-    applied torques, the largest loop gap and the preload present; with drives also
-    ``play_1..n``, ``flank_1..n`` and ``tau_mesh_1..n``."""
+    applied torques, the largest loop gap and the preload present (for n > 4 its coordinates
+    ``mu_1..mu_{n-3}`` in the null basis); with drives also ``play_1..n``, ``flank_1..n`` and
+    ``tau_mesh_1..n``."""
     cols = (
         ["t", "x_ref", "y_ref", "phi_ref", "x", "y", "phi"]
         + [f"tau_{i}" for i in range(1, n + 1)]
-        + ["loop_gap", "mu"]
+        + ["loop_gap"]
+        + (["mu"] if n <= 4 else [f"mu_{j}" for j in range(1, n - 2)])
     )
     if drives:
         for name in ("play", "flank", "tau_mesh"):
@@ -117,7 +119,8 @@ class SimulationResult:
         q: Drake's generalized positions, (K, nq).
         tau: applied motor torques over the step that starts at t[k], (K, n).
         loop_gap: largest loop-closure gap from Drake's frame poses, (K,), m.
-        mu: preload present, B(x)^T u at the simulated pose, (K,) (0 for n = 3).
+        mu: preload present, B(x)^T u at the simulated pose, (K,) (0 for n = 3); for n > 4
+            N(x)^+ u, (K, n - 3) (so are mu_plan and mu_reaction).
         mu_plan: the plan's preload at t[k], (K,).
         tau_reaction: motor torques rebuilt from Drake's joint reactions, (K, n) (NaN when
             the reactions were not evaluated); mu_reaction = B(x)^T tau_reaction, (K,).
@@ -294,14 +297,15 @@ class RunLog:
         K = plan.steps + 1 if keep_series else 0
         n = self.n
         nd = n if self.drives else 0
+        mu_shape = (K,) if n <= 4 else (K, n - 3)
         self._s = {
             "q": np.full((K, nq), np.nan),
             "x": np.full((K, 3), np.nan),
             "tau": np.full((K, n), np.nan),
             "loop_gap": np.full(K, np.nan),
-            "mu": np.full(K, np.nan),
+            "mu": np.full(mu_shape, np.nan),
             "tau_reaction": np.full((K, n), np.nan),
-            "mu_reaction": np.full(K, np.nan),
+            "mu_reaction": np.full(mu_shape, np.nan),
             "passive_torque": np.full(K, np.nan),
             "energy": np.full(K, np.nan),
             "kinetic": np.full(K, np.nan),
@@ -370,16 +374,20 @@ class RunLog:
         s.max_orientation_error = max(s.max_orientation_error, e_phi)
         s.max_loop_gap = max(s.max_loop_gap, m.gap)
         s.max_cond = max(s.max_cond, m.cond)
-        s.mu_min, s.mu_max = min(s.mu_min, m.mu), max(s.mu_max, m.mu)
-        mp = float(p.mu[k])
-        s.mu_plan_min, s.mu_plan_max = min(s.mu_plan_min, mp), max(s.mu_plan_max, mp)
+        # n > 4: the extremes over every component of mu
+        s.mu_min = min(s.mu_min, float(np.min(m.mu)))
+        s.mu_max = max(s.mu_max, float(np.max(m.mu)))
+        s.mu_plan_min = min(s.mu_plan_min, float(np.min(p.mu[k])))
+        s.mu_plan_max = max(s.mu_plan_max, float(np.max(p.mu[k])))
         mu_r = math.nan
         if m.tau_reaction is not None:
             s.max_reaction_mismatch = _nanmax(
                 s.max_reaction_mismatch, float(np.abs(applied - m.tau_reaction).max())
             )
             mu_r = m.mu_reaction
-            s.max_mu_reaction_mismatch = _nanmax(s.max_mu_reaction_mismatch, abs(m.mu - mu_r))
+            s.max_mu_reaction_mismatch = _nanmax(
+                s.max_mu_reaction_mismatch, float(np.max(np.abs(m.mu - mu_r)))
+            )
             s.max_passive_torque = _nanmax(s.max_passive_torque, m.passive)
         if self.keep_series:
             row = self._s
@@ -405,7 +413,8 @@ class RunLog:
                 self._replay.append((k, m.q.copy(), m.x.copy()))
             self._last = (k, m.q, m.x)
         if self.stream is not None:
-            row = [t, *x_ref.tolist(), *m.x.tolist(), *np.asarray(tau_out).tolist(), m.gap, m.mu]
+            row = [t, *x_ref.tolist(), *m.x.tolist(), *np.asarray(tau_out).tolist(), m.gap]
+            row += [m.mu] if self.n <= 4 else np.asarray(m.mu).tolist()
             if mesh is not None:
                 row += [*mesh.play.tolist(), *mesh.flank.tolist(), *mesh.tau_mesh.tolist()]
             self.stream.write(self._line % tuple(row))  # floats format faster than numpy's

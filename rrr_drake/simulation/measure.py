@@ -22,6 +22,14 @@ from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.state import ActualKinematics
 
 
+def _coords(B: np.ndarray, u: np.ndarray):
+    """The preload of torques u: B^T u (a float) for a null direction B (n,), the
+    coordinates N^+ u (n - 3,) for a null basis N (n, n - 3)."""
+    if B.ndim == 1:
+        return float(B @ u)
+    return np.linalg.lstsq(B, u, rcond=None)[0]
+
+
 @dataclass(frozen=True)
 class StepMeasurement:
     """One step's measurements.
@@ -32,7 +40,8 @@ class StepMeasurement:
         gap: largest loop gap, m.
         cond: cond(J) at the simulated pose (inf if singular).
         mode: sign of J_theta per chain (the working mode), (n,) bool.
-        mu: B(x)^T u, N m (0 for n = 3).
+        mu: B(x)^T u, N m (0 for n = 3); for n > 4 the coordinates N(x)^+ u in the null
+            basis, (n - 3,).
         tau_reaction: motor torques rebuilt from Drake's joint reactions, (n,), or None.
         mu_reaction: B(x)^T tau_reaction, N m (NaN without the reactions or for n = 3).
         passive: largest |moment about z| at a passive joint in Drake's reactions, N m, or NaN.
@@ -44,9 +53,9 @@ class StepMeasurement:
     gap: float
     cond: float
     mode: np.ndarray
-    mu: float
+    mu: float | np.ndarray
     tau_reaction: np.ndarray | None
-    mu_reaction: float
+    mu_reaction: float | np.ndarray
     passive: float
     kinetic: float
     potential: float
@@ -135,9 +144,9 @@ class StepMeasurements:
             gap=self.loop_gap(pc),
             cond=cond,
             mode=J_theta > 0,
-            mu=float(B @ u) if B is not None else 0.0,
+            mu=_coords(B, u) if B is not None else 0.0,
             tau_reaction=tau_r,
-            mu_reaction=float(B @ tau_r) if B is not None and tau_r is not None else math.nan,
+            mu_reaction=_coords(B, tau_r) if B is not None and tau_r is not None else math.nan,
             passive=passive,
             kinetic=plant.CalcKineticEnergy(pc),
             potential=plant.CalcPotentialEnergy(pc),

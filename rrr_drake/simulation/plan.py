@@ -44,7 +44,8 @@ class Plan:
             advance with the new velocities).
         wrench: planned external wrench on the platform at O' (world), (K+1, 3), or None.
         tau: planned (allocated) motor torques, (K+1, n).
-        mu: planned preload B^T tau, (K+1,) (0 for n = 3: no internal force exists).
+        mu: planned preload B^T tau, (K+1,) (0 for n = 3: no internal force exists); for
+            n > 4 its coordinates N^+ tau in the null basis, (K+1, n - 3).
         J: screw Jacobian of the plan, (K+1, n, 3).
         Lam: task-space inertia along the plan (b = Lam xi_dot + velocity and gravity terms),
             (K+1, 3, 3), or None when not asked for (only ``feedforward-pd`` needs it).
@@ -53,6 +54,7 @@ class Plan:
         theta_ddot: acceleration of link i1, (K+1, n), rad/s^2 (for the drives' motor torques).
         allocation: a label of the allocation used.
         name: the trajectory's name.
+        reference: n > 4: the three chains (0-based) the null basis of mu is measured against.
     """
 
     h: float
@@ -73,6 +75,7 @@ class Plan:
     allocation: str
     name: str = "plan"
     theta_ddot: np.ndarray | None = None
+    reference: tuple[int, int, int] = (0, 1, 2)
 
     @property
     def steps(self) -> int:
@@ -88,7 +91,15 @@ class Plan:
 
 
 def _allocation_result(
-    mech, J, b, theta_dot, settings: AllocationSettings, t, tiebreak=None, theta_ddot=None
+    mech,
+    J,
+    b,
+    theta_dot,
+    settings: AllocationSettings,
+    t,
+    tiebreak=None,
+    theta_ddot=None,
+    reference=None,
 ):
     """The allocation of the samples; with ``theta_ddot`` (and drives), a sample whose motor
     torques exceed ``motor_torque_limit`` counts as infeasible."""
@@ -107,6 +118,7 @@ def _allocation_result(
         backend=settings.backend,
         t=t,
         tiebreak=tiebreak,
+        reference=reference,
     )
     if theta_ddot is None:
         return res
@@ -132,19 +144,24 @@ def allocate_torques(
     *,
     t: np.ndarray | None = None,
     theta_ddot: np.ndarray | None = None,
+    reference: tuple[int, int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Planned motor torques (N, n) and preload mu (N,) from :func:`rrr_drake.allocation.allocate`.
+    """Planned motor torques (N, n) and preload mu (N,) from :func:`rrr_drake.allocation.allocate`
+    ((N, n - 3) for n > 4).
 
     Args:
         theta_ddot: the actuated accelerations (N, n), rad/s^2: with drives, the motor torques
             of the allocation are checked against ``motor_torque_limit`` (None: not checked).
+        reference: n > 4: the reference chains of the null basis (default: the batch's best).
 
     Raises:
         AllocationError: bad settings (from the allocation).
         InfeasiblePlanError: no allocation at some sample, or one over a motor's torque limit
             (named by its time, and the motor with its torque and limit).
     """
-    res = _allocation_result(mech, J, b, theta_dot, settings, t, theta_ddot=theta_ddot)
+    res = _allocation_result(
+        mech, J, b, theta_dot, settings, t, theta_ddot=theta_ddot, reference=reference
+    )
     bad = res.status != "ok"
     _refuse_infeasible(settings, t, bad, str(res.binding[int(np.argmax(bad))]))
     return np.asarray(res.tau, dtype=float), np.asarray(res.mu, dtype=float)
@@ -163,30 +180,38 @@ def allocate_plan(
     *,
     t: np.ndarray,
     theta_ddot: np.ndarray | None = None,
+    reference: tuple[int, int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`allocate_torques` of a whole plan, in blocks of :data:`PLAN_BLOCK` samples.
 
     Per sample the allocation does not depend on the others, except for a held pattern (one
     call then) and the power tie-break, whose eps is relative to the whole batch: it is
     computed once for the batch (:func:`rrr_drake.allocation.power_tiebreak`) and passed to
-    every block, so the blocks give the one-call answer.
+    every block, so the blocks give the one-call answer; so is, for n > 4, the null basis'
+    reference triple (:func:`rrr_drake.allocation.reference_chains`, unless ``reference``).
     The blocks bound the allocation's per-pattern temporaries on a long plan.
     """
     N = J.shape[0]
+    if mech.n > 4 and reference is None:
+        reference = _allocation.reference_chains(J)
     if settings.hold_pattern or N <= PLAN_BLOCK:
-        return allocate_torques(mech, J, b, theta_dot, settings, t=t, theta_ddot=theta_ddot)
+        return allocate_torques(
+            mech, J, b, theta_dot, settings, t=t, theta_ddot=theta_ddot, reference=reference
+        )
     tiebreak = None
     if settings.method in _TIEBREAK_METHODS:
         tiebreak = _allocation.power_tiebreak(theta_dot, settings.weights)
-    tau, mu = np.empty((N, mech.n)), np.empty(N)
+    tau = np.empty((N, mech.n))
+    mu = np.empty(N) if mech.n <= 4 else np.empty((N, mech.n - 3))
     bad = np.zeros(N, dtype=bool)
     first = ""
     for j0 in range(0, N, PLAN_BLOCK):
         sl = slice(j0, min(j0 + PLAN_BLOCK, N))
         tdd = None if theta_ddot is None else theta_ddot[sl]
         res = _allocation_result(
-            mech, J[sl], b[sl], theta_dot[sl], settings, t[sl], tiebreak, theta_ddot=tdd
-        )
+            mech, J[sl], b[sl], theta_dot[sl], settings, t[sl], tiebreak, theta_ddot=tdd,
+            reference=reference,
+        )  # fmt: skip
         tau[sl], mu[sl] = res.tau, res.mu
         bad[sl] = res.status != "ok"
         if not first and np.any(bad[sl]):
@@ -296,7 +321,10 @@ def make_plan(
         J[sl], b[sl] = dyn.J, dyn.b
         theta1[sl], theta2[sl] = dyn.poses.theta1, dyn.poses.theta2
         theta_dot[sl], omega2[sl], theta_ddot[sl] = dyn.theta_dot, dyn.omega2, dyn.theta_ddot
-    tau, mu = allocate_plan(mech, J, b, theta_dot, allocation, t=t, theta_ddot=theta_ddot)
+    reference = _allocation.reference_chains(J) if n > 4 else (0, 1, 2)
+    tau, mu = allocate_plan(
+        mech, J, b, theta_dot, allocation, t=t, theta_ddot=theta_ddot, reference=reference
+    )
     return Plan(
         h=h,
         t=t,
@@ -316,4 +344,5 @@ def make_plan(
         allocation=allocation.describe(),
         name=traj.name,
         theta_ddot=theta_ddot,
+        reference=reference,
     )

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rrr_drake.allocation import null_direction
+from rrr_drake.allocation import null_basis, null_direction
 from rrr_drake.allocation.problem import RANK_TOL
 from rrr_drake.errors import SimulationError, UnreachablePoseError
 from rrr_drake.kinematics import ChainPoses
@@ -93,12 +93,16 @@ class ActualKinematics:
     Row i of J is the actuation wrench of chain i along link i2 as Drake has it (the line
     through B_i and the tip of link i2, at Drake's joint angles), over J_theta_i, from
     :func:`rrr_drake.kinematics.screw_jacobian`; for 4 chains B is
-    :func:`rrr_drake.allocation.null_direction` of that J (det [J B] > 0).
+    :func:`rrr_drake.allocation.null_direction` of that J (det [J B] > 0), for more the null
+    basis (n, n - 3) of :func:`rrr_drake.allocation.null_basis` against ``reference``.
     """
 
-    def __init__(self, mech: Mechanism, smap: StateMap) -> None:
+    def __init__(
+        self, mech: Mechanism, smap: StateMap, reference: tuple[int, int, int] = (0, 1, 2)
+    ) -> None:
         self.mech = mech
         self.smap = smap
+        self.reference = tuple(reference)
         self._l1, self._l2 = mech.l1[:, None], mech.l2[:, None]
         self._chains = [
             (float(o[0]), float(o[1]), float(a), float(b))
@@ -149,7 +153,11 @@ class ActualKinematics:
             jt = ux * (oy - Y) + uy * (X - ox) + m  # zeta_ia o xi_i1
             J[i] = (ux / jt, uy / jt, m / jt)
             J_theta[i] = jt
-        B = self._null_direction(J) if self.mech.n == 4 else None
+        B = None
+        if self.mech.n == 4:
+            B = self._null_direction(J)
+        elif self.mech.n > 4:
+            B = null_basis(J[None], self.reference)[0]
         self._key, self._val = key, (J, J_theta, B)
         return self._val
 
