@@ -197,3 +197,26 @@ def test_cli_power_preload_hold_pattern(n, tmp_path):
     cert = json.loads(js.read_text())["summary"]["certificate"]
     assert cert["agrees"] and cert["n_disagreements"] == 0
     assert "vs the active-set enumeration: agree" in p.stdout
+
+
+#: The measured preload N(x)^+ u of the computed-torque controller is mu_plan exactly (its
+#: torques are (J(x)^T)^+ b + N(x) mu_plan at the same pose): rounding of one least-squares
+#: solve, plus the plan's own tolerance on mu_j >= 0.2 (MP_FEAS of a ~10 N m scale).
+SIM_PRELOAD_TOL = 1.0e-7
+
+
+def test_cli_simulate_a_5rrr_with_the_held_preload(tmp_path):
+    """`simulate` on a 5-RRR: exit 0, the CSV with mu_1, mu_2, and the preload measured at
+    Drake's pose (N(x)^+ u) held at mu_j >= 0.2 on every step."""
+    out = tmp_path / "s.csv"
+    p = run_cli(
+        "simulate", "-m", str(MECHS[5]), "-t", "paper", "--allocation", "power",
+        "--preload-min", "0.2", "--hold-pattern", "--out", str(out), cwd=tmp_path,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    with open(out) as f:
+        rows = list(csv.reader(f))
+    header, data = rows[0], np.array(rows[1:], dtype=float)
+    assert header[-3:] == ["loop_gap", "mu_1", "mu_2"]
+    assert data.shape[0] == 401
+    assert data[:, -2:].min() >= 0.2 - SIM_PRELOAD_TOL
