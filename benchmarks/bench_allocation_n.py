@@ -11,7 +11,8 @@ Printed per case: 2^n sign patterns, the MathematicalProgram's time per sample (
 (sample, pattern) solved by Clarabel), the exact reference's (the closed form for n = 4, the
 active-set enumeration for n > 4), and the certificate's figures: feasibility disagreements,
 the largest torque gap relative to the torque scale, and max |J^T tau - b|. Other processes on
-the machine inflate the times: the load average is printed with them.
+the machine inflate the times: the load average is printed with them. A two-sample run before
+each case keeps Drake's import and the programme's construction out of the times.
 """
 
 from __future__ import annotations
@@ -34,10 +35,10 @@ def measure(name: str, samples: int) -> dict:
     traj = load_trajectory("paper")
     traj = traj.subsample(max(1, (traj.n_samples - 1) // max(1, samples - 1)))
     dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
-    r = allocate(
-        mech, dyn.J, dyn.b, dyn.theta_dot, method="power", preload_min=0.2, tau_min=0.1,
-        hold_pattern=True, t=traj.t,
-    )  # fmt: skip
+    kw = {"method": "power", "preload_min": 0.2, "tau_min": 0.1, "hold_pattern": True}
+    # warm-up on two samples: Drake's import and the programme's construction are not timed
+    allocate(mech, dyn.J[:2], dyn.b[:2], dyn.theta_dot[:2], t=traj.t[:2], **kw)
+    r = allocate(mech, dyn.J, dyn.b, dyn.theta_dot, t=traj.t, **kw)
     c = r.certificate
     N = traj.n_samples
     return {

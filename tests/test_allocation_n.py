@@ -220,3 +220,17 @@ def test_cli_simulate_a_5rrr_with_the_held_preload(tmp_path):
     assert header[-3:] == ["loop_gap", "mu_1", "mu_2"]
     assert data.shape[0] == 401
     assert data[:, -2:].min() >= 0.2 - SIM_PRELOAD_TOL
+
+
+def test_infeasible_samples_are_a_result_for_n_5():
+    """Limits below the needed torques: the infeasible samples are a result with the same
+    verdicts from both backends, and each names its nearest pattern."""
+    mech, traj, dyn = case(5)
+    r = al.allocate(
+        mech, dyn.J, dyn.b, dyn.theta_dot, method="power", tau_min=0.5, tau_max=9.0, t=traj.t
+    )
+    assert 0 < r.n_infeasible < traj.n_samples
+    assert r.certificate.n_disagreements == 0 and r.certificate.n_status_differs == 0
+    bad = ~r.ok
+    assert np.isnan(r.tau[bad]).all() and np.isnan(r.mu[bad]).all()
+    assert all(b.startswith("no pattern feasible; nearest ") for b in r.binding[bad])
