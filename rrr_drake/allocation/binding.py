@@ -103,9 +103,8 @@ def diagnose(problem: AllocationProblem, seg: Segments, k: int) -> str:
 def diagnose_enumerated(problem: AllocationProblem, k: int) -> str:
     """Why no pattern is feasible at sample k (n > 4): the pattern nearest to feasible by the
     exact enumeration, and by how much its bounds are missed at best."""
-    viol = least_violation(problem, k)
-    p, br = np.unravel_index(int(np.argmin(viol)), viol.shape)
+    viol, p, _ = least_violation(problem, k)
     return (
         f"no pattern feasible; nearest {problem.names[p]}: its bounds and preload are missed "
-        f"by {viol[p, br]:.3g} N m at the best point of J^T tau = b"
+        f"by {viol:.3g} N m at the best point of J^T tau = b"
     )

@@ -11,7 +11,8 @@ set, dependent rows removed), and every feasible such point costs at least the o
 least cost over the feasible candidates of all these sets is the optimum, and a pattern is
 feasible exactly when one candidate is. A motor row's level is one of +-tau_min, +-tau_max
 whatever the pattern, so the candidates are computed once per sample (one KKT factorisation per
-row set) and sorted into the patterns whose signs they fit.
+row set) and sorted into the patterns whose signs they fit: one pattern each, or both signs of
+a motor whose torque sits on zero with tau_min = 0.
 
 min-max: a linear programme in (mu, t), min t subject to t >= s_i tau_i, solved per sub-problem
 by scipy's HiGHS (dual simplex, exact vertices), a solver independent of Clarabel.
@@ -23,7 +24,6 @@ import itertools
 
 import numpy as np
 
-from rrr_drake.allocation.closed_form import _over_patterns
 from rrr_drake.allocation.problem import AllocationProblem
 
 #: Candidates within ENUM_TOL times max(the sample's torque scale, the candidate's own largest
@@ -39,7 +39,8 @@ ENUM_TOL = 1.0e-9
 #: that gives the same point, or no vertex of its own.
 RANK_REL = 1.0e-6
 
-#: Samples per block: bounds the (samples x candidates x patterns) masks to ~10^7 entries.
+#: Samples per block: bounds the (samples x candidates x motors) arrays of one row set and the
+#: (samples x patterns x motors) optima to ~10^7 entries.
 BLOCK_ENTRIES = 10_000_000
 
 SOLVER_QP = "active-set enumeration"
@@ -66,7 +67,12 @@ def _levels(problem: AllocationProblem, br: int) -> list[np.ndarray]:
 
 
 def _qp_block(problem: AllocationProblem, sl: slice, br: int):
-    """Best candidate per (sample, pattern) for samples ``sl`` and preload branch ``br``."""
+    """Best candidate per (sample, pattern) for samples ``sl`` and preload branch ``br``.
+
+    Returns best_tau (Nc, P, n) (NaN where no candidate fits), ok (Nc, P), and for the
+    diagnosis of infeasible samples the least violation over every pattern (Nc,) N m and the
+    pattern that attains it (Nc,).
+    """
     n, d, P = problem.n, problem.d, problem.P
     tau0, Nb = problem.tau0[sl], problem.Nb[sl]
     Nc = tau0.shape[0]
@@ -82,10 +88,12 @@ def _qp_block(problem: AllocationProblem, sl: slice, br: int):
     offset = np.concatenate([tau0, np.zeros((Nc, R - n))], axis=1)  # row value at mu = 0
     lo_mu, hi_mu = problem.branches[br] if problem.has_preload else (-np.inf, np.inf)
     tol = ENUM_TOL * problem.scale[sl]
-    best = np.full((Nc, P), np.inf)
-    best_tau = np.full((Nc, P, n), np.nan)
-    least_viol = np.full((Nc, P), np.inf)
+    best = np.full(Nc * P, np.inf)
+    best_tau = np.full((Nc * P, n), np.nan)
+    least = np.full(Nc, np.inf)
+    nearest = np.zeros(Nc, dtype=np.int64)
     tmin, tmax = problem.tau_min, problem.tau_max
+    bit = 2 ** np.arange(n - 1, -1, -1)  # motor i's '-' in :func:`sign_patterns` order
     for k in range(d + 1):
         for S in itertools.combinations(range(R), k):
             S = list(S)
@@ -109,37 +117,56 @@ def _qp_block(problem: AllocationProblem, sl: slice, br: int):
                 r = C - np.einsum("nka,nla->nlk", A, X)
                 X = X + np.einsum("nak,nlk->nla", K, r)
             tau = tau0[:, None, :] + np.einsum("nia,nla->nli", Nb, X)  # (Nc, L, n)
-            L = tau.shape[1]
-            # violation of each sign's bounds per motor, (Nc, L, n, 2): + then -
+            # violation of each sign's bounds per motor, (Nc, L, n): sign + and sign -
             vp = np.maximum(tmin - tau, tau - tmax)
             vm = np.maximum(tmin + tau, -tau - tmax)
-            v = np.stack([vp, vm], -1).reshape(Nc * L, n, 2)
-            viol = _over_patterns(v, np.maximum).reshape(Nc, L, P)
-            mu_v = np.maximum(lo_mu - X, X - hi_mu).max(axis=-1) if d else np.zeros((Nc, L))
-            viol = np.maximum(viol, mu_v[..., None])
-            viol = np.where(valid[:, None, None], viol, np.inf)
-            least_viol = np.minimum(least_viol, viol.min(axis=1))
-            size = np.maximum(tol[:, None], ENUM_TOL * np.abs(tau).max(axis=-1))  # (Nc, L)
-            fits = viol <= size[..., None]
-            cost = (q[:, None, :] * tau**2).sum(-1)  # (Nc, L), the objective tau^T Q tau
-            c = np.where(fits, cost[..., None], np.inf)  # (Nc, L, P)
-            arg = np.argmin(c, axis=1)  # (Nc, P)
-            cmin = np.take_along_axis(c, arg[:, None, :], 1)[:, 0]
-            better = cmin < best
-            if better.any():
-                t_arg = np.take_along_axis(tau, arg[..., None], 1)  # (Nc, P, n)
-                best = np.where(better, cmin, best)
-                best_tau = np.where(better[..., None], t_arg, best_tau)
-    return best_tau, np.isfinite(best), least_viol
+            mu_v = np.maximum(lo_mu - X, X - hi_mu).max(axis=-1) if d else np.zeros(X.shape[:2])
+            mu_v = np.where(valid[:, None], mu_v, np.inf)
+            # A pattern picks one sign per motor, so the least violation over all patterns is
+            # per motor the better sign's: the diagnosis needs no loop over patterns.
+            v_best = np.maximum(np.minimum(vp, vm).max(axis=-1), mu_v)  # (Nc, L)
+            arg = np.argmin(v_best, axis=1)
+            v_arg = v_best[np.arange(Nc), arg]
+            closer = v_arg < least
+            p_arg = ((vm < vp)[np.arange(Nc), arg] * bit).sum(-1)
+            least = np.where(closer, v_arg, least)
+            nearest = np.where(closer, p_arg, nearest)
+            # The candidate fits the patterns whose sign of every motor it meets: one pattern,
+            # or, where a motor sits on zero with tau_min = 0, both of that motor's signs.
+            size = np.maximum(tol[:, None], ENUM_TOL * np.abs(tau).max(axis=-1))[..., None]
+            plus, minus = vp <= size, vm <= size
+            feas = (mu_v <= size[..., 0]) & (plus | minus).all(axis=-1)
+            ci, li = np.nonzero(feas)
+            if ci.size == 0:
+                continue
+            pi = ((~plus[ci, li]) * bit).sum(-1)
+            amb = plus[ci, li] & minus[ci, li]
+            for i in np.flatnonzero(amb.any(axis=0)):
+                sel = amb[:, i]
+                ci, li = np.r_[ci, ci[sel]], np.r_[li, li[sel]]
+                pi, amb = np.r_[pi, pi[sel] + bit[i]], np.r_[amb, amb[sel]]
+            cost = (q[ci] * tau[ci, li] ** 2).sum(-1)  # tau^T Q tau
+            key = ci * P + pi
+            order = np.lexsort((cost, key))
+            ks = key[order]
+            first = order[np.r_[True, ks[1:] != ks[:-1]]]
+            better = cost[first] < best[key[first]]
+            upd = first[better]
+            best[key[upd]] = cost[upd]
+            best_tau[key[upd]] = tau[ci[upd], li[upd]]
+    ok = np.isfinite(best).reshape(Nc, P)
+    return best_tau.reshape(Nc, P, n), ok, least, nearest
 
 
-def least_violation(problem: AllocationProblem, k: int) -> np.ndarray:
-    """(P, nb) the least bound violation over the QP candidates at sample k, N m (0 where
-    feasible): how far each pattern is from feasible, for the message of an infeasible sample."""
-    out = np.empty((problem.P, len(problem.branches)))
-    for br in range(out.shape[1]):
-        out[:, br] = _qp_block(problem, slice(k, k + 1), br)[2][0]
-    return out
+def least_violation(problem: AllocationProblem, k: int) -> tuple[float, int, int]:
+    """At sample k: the least bound violation over every pattern and branch (N m, 0 where one
+    is feasible), and the (pattern, branch) that attains it, for an infeasible sample's
+    message."""
+    out = []
+    for br in range(len(problem.branches)):
+        _, _, least, nearest = _qp_block(problem, slice(k, k + 1), br)
+        out.append((float(least[0]), int(nearest[0]), br))
+    return min(out)
 
 
 def _lp_one(problem: AllocationProblem, k: int, p: int, br: int):
@@ -176,13 +203,10 @@ def solve_enumeration(problem: AllocationProblem, bar=None):
     """Every (sample, pattern, branch) exactly (see the module docstring).
 
     Returns:
-        tau (N, P, nb, n) the optima (NaN where infeasible), N m; ok (N, P, nb) the verdicts;
-        viol (N, P, nb) the least bound violation over the QP candidates, N m (the distance of
-        a feasible sub-problem is 0; 0 for min-max, which HiGHS decides).
+        tau (N, P, nb, n) the optima (NaN where infeasible), N m; ok (N, P, nb) the verdicts.
     """
     N, P, n, nb = problem.N, problem.P, problem.n, len(problem.branches)
     X = np.full((N, P, nb, n), np.nan)
-    viol = np.zeros((N, P, nb))
     if problem.minmax:
         for k in range(N):
             for br in range(nb):
@@ -192,13 +216,13 @@ def solve_enumeration(problem: AllocationProblem, bar=None):
                         X[k, p, br] = tau
             if bar is not None:
                 bar.update(1)
-        return X, ~np.isnan(X[..., 0]), viol
-    per_sample = P * 4**problem.d
+        return X, ~np.isnan(X[..., 0])
+    per_sample = (P + 4**problem.d) * n
     step = max(1, BLOCK_ENTRIES // per_sample)
     for k0 in range(0, N, step):
         sl = slice(k0, min(k0 + step, N))
         for br in range(nb):
-            X[sl, :, br], _, viol[sl, :, br] = _qp_block(problem, sl, br)
+            X[sl, :, br] = _qp_block(problem, sl, br)[0]
         if bar is not None:
             bar.update(sl.stop - sl.start)
-    return X, ~np.isnan(X[..., 0]), viol
+    return X, ~np.isnan(X[..., 0])

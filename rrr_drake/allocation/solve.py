@@ -63,7 +63,7 @@ def solve_problem(
         X, ok, failed = solve_mp(problem, progress)
         key, tol, solver = mp_key(problem, X), mp_tie_tol(problem), SOLVER_NAME
     elif problem.n > 4:
-        X, ok, _ = solve_enumeration(problem, progress)
+        X, ok = solve_enumeration(problem, progress)
         key = objective(problem, np.where(ok[..., None], X, 0.0))
         # exact to rounding (~1e-15 relative): ties only between equal optima
         tol, solver = TIE_RTOL * objective_scale(problem), reference_name(problem)
