@@ -134,10 +134,13 @@ def test_mathematical_program_agrees_with_the_enumeration(n, kw):
 @pytest.mark.parametrize("n", [5, 6])
 def test_balance_on_every_sample_against_drake_b(n):
     """Independent: J^T tau of the held power allocation against the b of the Drake
-    MultibodyPlant reference (its own J and b), on every sample."""
-    mech, traj, _ = case(n)
+    MultibodyPlant reference (its own J and b), on every sample; and (the solver's residual)
+    against the screw formulation's J and b it was given."""
+    mech, traj, dyn = case(n)
     r = power_held(n)
     assert r.n_infeasible == 0
+    res = np.abs(np.einsum("nij,ni->nj", dyn.J, r.tau) - dyn.b).max(axis=1)
+    assert (res <= MP_FEAS * np.abs(r.tau).max(axis=1)).all(), res.max()
     dr = torque_profile(mech, traj, formulation="drake")
     Jt_tau = np.einsum("nij,ni->nj", dr.J, r.tau)
     scale = np.abs(r.tau).max(axis=1) * np.abs(dr.J).max(axis=(1, 2))
