@@ -237,3 +237,40 @@ def test_infeasible_samples_are_a_result_for_n_5():
     bad = ~r.ok
     assert np.isnan(r.tau[bad]).all() and np.isnan(r.mu[bad]).all()
     assert all(b.startswith("no pattern feasible; nearest ") for b in r.binding[bad])
+
+
+def _ring_toml(n: int) -> str:
+    """A ring of n chains like the presets' (0.2 m links, bases on a 0.25 m circle), working
+    modes alternating, link masses varied per chain, torque limit 20 N m."""
+    parts = ['name = "ring"\n[platform]\nmass = 0.6\ninertia = 1.0e-3\n']
+    for k in range(n):
+        a = 2 * np.pi * k / n + 0.1 * np.sin(3 * k)
+        m1, m2 = 0.25 + 0.03 * k, 0.12 + 0.01 * k
+        base = [float(0.25 * np.cos(a)), float(0.25 * np.sin(a))]
+        attach = [float(0.05 * np.cos(a + 0.1)), float(0.05 * np.sin(a + 0.1))]
+        parts.append(
+            f"[[chains]]\nbase = {base!r}\nattach = {attach!r}\n"
+            f"elbow = {1 if k % 2 == 0 else -1}\ntorque_limit = 20.0\n"
+            f"link1 = {{ length = 0.2, mass = {m1!r}, inertia = {m1 * 0.04 / 12!r}, com = 0.1 }}\n"
+            f"link2 = {{ length = 0.2, mass = {m2!r}, inertia = {m2 * 0.04 / 12!r}, com = 0.1 }}\n"
+        )
+    return "\n".join(parts)
+
+
+@pytest.mark.parametrize("n", [7, 8])
+def test_any_n_allocates_and_agrees(n, tmp_path):
+    """Seven and eight chains (the limit that used to refuse them): the held power allocation
+    with preload runs, and Clarabel agrees with the enumeration on every sub-problem (three
+    samples: 2^n patterns each)."""
+    path = tmp_path / "ring.toml"
+    path.write_text(_ring_toml(n))
+    mech = load_mechanism(str(path))
+    traj = load_trajectory("paper").subsample(200)
+    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
+    r = al.allocate(
+        mech, dyn.J, dyn.b, dyn.theta_dot, method="power", preload_min=0.2, hold_pattern=True,
+        t=traj.t,
+    )  # fmt: skip
+    assert r.n_infeasible == 0 and r.mu.shape == (traj.n_samples, n - 3)
+    assert r.certificate.agrees, r.certificate.as_dict(3)
+    assert (r.mu >= 0.2 - MP_FEAS * np.abs(r.tau).max()).all()
