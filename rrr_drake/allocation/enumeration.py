@@ -170,7 +170,7 @@ def least_violation(problem: AllocationProblem, k: int) -> tuple[float, int, int
 
 
 def _lp_one(problem: AllocationProblem, k: int, p: int, br: int):
-    """min-max sub-problem (k, p, br) by HiGHS: (tau or None, least violation proxy)."""
+    """min-max sub-problem (k, p, br) by HiGHS: its optimal torques, or None if infeasible."""
     from scipy.optimize import linprog
 
     n, d = problem.n, problem.d

@@ -162,8 +162,9 @@ def speed_hint(cert: allocation.Certificate, n: int) -> str:
         if cert.agrees
         else f"gives torques within {cert.max_chosen_tau_gap:.2g} N m"
     )
+    speed = f"about {ratio:.0f}x faster" if ratio >= 1 else f"about {1 / ratio:.1f}x slower"
     return (
-        f"  note: --backend closed-form {same} about {ratio:.0f}x faster (measured in this run: "
+        f"  note: --backend closed-form {same} {speed} (measured in this run: "
         f"{us_cf:.3g} us/sample vs {us_mp:.3g} us/sample for the MathematicalProgram)"
     )
 
