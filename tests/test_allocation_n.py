@@ -35,9 +35,11 @@ SUB = 8  # subsampling keeps the MathematicalProgram runs short (51 samples of 4
 #: products with J cancel to a few ulps of |J|^3 / |cofactors| (J entries <= ~30 1/m here).
 NULL_TOL = 1.0e-12
 
-#: tau0 + N (N^+ tau) against tau: tau - tau0 lies in the null space only to the solver's
-#: residual |J^T tau - b| (MP_FEAS of the scale), plus rounding of the pseudo-inverse.
-REBUILD_REL = 1.0e-7
+#: tau0 + N (N^+ tau) against tau, relative to max |tau|: tau - tau0 lies in the null space
+#: only to the solver's residual |J^T tau - b| (at most MP_FEAS of the scale; measured 6e-12
+#: N m here), plus rounding of the pseudo-inverse; measured 3.7e-15. 1e-10 keeps the margin
+#: to the residual's bound times cond(J) <= 25 and fails on any coordinate error.
+REBUILD_REL = 1.0e-10
 
 #: The MathematicalProgram's contract, relative to the torque scale (al.MP_FEAS_REL = 1e-8).
 MP_FEAS = al.MP_FEAS_REL
