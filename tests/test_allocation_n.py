@@ -36,9 +36,9 @@ SUB = 8  # subsampling keeps the MathematicalProgram runs short (51 samples of 4
 NULL_TOL = 1.0e-12
 
 #: tau0 + N (N^+ tau) against tau, relative to max |tau|: tau - tau0 lies in the null space
-#: only to the solver's residual |J^T tau - b| (at most MP_FEAS of the scale; measured 6e-12
-#: N m here), plus rounding of the pseudo-inverse; measured 3.7e-15. 1e-10 keeps the margin
-#: to the residual's bound times cond(J) <= 25 and fails on any coordinate error.
+#: only to the solver's residual |J^T tau - b| (measured <= 6e-12 N m, ~1e-12 of the scale,
+#: on these cases) times cond(J) <= 25, i.e. ~3e-11, plus rounding of the pseudo-inverse;
+#: measured 3.7e-15. 1e-10 keeps that margin and fails on any coordinate error.
 REBUILD_REL = 1.0e-10
 
 #: The MathematicalProgram's contract, relative to the torque scale (al.MP_FEAS_REL = 1e-8).
