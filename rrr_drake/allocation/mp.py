@@ -39,8 +39,9 @@ MP_FEAS_REL = 1.0e-8
 #: Clarabel settings besides the tolerances: the KKT systems are 4-8 dimensional and O(1)
 #: scaled, iterative refinement changed no digit of the torques here and costs a quarter of
 #: the time, so it is off; a solve that ends neither solved nor infeasible is retried once with
-#: Clarabel's defaults (refinement on, tolerances 1e-8). Infeasibility is detected with
-#: Clarabel's default tol_infeas_abs = tol_infeas_rel = 1e-8 (in scaled units).
+#: Clarabel's defaults (refinement on, tolerances 1e-8), and if that ends the same way once more
+#: with equilibration off (RETRY_NO_EQUILIBRATION). Infeasibility is detected with Clarabel's
+#: default tol_infeas_abs = tol_infeas_rel = 1e-8 (in scaled units).
 SETTINGS = {
     "tol_gap_abs": SOLVER_TOL,
     "tol_gap_rel": SOLVER_TOL,
@@ -49,12 +50,21 @@ SETTINGS = {
 }
 
 
+#: The last retry: Clarabel's defaults with Ruiz equilibration off. Seen on a 6-RRR (the
+#: power objective's weights spread 30:1, two tau_min bounds active): with equilibration the
+#: solve stalls at the iteration limit 0.5 N m from the optimum, with defaults and with 1000
+#: iterations alike; without it it converges in 12 iterations to the exact enumeration's
+#: optimum. The programmes are already O(1) scaled, so equilibration has little to add.
+RETRY_NO_EQUILIBRATION = {"equilibrate_enable": 0}
+
+
 class _Program:
     """One MathematicalProgram for a (n, objective, preload) shape, reused for every solve.
 
     Decision variables tau (n) (and the epigraph t for min-max). Bindings, updated in place:
     ``eq`` J^T tau = b (per sample), ``cost`` 0.5 tau^T Q tau (per sample), ``pre`` the preload
-    row B^T tau in [lo, hi] (per sample and branch) and ``box`` the pattern bounds (per pattern).
+    rows mu = N^+ tau in [lo, hi] (B^T tau for n = 4; per sample and branch) and ``box`` the
+    pattern bounds (per pattern).
     """
 
     def __init__(self, n: int, minmax: bool, preload: bool) -> None:
@@ -66,7 +76,10 @@ class _Program:
         self.box = prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), tau).evaluator()
         self.pre = None
         if preload:
-            self.pre = prog.AddLinearConstraint(np.ones((1, n)), [0.0], [np.inf], tau).evaluator()
+            d = max(n - 3, 1)
+            self.pre = prog.AddLinearConstraint(
+                np.ones((d, n)), np.zeros(d), np.full(d, np.inf), tau
+            ).evaluator()
         self.cost = None
         if minmax:
             t = prog.NewContinuousVariables(1, "t")
@@ -85,6 +98,9 @@ class _Program:
         for key, value in SETTINGS.items():
             self.options.SetOption(sid, key, value)
         self.fallback = SolverOptions()
+        self.last_resort = SolverOptions()
+        for key, value in RETRY_NO_EQUILIBRATION.items():
+            self.last_resort.SetOption(sid, key, value)
 
 
 @lru_cache(maxsize=16)
@@ -134,8 +150,10 @@ def solve_mp(problem: AllocationProblem, bar=None) -> tuple[np.ndarray, np.ndarr
     LB = problem.lb[None] / s[:, None, None]  # (N, P, n)
     UB = problem.ub[None] / s[:, None, None]
     BR = np.array(problem.branches)[None] / s[:, None, None]  # (N, nb, 2)
-    BRlo, BRhi = BR[..., :1].copy(), BR[..., 1:].copy()
-    Brow = problem.B[:, None, :].copy()  # (N, 1, n)
+    d = max(n - 3, 1)  # preload rows: every component of mu in the branch's interval
+    BRlo = np.repeat(BR[..., :1], d, axis=2)  # (N, nb, d)
+    BRhi = np.repeat(BR[..., 1:], d, axis=2)
+    Brow = np.ascontiguousarray(problem.Np)  # (N, d, n): mu = N^+ tau (B^T tau for n = 4)
     zeros = np.zeros(n)
     per_sample_q = prg.cost is not None and problem.method not in ("min-norm", "weighted")
     if prg.cost is not None:
@@ -161,10 +179,12 @@ def solve_mp(problem: AllocationProblem, bar=None) -> tuple[np.ndarray, np.ndarr
                     set_box(LBk[p], UBk[p])
                     r = solve(prog, None, opts)
                     status = r.get_solution_result()
-                    if status not in infeasible and status != success:
-                        r = solve(prog, None, prg.fallback)
+                    for retry in (prg.fallback, prg.last_resort):
+                        if status in infeasible or status == success:
+                            break
+                        r = solve(prog, None, retry)
                         status = r.get_solution_result()
-                        failed[k, p, br] = status != success and status not in infeasible
+                    failed[k, p, br] = status != success and status not in infeasible
                     if status == success:
                         X[k, p, br] = sk * r.get_x_val()[:n]
             if bar is not None and k % 64 == 63:
