@@ -314,34 +314,48 @@ def test_strategy_panels_share_a_scale_only_where_the_torques_are_alike():
 
 
 def test_decay_against_the_closed_form():
-    # Synthetic runs: one on the closed form, one 10 % of e0 above it at every step.
-    w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
+    # Synthetic runs: one on the closed form, one 10 % of e0 above it in x and 20 % in y.
+    w, e0 = 2 * np.pi * 16, (0.002, 0.001, 0.01)
     t = np.linspace(0, 0.2, 2001)
     cf = critically_damped_decay(t, w)
-    exact = DecayRun("computed-torque", t, e0x * cf, e0p * cf)
-    off = DecayRun("feedforward-pd", t, exact.error_x + 0.1 * e0x, exact.error_phi)
-    fig, table = decay_blocks([exact, off], w=w, e0_x=e0x, e0_phi=e0p)
+    exact = DecayRun("computed-torque", t, *(e * cf for e in e0))
+    off = DecayRun(
+        "feedforward-pd", t, exact.error_x + 0.1 * e0[0], exact.error_y + 0.2 * e0[1],
+        exact.error_phi,
+    )  # fmt: skip
+    fig, table = decay_blocks([exact, off], w=w, e0=e0)
     assert isinstance(fig, Figure) and fig.png.startswith(b"\x89PNG")
+    assert [h.split(" -")[0] for h in table.header[1:4]] == ["max |e_x", "max |e_y", "max |e_phi"]
     rows = {r[0]: r for r in table.rows}
-    assert rows["computed-torque"][1:] == ["0 %", "0 %", "yes"]
-    assert rows["feedforward-pd"][1:] == ["10 %", "0 %", "no"]
-    # From a study's histories: x and phi columns of each controller's error.
-    err = np.stack([exact.error_x, 0 * t, exact.error_phi], -1)
-    runs = decay_runs({"t": t, "e0": (e0x, 0, e0p), "computed-torque": {"error": err}})
+    assert rows["computed-torque"][1:] == ["0 %", "0 %", "0 %", "yes"]
+    assert rows["feedforward-pd"][1:] == ["10 %", "20 %", "0 %", "no"]
+    # From a study's histories: the x, y and phi columns of each controller's error.
+    err = np.stack([exact.error_x, exact.error_y, exact.error_phi], -1)
+    runs = decay_runs({"t": t, "e0": e0, "computed-torque": {"error": err}})
     assert [r.controller for r in runs] == ["computed-torque"]
-    assert np.array_equal(runs[0].error_x, exact.error_x)
-    assert np.array_equal(runs[0].error_phi, exact.error_phi)
+    for axis in ("x", "y", "phi"):
+        assert np.array_equal(runs[0].error(axis), exact.error(axis))
 
 
-def test_decay_figure_says_the_band_is_computed_torques_check():
-    w, e0x, e0p = 2 * np.pi * 16, 0.002, 0.01
+def test_decay_figure_draws_x_y_phi_with_units_and_says_the_band_is_computed_torques():
+    w, e0 = 2 * np.pi * 16, (0.002, 0.001, 0.01)
     t = np.linspace(0, 0.2, 201)
     cf = critically_damped_decay(t, w)
-    runs = [DecayRun(c, t, e0x * cf, e0p * cf) for c in ("computed-torque", "feedforward-pd")]
-    fig = decay_figure(runs, w=w, e0_x=e0x, e0_phi=e0p)
+    runs = [DecayRun(c, t, *(e * cf for e in e0)) for c in ("computed-torque", "feedforward-pd")]
+    fig = decay_figure(runs, w=w, e0=e0)
     title = fig.get_suptitle()
     assert "band is the check on computed-torque" in title
     assert "feedforward-pd drawn for comparison" in title
+    top = [ax.get_title() for ax in fig.axes[:3]]
+    assert top == ["x - x_ref, e0 = 0.002 m", "y - y_ref, e0 = 0.001 m",
+                   "phi - phi_ref, e0 = 0.01 rad"]  # fmt: skip
+    assert fig.axes[0].get_ylabel() == "error / e0 (1)"
+    assert all(ax.get_xlabel() == "t (ms)" for ax in fig.axes[3:6])
+    plt.close(fig)
+    # An axis the run does not start off (e0 = 0) has nothing to decay: it is left out.
+    fig = decay_figure(runs, w=w, e0=(0.002, 0.0, 0.01))
+    assert [ax.get_title().split(" -")[0] for ax in fig.axes[:2]] == ["x", "phi"]
+    assert len(fig.axes) == 4
     plt.close(fig)
 
 

@@ -26,17 +26,26 @@ class DecayRun:
         controller: its name.
         t: times, s.
         error_x: x - x_ref, m.
+        error_y: y - y_ref, m.
         error_phi: phi - phi_ref, rad.
     """
 
     controller: str
     t: np.ndarray
     error_x: np.ndarray
+    error_y: np.ndarray
     error_phi: np.ndarray
+
+    def error(self, axis: str) -> np.ndarray:
+        """The error along ``axis`` (one of :data:`DECAY_AXES`' names)."""
+        return getattr(self, f"error_{axis}")
 
 
 #: The controller the decay check holds to the closed form; any other run is for comparison.
 CHECKED = "computed-torque"
+
+#: The pose axes of a decay run and their units, in the order of the offset e0.
+DECAY_AXES = (("x", "m"), ("y", "m"), ("phi", "rad"))
 
 
 def decay_runs(histories: Mapping) -> list[DecayRun]:
@@ -44,42 +53,53 @@ def decay_runs(histories: Mapping) -> list[DecayRun]:
     controller, a dict whose ``error`` is x - x_ref, y - y_ref, phi - phi_ref, (K, 3)."""
     t = np.asarray(histories["t"], dtype=float)
     return [
-        DecayRun(name, t, np.asarray(v["error"])[:, 0], np.asarray(v["error"])[:, 2])
+        DecayRun(name, t, *np.asarray(v["error"], dtype=float).T)
         for name, v in histories.items()
         if isinstance(v, Mapping) and "error" in v
     ]
 
 
-def decay_figure(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: float):
+def _offset_axes(e0) -> list[tuple[str, str, float]]:
+    """(name, unit, e0) of each axis the run starts off: an axis with e0 = 0 has no decay."""
+    e0 = np.asarray(e0, dtype=float)
+    return [(n, u, float(e)) for (n, u), e in zip(DECAY_AXES, e0, strict=True) if e != 0.0]
+
+
+def decay_figure(runs: Sequence[DecayRun], *, w: float, e0):
     """The matplotlib Figure of :func:`decay_blocks`: each run's error / e0 against the closed
-    form (top), their difference in % of e0 with the check's band (bottom), x and phi."""
+    form (top), their difference in % of e0 with the check's band (bottom), one column per
+    axis x, y, phi the run starts off."""
     from rrr_drake.sim_studies import DECAY_TOL
     from rrr_drake.sim_studies import critically_damped_decay as decay
 
+    axes_e0 = _offset_axes(e0)
     plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(12, 6.3), sharex=True, sharey="row")
+    fig, axes = plt.subplots(
+        2, len(axes_e0), figsize=(4 + 4 * len(axes_e0), 6.3), sharex=True, sharey="row",
+        squeeze=False,
+    )  # fmt: skip
     t_ref = max(runs, key=lambda r: r.t[-1]).t
-    for col, comp, e0 in ((0, "x", e0_x), (1, "phi", e0_phi)):
+    for col, (comp, unit, e0c) in enumerate(axes_e0):
         top, bottom = axes[0, col], axes[1, col]
         top.plot(t_ref * 1e3, decay(t_ref, w), "k--", lw=1.0,
                  label="(1 + w t) exp(-w t)")  # fmt: skip
         for r in runs:
-            e = r.error_x if comp == "x" else r.error_phi
-            top.plot(r.t * 1e3, e / e0, label=r.controller)
-            bottom.plot(r.t * 1e3, 100 * (e - e0 * decay(r.t, w)) / e0,
+            e = r.error(comp)
+            top.plot(r.t * 1e3, e / e0c, label=r.controller)
+            bottom.plot(r.t * 1e3, 100 * (e - e0c * decay(r.t, w)) / e0c,
                         label=r.controller)  # fmt: skip
         for lim in (-DECAY_TOL, DECAY_TOL):
             bottom.axhline(100 * lim, color="C3", ls=":", lw=0.8,
                            label=f"±{100 * DECAY_TOL:g} %: {CHECKED}'s check"
                            if lim > 0 else None)  # fmt: skip
-        top.set_title(f"{comp} - {comp}_ref, e0 = {e0:g} {'m' if comp == 'x' else 'rad'}")
+        top.set_title(f"{comp} - {comp}_ref, e0 = {e0c:g} {unit}")
         bottom.set_xlabel("t (ms)")
         for ax in (top, bottom):
             ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("error / e0 (1)")
     axes[1, 0].set_ylabel("(error - closed form) / e0 (%)")
-    legend_outside(axes[0, 1])
-    legend_outside(axes[1, 1])
+    legend_outside(axes[0, -1])
+    legend_outside(axes[1, -1])
     others = sorted({r.controller for r in runs} - {CHECKED})
     fig.suptitle(
         f"the ±{100 * DECAY_TOL:g} % band is the check on {CHECKED} (sim-ct-decay)"
@@ -90,7 +110,7 @@ def decay_figure(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
     return fig
 
 
-def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: float) -> list:
+def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0) -> list:
     """Each run's error against the closed-form decay: a figure and a table of deviations.
 
     The closed form is :func:`rrr_drake.sim_studies.critically_damped_decay`, the band the
@@ -99,23 +119,22 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
     Args:
         runs: one per controller (e.g. computed-torque and feedforward-pd).
         w: the closed loop's natural frequency, rad/s.
-        e0_x, e0_phi: the initial offset in x (m) and phi (rad).
+        e0: the initial offset in x (m), y (m) and phi (rad); an axis with e0 = 0 is left out.
     """
     from rrr_drake.sim_studies import DECAY_TOL
     from rrr_drake.sim_studies import critically_damped_decay as decay
 
-    fig = decay_figure(runs, w=w, e0_x=e0_x, e0_phi=e0_phi)
+    axes_e0 = _offset_axes(e0)
+    fig = decay_figure(runs, w=w, e0=e0)
     rows = []
     for r in runs:
-        dev_x = np.max(np.abs(r.error_x - e0_x * decay(r.t, w))) / abs(e0_x)
-        dev_phi = np.max(np.abs(r.error_phi - e0_phi * decay(r.t, w))) / abs(e0_phi)
+        devs = [
+            float(np.max(np.abs(r.error(n) - e0c * decay(r.t, w))) / abs(e0c))
+            for n, _, e0c in axes_e0
+        ]
         rows.append(
-            [
-                r.controller,
-                f"{100 * dev_x:.3g} %",
-                f"{100 * dev_phi:.3g} %",
-                "yes" if max(dev_x, dev_phi) <= DECAY_TOL else "no",
-            ]
+            [r.controller, *(f"{100 * d:.3g} %" for d in devs)]
+            + ["yes" if max(devs) <= DECAY_TOL else "no"]
         )
     return [
         Figure(
@@ -125,12 +144,9 @@ def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0_x: float, e0_phi: flo
             f"e0 (1 + w t) exp(-w t), w = {w:.4g} rad/s.",
         ),
         Table(
-            [
-                "controller",
-                "max |e_x - closed form| / e0",
-                "max |e_phi - closed form| / e0",
-                f"within {100 * DECAY_TOL:g} %",
-            ],
+            ["controller"]
+            + [f"max |e_{n} - closed form| / e0" for n, _, _ in axes_e0]
+            + [f"within {100 * DECAY_TOL:g} %"],
             rows,
             caption="Largest deviation from the closed form over every step, relative to e0. "
             f"The check sim-ct-decay holds computed-torque within {100 * DECAY_TOL:g} %; "
@@ -334,8 +350,7 @@ def section_simulation(
     )
     if "decay" in d:
         dc = d["decay"]
-        e0 = np.asarray(dc["e0"], dtype=float)
-        s.blocks.extend(decay_blocks(decay_runs(dc), w=dc["w"], e0_x=e0[0], e0_phi=e0[2]))
+        s.blocks.extend(decay_blocks(decay_runs(dc), w=dc["w"], e0=dc["e0"]))
     if "preload" in d:
         s.blocks.append(_preload_figure(d["preload"]))
     files: list[Path] = []
