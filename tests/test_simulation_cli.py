@@ -15,7 +15,7 @@ import pytest
 from rrr_drake.cli import main
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.sim_studies import DECAY_GAINS, DECAY_OFFSET, DECAY_TOL, critically_damped_decay
-from rrr_drake.simulation import external_urls, simulate
+from rrr_drake.simulation import AllocationSettings, external_urls, simulate
 from rrr_drake.trajectory import preset, trajectory_to_csv
 
 #: The printed max position error has 4 significant digits (:.4g): <= 5e-4 relative.
@@ -62,6 +62,38 @@ def test_cli_writes_the_contract_csv_and_summary(tmp_path, capsys):
     m = re.search(r"position error\s+max ([0-9.e+-]+) mm", stdout)
     assert float(m.group(1)) == pytest.approx(r.max_position_error * 1e3, rel=PRINTED_RTOL)
     assert not list(tmp_path.glob(".run.csv.*"))  # the temporary file was renamed
+
+
+#: A number as the summary prints it (:.4g).
+_NUM = r"(-?[0-9.]+(?:e[+-]?[0-9]+)?)"
+
+
+def test_cli_preload_line_says_commanded_and_prints_the_reaction_rebuilt_preload(tmp_path, capsys):
+    # B(x)^T u is computed-torque's command (mu_plan by construction); what the mechanism
+    # carries is B(x)^T tau_r, tau_r rebuilt from Drake's joint reactions. The line names
+    # the first as commanded and prints the second's range, which must be the range of the
+    # run's own mu_reaction series (the library's run of the same case, to printed digits).
+    args = ["simulate", "--trajectory", "paper", "--allocation", "power", "--time-step", "1e-3",
+            "--out", str(tmp_path / "run.csv")]  # fmt: skip
+    assert main(args) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "preload mu" in ln)
+    m = re.search(
+        rf"commanded B\(x\)\^T u {_NUM} \.\. {_NUM} N m \(plan {_NUM} \.\. {_NUM}\); "
+        rf"from Drake's joint reactions B\(x\)\^T tau_r {_NUM} \.\. {_NUM} N m$",
+        line,
+    )
+    assert m, line
+    r = simulate(load_mechanism("4rrr"), preset("paper"), controller="computed-torque",
+                 allocation=AllocationSettings(method="power"),
+                 time_step=1e-3)  # fmt: skip
+    printed = [float(g) for g in m.groups()]
+    expected = [r.mu.min(), r.mu.max(), r.mu_plan.min(), r.mu_plan.max(),
+                r.mu_reaction.min(), r.mu_reaction.max()]  # fmt: skip
+    np.testing.assert_allclose(printed, expected, rtol=PRINTED_RTOL)
+    # Without the joint-reaction check there is no rebuilt preload to print.
+    assert main([*args, "--no-cross-check"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "preload mu" in ln)
+    assert "commanded B(x)^T u" in line and "joint reactions" not in line
 
 
 def test_cli_stopped_run_writes_the_partial_log_and_exits_2(tmp_path, capsys):

@@ -208,9 +208,14 @@ def summary_lines(res, *, gains=None) -> list[str]:
     ]
     if res.n_motors == 4:
         lines.append(
-            f"  preload mu         min {s.mu_min:.4g}, max {s.mu_max:.4g} N m: B(x)^T u, the "
-            f"applied torques on the null direction at the simulated pose (plan "
+            f"  preload mu         commanded B(x)^T u {s.mu_min:.4g} .. {s.mu_max:.4g} N m (plan "
             f"{s.mu_plan_min:.4g} .. {s.mu_plan_max:.4g})"
+            + (
+                f"; from Drake's joint reactions B(x)^T tau_r {s.mu_reaction_min:.4g} .. "
+                f"{s.mu_reaction_max:.4g} N m"
+                if math.isfinite(s.mu_reaction_min)
+                else ""
+            )
         )
     if math.isfinite(s.max_reaction_mismatch):
         lines.append(

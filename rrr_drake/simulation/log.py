@@ -60,9 +60,10 @@ class RunSummary:
 
     Position error: |p - p_ref| of O', m; orientation error |phi - phi_ref| (wrapped), rad.
     ``max_reaction_mismatch``: max over steps and motors of |u - tau_reaction|, N m (NaN when
-    the reactions were not evaluated). Energies in J: ``motor_work`` = sum u_k . (theta_k+1 -
-    theta_k) (the torques are held over each step), ``external_work`` = sum w_k . (x_k+1 - x_k)
-    of the wrench on the platform at O'.
+    the reactions were not evaluated); ``mu_reaction_min`` / ``_max``: the range of the preload
+    B(x)^T tau_reaction rebuilt from them, N m (NaN likewise, and for n = 3). Energies in J:
+    ``motor_work`` = sum u_k . (theta_k+1 - theta_k) (the torques are held over each step),
+    ``external_work`` = sum w_k . (x_k+1 - x_k) of the wrench on the platform at O'.
     """
 
     rows: int = 0
@@ -80,6 +81,8 @@ class RunSummary:
     mu_plan_max: float = -math.inf
     max_reaction_mismatch: float = math.nan
     max_mu_reaction_mismatch: float = math.nan
+    mu_reaction_min: float = math.nan
+    mu_reaction_max: float = math.nan
     max_passive_torque: float = math.nan
     motor_work: float = 0.0
     external_work: float = 0.0
@@ -380,6 +383,8 @@ class RunLog:
             )
             mu_r = m.mu_reaction
             s.max_mu_reaction_mismatch = _nanmax(s.max_mu_reaction_mismatch, abs(m.mu - mu_r))
+            s.mu_reaction_min = -_nanmax(-s.mu_reaction_min, -mu_r)
+            s.mu_reaction_max = _nanmax(s.mu_reaction_max, mu_r)
             s.max_passive_torque = _nanmax(s.max_passive_torque, m.passive)
         if self.keep_series:
             row = self._s
