@@ -21,7 +21,7 @@ class CheckResult:
 
     Attributes:
         case: case name (e.g. ``4rrr-paper``).
-        check: check name (e.g. ``J``, ``b``, ``tau``, ``loop``, ``energy``).
+        check: check name (e.g. ``J``, ``b``, ``tau``, ``loop-pos``, ``force-balance``).
         max_abs: largest absolute error over the samples, in ``unit``.
         max_rel: largest relative error (error / a stated scale), over the samples; always
             dimensionless, NaN for a row that has no relative error (it bounds ``max_abs``).

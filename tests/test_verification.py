@@ -408,6 +408,21 @@ def test_a_twist_inconsistent_with_the_poses_fails_the_fd_rows():
     assert all(rows[c].passed for c in ("J", "b", "tau", "loop-vel", "loop-acc", "force-balance"))
 
 
+def test_loop_residuals_of_a_motion_sampled_at_rest_in_acceleration_are_finite(references):
+    """The preload quintic at 3 samples (both ends and the midpoint) has zero acceleration at
+    every sample, while the solve's residual |A vdot + Adot v| keeps its rounding (Adot v is
+    not zero at the midpoint): relative to a peak of 0 it would be infinite. The rows measure
+    it against the floored scale and pass as the residuals they are."""
+    case = load_case(DEFAULT_CASES_DIR / "4rrr-preload.toml")
+    assert np.max(np.abs(case.sampled(3).xi_dot)) == 0.0  # the premise: no acceleration at all
+    rows = {r.check: r for r in run_case(case, max_samples=3, references=references).checks}
+    acc = rows["loop-acc"]
+    assert acc.max_abs > 0.0  # a rounding residual, which a zero scale would make inf
+    assert np.isfinite(acc.max_rel) and acc.passed, acc.note
+    assert "at least" in acc.note and "at least" in rows["loop-vel"].note
+    assert all(rows[c].passed for c in ("loop-vel", "force-balance", "vel-fd", "acc-fd"))
+
+
 def test_rows_without_a_relative_error_bound_their_absolute_value():
     res = run_case(load_case(DEFAULT_CASES_DIR / "3rrr-near-singular.toml"))
     cond = next(r for r in res.checks if r.check == "cond")

@@ -43,6 +43,7 @@ from rrr_drake.verification.cases import Case
 from rrr_drake.verification.frame_checks import fd_rows, working_mode_row
 from rrr_drake.verification.tolerances import (
     B_TOL,
+    FD_SCALE_FLOOR,
     FORCE_BALANCE_TOL,
     HAND_TAU_TOL,
     J_TOL,
@@ -51,6 +52,8 @@ from rrr_drake.verification.tolerances import (
     LOOP_VELOCITY_TOL,
     REL_FLOOR,
     TAU_TOL,
+    acceleration_floor,
+    speed_floor,
 )
 
 
@@ -149,6 +152,8 @@ def run_case(
     worst_cond = float(np.max(dr.cond))
     L = float(max(np.max(mech.l1), np.max(mech.l2)))
     v_C, a_C = _point_kinematics(mech, traj)
+    v_floor = speed_floor(L, case.time_scale)
+    a_floor = acceleration_floor(L, case.time_scale)
     rows = [
         compare(
             name,
@@ -194,23 +199,25 @@ def run_case(
             name,
             "loop-vel",
             dr.loop_velocity_residual,
-            scale=_peak(v_C),
+            scale=max(_peak(v_C), v_floor),
             tol=LOOP_VELOCITY_TOL,
             kind="residual",
             unit="m/s",
             note=f"max |A_i v| with v from the solve A v = 0 (a residual); rel. to the peak "
-            f"speed of C_i, {_peak(v_C):.3g} m/s",
+            f"speed of C_i, {_peak(v_C):.3g} m/s (at least {FD_SCALE_FLOOR:g} x longest link / "
+            f"time scale, {v_floor:.3g} m/s)",
         ),
         scaled_error(
             name,
             "loop-acc",
             dr.loop_acceleration_residual,
-            scale=_peak(a_C),
+            scale=max(_peak(a_C), a_floor),
             tol=LOOP_ACCELERATION_TOL,
             kind="residual",
             unit="m/s^2",
             note=f"max |A_i vdot + Adot_i v| with vdot from that solve (a residual); rel. to "
-            f"the peak acceleration of C_i, {_peak(a_C):.3g} m/s^2",
+            f"the peak acceleration of C_i, {_peak(a_C):.3g} m/s^2 (at least "
+            f"{FD_SCALE_FLOOR:g} x longest link / time scale^2, {a_floor:.3g} m/s^2)",
         ),
         scaled_error(
             name,

@@ -16,7 +16,7 @@ wrench, and expectations. Case file keys::
     [trajectory]                          # either a preset with its keyword parameters ...
     preset = "circle"
     period = 0.5
-    # csv = "path/to/file.csv"            # ... or a CSV (no energy or FD rows: they need .at)
+    # csv = "path/to/file.csv"            # ... or a CSV (no FD rows: they need .at)
     [pose]                                # ... or a single pose instead of [trajectory]
     x = [0.0, 0.0, -0.82]
     xi = [0.05, -0.02, 0.3]               # default zero
@@ -81,7 +81,8 @@ class Case:
         name, description: labels.
         mechanism: the mechanism (gravity override applied).
         trajectory: the full trajectory (wrench applied).
-        time_scale: s; the finite-difference steps of the energy and FD rows are fractions of it
+        time_scale: s; the finite-difference steps of the FD rows and the floors of their and
+            the loop residuals' speed / acceleration scales are fractions of it
             (the duration of a trajectory, given for a single pose).
         expect_singular: the case sits near a singularity on purpose (adds a ``cond`` row).
         expect_cond_min: the cond(J) that such a case must reach.

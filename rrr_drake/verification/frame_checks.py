@@ -21,6 +21,8 @@ from rrr_drake.verification.tolerances import (
     FD_SCALE_FLOOR,
     FD_STEP,
     FD_VELOCITY_TOL,
+    acceleration_floor,
+    speed_floor,
 )
 
 #: Offsets (in steps h) of the stencils: central inside the time range, one-sided at its ends.
@@ -111,7 +113,7 @@ def fd_rows(
             _norm_max(vel - vel_fd),
             scale=max(
                 float(np.max(np.linalg.norm(vel_fd, axis=-1))),
-                FD_SCALE_FLOOR * length / time_scale,
+                speed_floor(length, time_scale),
             ),
             tol=FD_VELOCITY_TOL,
             unit="m/s",
@@ -125,7 +127,7 @@ def fd_rows(
             _norm_max(acc - acc_fd),
             scale=max(
                 float(np.max(np.linalg.norm(acc_fd, axis=-1))),
-                FD_SCALE_FLOOR * length / time_scale**2,
+                acceleration_floor(length, time_scale),
             ),
             tol=FD_ACCELERATION_TOL,
             unit="m/s^2",

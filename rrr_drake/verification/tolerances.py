@@ -70,11 +70,27 @@ AUDIT_TOL = 1.0e-12
 #: ~1e-7 N over the platform's ~1 N - 100 N, are < 1e-8 of the torques; rounding is ~1e-15.
 #: 1e-7 is 10x the neglected terms and 1e6 below any unit or sign error (a factor 2 or more).
 HAND_TAU_TOL = 1.0e-7
-#: Floor of the vel-fd / acc-fd scales, as a fraction of longest link / time scale (and / time
-#: scale^2): a pose at rest has no speed to be relative to. Every moving case's peak is above
-#: the floor (the slowest, the near-singular pose, 0.05 m/s against 0.02 m/s), so only the
-#: poses at rest use it; there the FD round-off (~eps |p| / h ~ 1e-13 m/s) stays ~1e-11 of it.
+#: Floor of the speed and acceleration scales of the vel-fd / acc-fd rows and of the loop-vel /
+#: loop-acc residuals, as a fraction of longest link / time scale (and / time scale^2): a pose
+#: at rest has no speed to be relative to, and a subsampled move can land only on samples of
+#: zero acceleration (the preload quintic at 3 samples: both ends and the midpoint). Every
+#: moving case's peak is above the floor (the slowest, the near-singular pose, 0.05 m/s against
+#: 0.02 m/s), so only the poses at rest use it; there the FD round-off (~eps |p| / h ~ 1e-13
+#: m/s) stays ~1e-11 of it, and the loop residuals (rounding of the terms A vdot, Adot v, at
+#: most ~eps (|a| + |v|^2 / L)) ~1e-15 of it.
 FD_SCALE_FLOOR = 1.0e-2
+
+
+def speed_floor(length: float, time_scale: float) -> float:
+    """The smallest speed scale of a case, m/s: FD_SCALE_FLOOR x longest link / time scale."""
+    return FD_SCALE_FLOOR * length / time_scale
+
+
+def acceleration_floor(length: float, time_scale: float) -> float:
+    """The smallest acceleration scale of a case, m/s^2: FD_SCALE_FLOOR x length / time^2."""
+    return FD_SCALE_FLOOR * length / time_scale**2
+
+
 #: Samples kept per case by ``--quick`` unless the case sets ``quick_samples``.
 QUICK_MAX_SAMPLES = 41
 #: A case with expect_singular and no expect_cond_min must reach at least this cond(J).
@@ -104,7 +120,8 @@ TOLERANCE_NOTES = (
     "for about 1e-9 or better)",
     f"tau: {TAU_TOL:.0e} (min-norm torques amplify J and b errors by up to cond(J))",
     f"loop-pos: {LOOP_POSITION_TOL:.0e} of the longest link; loop-vel, loop-acc (solver "
-    f"residuals): {LOOP_VELOCITY_TOL:.0e} of the peak speed / acceleration of the points C_i",
+    f"residuals): {LOOP_VELOCITY_TOL:.0e} of the peak speed / acceleration of the points C_i "
+    f"(at least {FD_SCALE_FLOOR:g} x longest link / time scale, / time scale^2)",
     f"force-balance (solver residual): {FORCE_BALANCE_TOL:.0e} of the peak generalized force",
     f"vel-fd: {FD_VELOCITY_TOL:.0e}; acc-fd: {FD_ACCELERATION_TOL:.0e} of the peak speed / "
     f"acceleration (finite differences of Drake's frame positions, h = {FD_STEP:.0e} x "
