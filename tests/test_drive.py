@@ -195,7 +195,8 @@ def test_id_tau_motor_is_the_drive_law_at_finite_difference_rates(tmp_path, name
     finite differences in time). Multiplied by the motor speed this is the law itself, term by
     term, not an energy balance of a simulated run: it checks the kinematic inputs of the rotor
     term (thetaddot, the gear ratio's placement, the friction's speed) and the CSV, not the
-    law."""
+    law. The energy balance of a simulated geared run is
+    tests/test_simulation_drives.py::test_geared_run_balances_motor_work_against_drakes_energy_and_the_drive_losses."""
     out = tmp_path / "id.csv"
     assert main(["id", "-m", name, "-t", "paper", "-o", str(out)]) == 0
     header, data = _read(out)

@@ -14,6 +14,7 @@ import pytest
 from rrr_drake.cli import main
 from rrr_drake.drive import motor_torques
 from rrr_drake.mechanism import load_mechanism
+from rrr_drake.sim_studies import ENERGY_TOL
 from rrr_drake.simulation import csv_columns, make_plan
 from rrr_drake.trajectory import preset
 
@@ -144,3 +145,83 @@ def test_plan_over_a_motor_torque_limit_is_refused(tmp_path, capsys):
     assert torque == pytest.approx(abs(u[k, 2]), rel=PRINTED_TORQUE_RTOL) and torque > 0.3
     assert main(["simulate", "-m", "4rrr-geared", "-H", str(h), "--until", "0.002",
                  "--out", str(out)]) == 0  # fmt: skip
+
+
+#: The energy balance's residual (motor work minus the kinetic energy change, the friction and
+#: mesh-damping dissipation and the mesh springs' stored energy) is held to ENERGY_TOL of the
+#: motor work: SAP's implicit step dissipates O(h), the bound of the direct-drive row sim-energy
+#: (rrr_drake.sim_studies.ENERGY_TOL, 1 %; measured 0.28 % here at h = 1e-4 s).
+#: Halving h must halve that residual (first order): R(h / 2) / R(h) within 0.5 +- 0.05, i.e. a
+#: second-order part at most 10 % of the first at h, so the balance extrapolated to h -> 0,
+#: 2 R(h / 2) - R(h), is at most 10 % of R(h). Measured 0.5008 (h = 1e-4 s -> 5e-5 s).
+FIRST_ORDER_RATIO, FIRST_ORDER_SLACK = 0.5, 0.05
+#: The run: 4rrr-geared on the paper move (0.04 s), computed-torque, at h and h / 2.
+ENERGY_STEP = 1.0e-4
+
+
+def _energy_balance(h: float) -> dict:
+    """The energy terms of one simulated geared run, J, each from its own source:
+
+    * motor work: the run log's sum u_m . (theta_m,k+1 - theta_m,k) (the actuation is held
+      over each step, theta_m the rotor angles);
+    * kinetic (and potential) energy change: Drake's plant (links, platform and rotors);
+    * friction: the torques the gear system applied to the rotors over each step (Drake's
+      logger of its ``tau_friction`` port) times the rotor-angle steps, dissipated = -work;
+    * the mesh springs' stored energy: k/2 (|delta| - b/2)^2 beyond the flank, from the logged
+      play delta at the first and last rows;
+    * mesh damping: the logged mesh torque minus its spring part k (delta -+ b/2), times the
+      play's step, on the steps in contact (tau_mesh != 0).
+    """
+    from rrr_drake.simulation import build_simulation, run
+
+    mech = load_mechanism("4rrr-geared")
+    plan = make_plan(mech, preset("paper"), time_step=h)
+    setup = build_simulation(mech, plan, controller="computed-torque", log_steps=True)
+    r = run(setup)
+    assert r.completed
+    iq_r, _, _, _ = setup.drives.indices()
+    _, tau_f = setup.logged("tau_friction")
+    assert tau_f.shape == (r.t.size, mech.n)
+    d_theta_r = np.diff(r.q[:, iq_r], axis=0)
+    drives = setup.drives.drives
+    k = np.array([d.mesh_stiffness for d in drives])
+    half = 0.5 * np.array([d.backlash for d in drives])
+    delta, tau_mesh = r.play, r.tau_mesh
+    beyond = np.maximum(np.abs(delta) - half, 0.0)
+    spring = k * np.sign(delta) * beyond
+    contact = tau_mesh[:-1] != 0.0
+    terms = {
+        "motor work": r.summary.motor_work,
+        "kinetic": r.kinetic[-1] - r.kinetic[0],
+        "potential": r.potential[-1] - r.potential[0],
+        "friction": -float(np.sum(tau_f[:-1] * d_theta_r)),
+        "mesh spring": float(np.sum(0.5 * k * (beyond[-1] ** 2 - beyond[0] ** 2))),
+        "mesh damping": float(
+            np.sum(np.where(contact, (tau_mesh - spring)[:-1] * np.diff(delta, axis=0), 0.0))
+        ),
+    }
+    terms["residual"] = terms["motor work"] - sum(
+        terms[c] for c in ("kinetic", "potential", "friction", "mesh spring", "mesh damping")
+    )
+    return terms
+
+
+def test_geared_run_balances_motor_work_against_drakes_energy_and_the_drive_losses():
+    """The work the motors supply equals the change of Drake's kinetic energy (rotors, links,
+    platform) plus what friction and mesh damping dissipate plus the mesh springs' stored
+    energy, up to SAP's O(h) dissipation: within ENERGY_TOL of the motor work at h, and first
+    order in h (halving h halves the residual). Friction (~4 % of the motor work) is above the
+    tolerance and the springs' energy (~0.06 %) above what the first-order check admits, so
+    leaving either out fails; the mesh damping (~3e-6 of it) is too small to be checked here."""
+    coarse, fine = _energy_balance(ENERGY_STEP), _energy_balance(ENERGY_STEP / 2)
+    W = coarse["motor work"]
+    assert W > 0.0 and coarse["friction"] > 0.0 and coarse["mesh damping"] >= 0.0
+    assert abs(coarse["residual"]) <= ENERGY_TOL * W, coarse
+    ratio = fine["residual"] / coarse["residual"]
+    assert abs(ratio - FIRST_ORDER_RATIO) <= FIRST_ORDER_SLACK, (ratio, coarse, fine)
+    # the terms the checks above rely on are as large as the docstring says
+    assert coarse["friction"] > ENERGY_TOL * W
+    # (without the springs' energy E the ratio is (R / 2 + E) / (R + E): off by more than the
+    # slack s once E > 2 s / (1 - 2 s) |R|)
+    s = FIRST_ORDER_SLACK
+    assert coarse["mesh spring"] > 2 * s / (1 - 2 * s) * abs(coarse["residual"])

@@ -147,7 +147,8 @@ def build_simulation(
             ``plan`` should be made from it. None: ``mech``.
         log_steps: Drake's ``LogVectorOutput`` records, after every step (at the context the
             controller reads next), the plant state (``plant_state``), the controller's ``tau``
-            and ``actuation`` and, for computed-torque, its ``a_cmd`` (read them with
+            and ``actuation``, for computed-torque its ``a_cmd``, and with drives the rotor
+            friction torques the gear meshes apply over the step, ``tau_friction`` (read them with
             :meth:`SimulationSetup.logged`). Memory grows with the run: for studies and tests.
             (A periodic logger at a multiple of h would add steps of its own: its event times,
             k (m h), differ in the last bit from the plant's k h.)
@@ -219,6 +220,8 @@ def build_simulation(
         ports["actuation"] = actuation
         if controller == "computed-torque":
             ports["a_cmd"] = ctrl.GetOutputPort("a_cmd")
+        if gear is not None:
+            ports["tau_friction"] = gear.GetOutputPort("tau_friction")
         for name, port in ports.items():
             loggers[name] = LogVectorOutput(port, builder)  # per step: at every step's end
             loggers[name].set_name(f"log_{name}")
