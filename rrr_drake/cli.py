@@ -31,6 +31,7 @@ COMMANDS = (
     "bench",
     "workspace",
     "sweep",
+    "retime",
 )
 
 

@@ -35,7 +35,8 @@ from rrr_drake.errors import MechanismError
 if TYPE_CHECKING:  # pragma: no cover
     from rrr_drake.mechanism import Mechanism
 
-#: Keys of a ``drive`` table: (minimum, strict, required, unit). Optional keys default to 0.
+#: Keys of a ``drive`` table: (minimum, strict, required, unit). Optional keys default to 0,
+#: except those of :data:`_UNLIMITED` (absent: no limit).
 _SPEC: dict[str, tuple[float, bool, bool, str]] = {
     "gear_ratio": (1.0, False, True, "1"),
     "rotor_inertia": (0.0, False, True, "kg m^2"),
@@ -44,7 +45,10 @@ _SPEC: dict[str, tuple[float, bool, bool, str]] = {
     "mesh_damping": (0.0, False, False, "N m s/rad"),
     "coulomb": (0.0, False, False, "N m"),
     "viscous": (0.0, False, False, "N m s/rad"),
+    "motor_speed_limit": (0.0, True, False, "rad/s"),
 }
+#: Optional keys whose absence means "no limit" (None), not 0.
+_UNLIMITED = ("motor_speed_limit",)
 
 
 def _checked(value: Any, where: str, minimum: float, strict: bool) -> float:
@@ -72,6 +76,8 @@ class Drive:
         mesh_damping: c >= 0, damping of the tooth contact at the output, N m s/rad.
         coulomb: Coulomb friction torque at the motor shaft, N m (>= 0).
         viscous: viscous friction at the motor shaft, N m s/rad (>= 0), per rad/s of motor speed.
+        motor_speed_limit: largest motor-shaft speed N |thetadot|, rad/s (> 0), or None (no
+            limit); the time-optimal retiming keeps every motor below it.
     """
 
     gear_ratio: float
@@ -81,9 +87,12 @@ class Drive:
     mesh_damping: float = 0.0
     coulomb: float = 0.0
     viscous: float = 0.0
+    motor_speed_limit: float | None = None
 
     def __post_init__(self) -> None:
         for key, (minimum, strict, _, _) in _SPEC.items():
+            if key in _UNLIMITED and getattr(self, key) is None:
+                continue
             _checked(getattr(self, key), f"drive.{key}", minimum, strict)
 
     @property
@@ -95,7 +104,11 @@ class Drive:
         """The inline TOML table (round-trips with :func:`drive_from_dict`)."""
         return (
             "{ "
-            + ", ".join(f"{f.name} = {float(getattr(self, f.name))!r}" for f in fields(self))
+            + ", ".join(
+                f"{f.name} = {float(getattr(self, f.name))!r}"
+                for f in fields(self)
+                if getattr(self, f.name) is not None
+            )
             + " }"
         )
 
@@ -145,15 +158,14 @@ _DIRECT = {
     "coulomb": 0.0,
     "viscous": 0.0,
     "reflected_inertia": 0.0,
+    "motor_speed_limit": math.inf,
 }
 
 
 def _column(mech: Mechanism, attr: str) -> np.ndarray:
     """Per-chain drive attribute (n,), the direct-drive value where a chain has no drive."""
-    return np.array(
-        [_DIRECT[attr] if c.drive is None else getattr(c.drive, attr) for c in mech.chains],
-        dtype=float,
-    )
+    values = [_DIRECT[attr] if c.drive is None else getattr(c.drive, attr) for c in mech.chains]
+    return np.array([_DIRECT[attr] if v is None else v for v in values], dtype=float)
 
 
 def gear_ratios(mech: Mechanism) -> np.ndarray:
@@ -164,6 +176,11 @@ def gear_ratios(mech: Mechanism) -> np.ndarray:
 def reflected_inertias(mech: Mechanism) -> np.ndarray:
     """N^2 I_r per chain, (n,), kg m^2 (0 for a direct drive)."""
     return _column(mech, "reflected_inertia")
+
+
+def motor_speed_limits(mech: Mechanism) -> np.ndarray:
+    """Per-motor shaft speed limit N |thetadot|, rad/s, inf where none is given, (n,)."""
+    return _column(mech, "motor_speed_limit")
 
 
 def motor_torque_limits(mech: Mechanism) -> np.ndarray:

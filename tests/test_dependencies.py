@@ -18,7 +18,7 @@ packaging = pytest.importorskip("packaging.requirements")
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
 
 
-@pytest.mark.parametrize("name", ["drake", "numpy", "scipy", "matplotlib", "tqdm"])
+@pytest.mark.parametrize("name", ["drake", "numpy", "scipy", "matplotlib", "tqdm", "toppra"])
 def test_installed_version_is_in_the_declared_range(name):
     deps = tomllib.loads(PYPROJECT.read_text())["project"]["dependencies"]
     reqs = [packaging.Requirement(d) for d in deps]

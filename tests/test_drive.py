@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from rrr_drake.cli import main
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 from rrr_drake.drive import (
     Drive,
+    drive_from_dict,
     has_drives,
     motor_torque_violations,
     motor_torques,
@@ -168,6 +175,25 @@ def test_drive_dataclass_validates_when_built_in_code():
         Drive(gear_ratio=0.9, rotor_inertia=0.0, backlash=0.0, mesh_stiffness=1.0)
     with pytest.raises(MechanismError, match="drive.mesh_stiffness"):
         Drive(gear_ratio=1.0, rotor_inertia=0.0, backlash=0.0, mesh_stiffness=math.inf)
+    with pytest.raises(MechanismError, match="drive.motor_speed_limit"):
+        Drive(
+            gear_ratio=1.0,
+            rotor_inertia=0.0,
+            backlash=0.0,
+            mesh_stiffness=1.0,
+            motor_speed_limit=0.0,
+        )
+
+
+def test_motor_speed_limit_is_optional_and_round_trips():
+    base = {"gear_ratio": 50.0, "rotor_inertia": 7e-6, "backlash": 0.0, "mesh_stiffness": 1e3}
+    assert drive_from_dict(base, "t").motor_speed_limit is None  # absent: no limit, not 0
+    d = drive_from_dict({**base, "motor_speed_limit": 314.0}, "t")
+    assert d.motor_speed_limit == 314.0
+    assert drive_from_dict(tomllib.loads(f"d = {d.to_toml()}")["d"], "t") == d
+    assert "motor_speed_limit" not in drive_from_dict(base, "t").to_toml()
+    with pytest.raises(MechanismError, match="motor_speed_limit: must be > 0"):
+        drive_from_dict({**base, "motor_speed_limit": -1.0}, "file.toml: chains[1].drive")
 
 
 # --------------------------------------------------------------------------- motor torques

@@ -1,0 +1,320 @@
+"""The stage constraints of time-optimal path parameterisation along a path x(s).
+
+With u = s'' and x = s'^2 (s' = ds/dt), the chain rule gives xi = x' s' and
+xi_dot = x' u + x'' x. The wrench the motors must supply is affine in xi_dot and quadratic in
+xi, so along the path
+
+.. math:: b(s) = a_b(s)\\, u + b_b(s)\\, x + c_b(s),
+
+exactly, with the coefficients read off the screw inverse dynamics at three points per stage:
+``c_b = b(xi = 0, xi_dot = 0)`` (gravity and external load), ``a_b = b(0, x') - c_b``,
+``b_b = b(x', x'') - c_b``. The actuated accelerations thetaddot = J xi' + J' xi have the same
+form (``thetaddot_a = J x'``, ``thetaddot_b = J x'' + J' x'``) and the rates are
+thetadot = J x' s'.
+
+At each stage the motors may supply any output torques tau with J^T tau = b(u, x) and
+
+* |tau_i| <= (1 - F) torque_limit_i (output side);
+* |tau_motor_i| <= (1 - F) motor_torque_limit_i with tau_motor = tau/N + I_r N thetaddot +
+  friction (:func:`rrr_drake.drive.motor_torques`), affine in (tau, u, x);
+* N |thetadot_i| <= (1 - F) motor_speed_limit_i, that is x <= x_max(s);
+* with a preload (4 chains): mu = B^T tau >= mu_min (B of
+  :func:`rrr_drake.allocation.null_direction`);
+* with a held sign pattern sigma: sigma_i tau_i >= tau_min.
+
+These are the rows ``E tau + e_u u + e_x x + e_0 <= 0`` of :class:`StageConstraints`. Writing
+tau = tau_p(u, x) + mu B (tau_p the min-norm solution, B = 0 for 3 chains) and eliminating mu
+by Fourier-Motzkin gives the exact feasible set of (u, x) per stage as half-planes
+``a u + b x + c <= 0`` (:func:`project`), the form TOPP-RA takes.
+
+Friction: the Coulomb term c sign(thetadot_i) is taken with the sign of the motion along the
+path (zero at the two ends, where the motion is at rest); the viscous term d N thetadot_i is
+linear in s' = sqrt(x), not in x, so it enters at a given velocity profile ``sd`` (the solvers
+iterate it to a fixed point, :func:`rrr_drake.retime.solve.retime`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrr_drake.allocation import null_direction
+from rrr_drake.drive import gear_ratios, motor_speed_limits, motor_torque_limits, motor_torques
+from rrr_drake.errors import AllocationError
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.retime.path import Path
+from rrr_drake.screw import inverse_dynamics, min_norm_torques
+
+#: A row whose coefficient on mu is below this (|B| = 1, rows have coefficients of order 1)
+#: does not involve mu; the same threshold as the allocation's (ZERO_SLOPE there).
+ZERO_SLOPE = 1.0e-12
+
+
+@dataclass(frozen=True)
+class StageDynamics:
+    """The affine dynamics of a path, per grid point (K + 1 of them).
+
+    Attributes:
+        a_b, b_b, c_b: wrench coefficients, b = a_b u + b_b x + c_b, (K + 1, 3): kg m, kg m,
+            N (and N m in the moment row).
+        J: Jacobians, (K + 1, n, 3).
+        theta_dot_1: J x', the actuated rates per unit s', (K + 1, n), rad/m.
+        theta_ddot_a, theta_ddot_b: thetaddot = theta_ddot_a u + theta_ddot_b x, (K + 1, n),
+            rad/m.
+    """
+
+    a_b: np.ndarray
+    b_b: np.ndarray
+    c_b: np.ndarray
+    J: np.ndarray
+    theta_dot_1: np.ndarray
+    theta_ddot_a: np.ndarray
+    theta_ddot_b: np.ndarray
+
+
+def stage_dynamics(mech: Mechanism, path: Path) -> StageDynamics:
+    """The coefficients of :class:`StageDynamics` from three batched inverse-dynamics calls.
+
+    Raises:
+        UnreachablePoseError: a pose of the path that some chain cannot reach.
+    """
+    K1 = path.s.shape[0]
+    zero = np.zeros((K1, 3))
+    x = np.tile(path.x, (3, 1))
+    xi = np.concatenate((zero, zero, path.dx))
+    xi_dot = np.concatenate((zero, path.dx, path.ddx))
+    wrench = None if path.wrench is None else np.tile(path.wrench, (3, 1))
+    dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False, with_cond=False)
+    b, thdd = dyn.b.reshape(3, K1, 3), dyn.theta_ddot.reshape(3, K1, mech.n)
+    J = np.ascontiguousarray(dyn.jac.J[:K1])
+    return StageDynamics(
+        a_b=b[1] - b[0],
+        b_b=b[2] - b[0],
+        c_b=b[0].copy(),
+        J=J,
+        theta_dot_1=np.einsum("kij,kj->ki", J, path.dx),
+        theta_ddot_a=thdd[1] - thdd[0],
+        theta_ddot_b=thdd[2] - thdd[0],
+    )
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What the motors must respect (see the module docstring).
+
+    Attributes:
+        margin: F in [0, 1), the fraction of every torque and speed limit kept free.
+        preload_min: mu_min >= 0, N m, or None (no preload; 4 chains only).
+        pattern: held signs sigma (n,) of +-1, or None.
+        tau_min: dead band of the held pattern, N m (>= 0).
+    """
+
+    margin: float = 0.0
+    preload_min: float | None = None
+    pattern: tuple[int, ...] | None = None
+    tau_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.margin) and 0.0 <= self.margin < 1.0):
+            raise AllocationError(f"margin {self.margin!r}: must be in [0, 1)")
+        if self.preload_min is not None and not (
+            np.isfinite(self.preload_min) and self.preload_min >= 0
+        ):
+            raise AllocationError(f"preload_min {self.preload_min!r} N m: must be >= 0")
+        if not (np.isfinite(self.tau_min) and self.tau_min >= 0):
+            raise AllocationError(f"tau_min {self.tau_min!r} N m: must be >= 0")
+        if self.pattern is not None and any(s not in (1, -1) for s in self.pattern):
+            raise AllocationError(f"pattern {self.pattern!r}: signs must be +1 or -1")
+
+
+@dataclass(frozen=True)
+class StageConstraints:
+    """Rows ``E tau + e_u u + e_x x + e_0 <= 0`` and ``J^T tau = b(u, x)`` per grid point.
+
+    Attributes:
+        dyn: the path's dynamics.
+        E: (K + 1, m, n); e_u, e_x, e_0: (K + 1, m).
+        labels: what each of the m rows is (``output torque limit, motor 2``, ...).
+        x_max: the speed limit on x = s'^2, (K + 1,), (m/s)^2 (inf where none).
+        B: null directions (K + 1, n) (zeros for 3 chains).
+    """
+
+    dyn: StageDynamics
+    E: np.ndarray
+    e_u: np.ndarray
+    e_x: np.ndarray
+    e_0: np.ndarray
+    labels: tuple[str, ...]
+    x_max: np.ndarray
+    B: np.ndarray
+
+    @property
+    def stages(self) -> int:
+        return int(self.E.shape[0]) - 1
+
+
+def stage_constraints(
+    mech: Mechanism, dyn: StageDynamics, limits: Limits, *, sd: np.ndarray | None = None
+) -> StageConstraints:
+    """Assemble the rows of :class:`StageConstraints`.
+
+    Args:
+        sd: the velocity profile s' (K + 1,) at which the viscous friction is taken (None: 0).
+
+    Raises:
+        AllocationError: a preload on a mechanism that has none (not 4 chains), a pattern of
+            the wrong length, or no limit at all (the motion would take no time).
+    """
+    K1, n = dyn.J.shape[0], mech.n
+    if n not in (3, 4):
+        raise AllocationError(f"{mech.name}: retiming supports 3 or 4 chains, got {n}")
+    keep = 1.0 - limits.margin
+    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    labels: list[str] = []
+    eye = np.eye(n)
+    zeros = np.zeros(K1)
+
+    def add(E_row, e_u, e_x, e_0, label):
+        rows.append(
+            (
+                np.broadcast_to(E_row, (K1, n)),
+                np.broadcast_to(e_u, (K1,)),
+                np.broadcast_to(e_x, (K1,)),
+                np.broadcast_to(e_0, (K1,)),
+            )
+        )
+        labels.append(label)
+
+    T = mech.torque_limits
+    for i in range(n):
+        if np.isfinite(T[i]):
+            for sign in (1.0, -1.0):
+                add(
+                    sign * eye[i], zeros, zeros, -keep * T[i], f"output torque limit, motor {i + 1}"
+                )
+    L = motor_torque_limits(mech)
+    if np.any(np.isfinite(L)):
+        # tau_motor = tau / N + r_a u + r_b x + friction, all from drive.motor_torques.
+        none = np.zeros((K1, n))
+        ratio = gear_ratios(mech)
+        r_a = motor_torques(mech, none, none, dyn.theta_ddot_a)
+        r_b = motor_torques(mech, none, none, dyn.theta_ddot_b)
+        f1 = motor_torques(mech, none, dyn.theta_dot_1, none)
+        viscous = motor_torques(mech, none, 2.0 * dyn.theta_dot_1, none) - f1  # d N J x'
+        coulomb = f1 - viscous
+        coulomb[[0, -1]] = 0.0  # at rest at both ends: sign(0) = 0
+        v = zeros if sd is None else np.asarray(sd, dtype=float)
+        friction = coulomb + viscous * v[:, None]
+        for i in range(n):
+            if not np.isfinite(L[i]):
+                continue
+            N = ratio[i]  # tau_motor = tau / N + ..., rows scaled by N to read in N m of tau
+            for sign in (1.0, -1.0):
+                add(
+                    sign * eye[i],
+                    sign * N * r_a[:, i],
+                    sign * N * r_b[:, i],
+                    sign * N * friction[:, i] - N * keep * L[i],
+                    f"motor torque limit, motor {i + 1}",
+                )
+    if not rows:
+        raise AllocationError(
+            f"{mech.name}: no torque limit (torque_limit or motor_torque_limit) on any chain; "
+            "the time-optimal motion would be instantaneous"
+        )
+    B = np.zeros((K1, n))
+    if n == 4:
+        B = null_direction(dyn.J)
+    if limits.preload_min is not None and limits.preload_min > 0:
+        if n != 4:
+            raise AllocationError(
+                f"{mech.name}: a {n}-chain mechanism has no internal force to preload; "
+                "use --preload-min 0 or --hold-pattern"
+            )
+        add(-B, zeros, zeros, np.full(K1, limits.preload_min), "preload mu >= mu_min")
+    if limits.pattern is not None:
+        if len(limits.pattern) != n:
+            raise AllocationError(f"pattern {limits.pattern!r}: expected {n} signs")
+        for i, sigma in enumerate(limits.pattern):
+            add(
+                -float(sigma) * eye[i],
+                zeros,
+                zeros,
+                np.full(K1, limits.tau_min),
+                f"held sign pattern, motor {i + 1}",
+            )
+    E, e_u, e_x, e_0 = (np.stack([r[j] for r in rows], axis=1) for j in range(4))
+    W = motor_speed_limits(mech)
+    w1 = np.abs(dyn.theta_dot_1) * gear_ratios(mech)  # motor speed per unit s'
+    with np.errstate(divide="ignore"):
+        x_max = np.min(np.where(w1 > 0, (keep * W / w1) ** 2, np.inf), axis=1)
+    return StageConstraints(
+        dyn=dyn,
+        E=E,
+        e_u=np.ascontiguousarray(e_u),
+        e_x=np.ascontiguousarray(e_x),
+        e_0=np.ascontiguousarray(e_0),
+        labels=tuple(labels),
+        x_max=x_max,
+        B=B,
+    )
+
+
+@dataclass(frozen=True)
+class Projection:
+    """The feasible (u, x) set per stage: ``a u + b x + c <= 0`` row by row.
+
+    Attributes:
+        a, b, c: (K + 1, M) (padded rows are 0 u + 0 x - 1 <= 0).
+        pair: (M, 2) the rows of :class:`StageConstraints` each row combines (-1: none).
+        x_max: the speed limit, (K + 1,).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    pair: np.ndarray
+    x_max: np.ndarray
+
+
+def project(sc: StageConstraints) -> Projection:
+    """Eliminate tau: tau = tau_p(u, x) + mu B, then mu by Fourier-Motzkin (exact).
+
+    Every row r reads ``p_r u + q_r x + k_r + z_r mu <= 0`` with z_r = E_r B. Rows with
+    z_r = 0 stay; every pair with z_p > 0 > z_q gives ``(row_p / z_p) + (row_q / |z_q|)``.
+    Rows are normalised to |(a, b)| = 1 where that is not 0.
+    """
+    d = sc.dyn
+    P = [min_norm_torques(d.J, v) for v in (d.a_b, d.b_b, d.c_b)]  # tau_p = P0 u + P1 x + P2
+    p = np.einsum("kmn,kn->km", sc.E, P[0]) + sc.e_u
+    q = np.einsum("kmn,kn->km", sc.E, P[1]) + sc.e_x
+    k = np.einsum("kmn,kn->km", sc.E, P[2]) + sc.e_0
+    z = np.einsum("kmn,kn->km", sc.E, sc.B)
+    m = p.shape[1]
+    flat = np.abs(z) <= ZERO_SLOPE
+    a_list, b_list, c_list = [np.where(flat, p, 0.0)], [np.where(flat, q, 0.0)], []
+    c_list.append(np.where(flat, k, -1.0))
+    pairs = [np.stack((np.arange(m), np.full(m, -1)), -1)]
+    if not np.all(flat):
+        ip, iq = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+        ip, iq = ip.ravel(), iq.ravel()
+        zp, zq = z[:, ip], z[:, iq]
+        ok = (zp > ZERO_SLOPE) & (zq < -ZERO_SLOPE)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wp, wq = np.where(ok, 1.0 / zp, 0.0), np.where(ok, -1.0 / zq, 0.0)
+        a_list.append(wp * p[:, ip] + wq * p[:, iq])
+        b_list.append(wp * q[:, ip] + wq * q[:, iq])
+        c_list.append(np.where(ok, wp * k[:, ip] + wq * k[:, iq], -1.0))
+        pairs.append(np.stack((ip, iq), -1))
+        used = ok.any(axis=0)  # drop the pairs that no stage forms
+        a_list[-1], b_list[-1], c_list[-1] = (
+            v[:, used] for v in (a_list[-1], b_list[-1], c_list[-1])
+        )
+        pairs[-1] = pairs[-1][used]
+    a, b, c = (np.concatenate(v, axis=1) for v in (a_list, b_list, c_list))
+    norm = np.hypot(a, b)
+    scale = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 1.0)
+    return Projection(
+        a=a * scale, b=b * scale, c=c * scale, pair=np.concatenate(pairs), x_max=sc.x_max
+    )

@@ -1,0 +1,139 @@
+"""The geometric path of a trajectory: the pose x(s) against an arc parameter s, on a grid.
+
+Only the path of the trajectory is kept (its timing is what retiming replaces). The arc
+parameter is the length of the pose curve with a rotation counted at :data:`ROTATION_LENGTH`
+per radian,
+
+.. math:: ds = \\sqrt{dx^2 + dy^2 + (\\rho\\, d\\phi)^2},
+
+computed as the chord length through the trajectory's samples; x(s) is the cubic spline through
+them (not-a-knot; a straight line is reproduced exactly). The time-optimal motion does not
+depend on the parameter chosen (a re-parameterisation only rescales s' and s''); a parameter of
+nearly unit speed keeps the stage problems well scaled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrr_drake.errors import TrajectoryError
+from rrr_drake.trajectory import Trajectory
+
+#: rho, m per rad: a rotation of the platform counts as the arc of a point this far from O'
+#: (the platform radius of the presets, 50 mm). Any positive value gives the same optimum.
+ROTATION_LENGTH = 0.05
+
+#: Fewest and most stages (intervals of s) a retime accepts. Below 20 stages the discrete
+#: optimum of the presets is more than a few per cent from its converged value (a figure that
+#: moves when the grid is refined); above 20,000 the stage problems cost minutes for nothing.
+GRID_MIN = 20
+GRID_MAX = 20_000
+#: The default: the presets' minimum time moves by less than 0.1 % from 400 to 800 stages
+#: (docs/retime.md, "Grid").
+GRID_DEFAULT = 400
+
+#: Consecutive samples whose pose chord is below this fraction of the path length are one point
+#: (a dwell of the source trajectory: the path does not move there).
+SAME_POSE_REL = 1.0e-12
+
+
+@dataclass(frozen=True)
+class Path:
+    """A path sampled on a uniform grid of its arc parameter.
+
+    Attributes:
+        s: grid, (K + 1,), m (arc parameter, see the module docstring), s[0] = 0.
+        x: poses x(s), (K + 1, 3), m and rad.
+        dx: x'(s) = dx/ds, (K + 1, 3), 1 and rad/m.
+        ddx: x''(s), (K + 1, 3), 1/m and rad/m^2.
+        wrench: external wrench on the platform at O' as a function of the pose, (K + 1, 3)
+            (N, N, N m), or None.
+        name: the source trajectory's name.
+    """
+
+    s: np.ndarray
+    x: np.ndarray
+    dx: np.ndarray
+    ddx: np.ndarray
+    wrench: np.ndarray | None = None
+    name: str = "path"
+
+    @property
+    def stages(self) -> int:
+        """K, the number of intervals."""
+        return int(self.s.shape[0]) - 1
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+
+def check_grid(grid: int) -> int:
+    """``grid`` if it is an accepted number of stages, else one-line :class:`TrajectoryError`."""
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)):
+        raise TrajectoryError(f"grid: expected an integer number of stages, got {grid!r}")
+    if not GRID_MIN <= grid <= GRID_MAX:
+        raise TrajectoryError(
+            f"grid {grid}: must be between {GRID_MIN} and {GRID_MAX} stages (fewer do not "
+            "resolve the optimum)"
+        )
+    return int(grid)
+
+
+def arc_parameter(x: np.ndarray) -> np.ndarray:
+    """Cumulative chord length of poses (N, 3), rotation weighted by ROTATION_LENGTH, (N,)."""
+    d = np.diff(x, axis=0) * np.array([1.0, 1.0, ROTATION_LENGTH])
+    return np.r_[0.0, np.cumsum(np.linalg.norm(d, axis=1))]
+
+
+def path_from_trajectory(traj: Trajectory, *, grid: int = GRID_DEFAULT) -> Path:
+    """The path of ``traj`` on ``grid`` stages of uniform arc parameter.
+
+    Raises:
+        TrajectoryError: a bad grid, or a trajectory whose pose does not move.
+    """
+    from scipy.interpolate import CubicSpline
+
+    K = check_grid(grid)
+    pose = traj.x.copy()
+    pose[:, 2] = np.unwrap(pose[:, 2])
+    s_k = arc_parameter(pose)
+    L = float(s_k[-1])
+    if not L > 0:
+        raise TrajectoryError(f"{traj.name}: the pose does not move; there is no path to retime")
+    keep = np.r_[True, np.diff(s_k) > SAME_POSE_REL * L]
+    s_k, pose = s_k[keep], pose[keep]
+    if s_k.shape[0] < 2:
+        raise TrajectoryError(f"{traj.name}: the path needs at least two distinct poses")
+    spline = CubicSpline(s_k, pose, axis=0) if s_k.shape[0] > 2 else None
+    s = np.linspace(0.0, L, K + 1)
+    if spline is None:  # two poses: the straight segment between them
+        d = (pose[1] - pose[0]) / L
+        x, dx, ddx = pose[0] + s[:, None] * d, np.tile(d, (K + 1, 1)), np.zeros((K + 1, 3))
+    else:
+        x, dx, ddx = spline(s), spline(s, 1), spline(s, 2)
+    wrench = None
+    if traj.wrench is not None:
+        w = traj.wrench[keep]
+        wrench = np.stack([np.interp(s, s_k, w[:, j]) for j in range(3)], -1)
+    return Path(s=s, x=x, dx=dx, ddx=ddx, wrench=wrench, name=traj.name)
+
+
+def straight_line(*, start, end, grid: int = GRID_DEFAULT, name: str = "line") -> Path:
+    """The straight path from pose ``start`` to pose ``end`` (exact x', x'' = 0)."""
+    K = check_grid(grid)
+    x0, x1 = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    L = float(arc_parameter(np.stack((x0, x1)))[-1])
+    if not L > 0:
+        raise TrajectoryError(f"{name}: start and end are the same pose")
+    s = np.linspace(0.0, L, K + 1)
+    d = (x1 - x0) / L
+    return Path(
+        s=s,
+        x=x0 + s[:, None] * d,
+        dx=np.tile(d, (K + 1, 1)),
+        ddx=np.zeros((K + 1, 3)),
+        name=name,
+    )

@@ -1,0 +1,288 @@
+"""Time-optimal retiming of a trajectory's path: settings, the solve, the retimed trajectory.
+
+TOPP-RA (``toppra``, :mod:`rrr_drake.retime.topp_ra`) is the main algorithm: its stage
+problems are two-variable LPs, milliseconds for a path, which is what design sweeps need. The
+convex programme (:mod:`rrr_drake.retime.convex`) solves the same discretised problem with the
+torques as decision variables, without the projection TOPP-RA needs, and certifies the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrr_drake.allocation import PAPER_PRELOAD_MIN
+from rrr_drake.errors import AllocationError
+from rrr_drake.mechanism import Mechanism
+from rrr_drake.retime.constraints import (
+    Limits,
+    Projection,
+    StageConstraints,
+    project,
+    stage_constraints,
+    stage_dynamics,
+)
+from rrr_drake.retime.path import GRID_DEFAULT, Path, path_from_trajectory
+from rrr_drake.retime.topp_ra import solve_toppra
+from rrr_drake.trajectory import Trajectory
+
+ALLOCATIONS = ("feasible", "power")
+
+#: The dead band of a held pattern when none is given, N m: the paper's preload bound
+#: (Sec. 3.2), kept here as the least torque every motor holds in its sign.
+HOLD_TAU_MIN = PAPER_PRELOAD_MIN
+
+#: The two algorithms must agree on the time to this fraction (the contract: 0.5 %).
+AGREE_REL = 5.0e-3
+
+#: The viscous friction (linear in s') is iterated to a fixed point: stop when s' moves by less
+#: than this fraction of its peak (far below anything the time can see), or after
+#: VISCOUS_ITERATIONS rounds (the term is 1e-3 of the motor torques here, so 2-3 suffice).
+VISCOUS_REL = 1.0e-9
+VISCOUS_ITERATIONS = 8
+
+#: A row a u + b x + c <= 0 counts as active when its slack is below this fraction of the
+#: size of its terms (|a u| + |b x| + |c|); a speed limit when x is within this fraction of
+#: x_max. TOPP-RA's forward pass keeps each x 1e-4 below its controllable bound (toppra's
+#: guard against round-off), so a bound it follows shows a slack of that order: 1e-3 names it
+#: and still separates it from a constraint that does not bind (slack of order 1).
+ACTIVE_TOL = 1.0e-3
+
+
+@dataclass(frozen=True)
+class RetimeSettings:
+    """What ``rrr-drake retime`` is asked.
+
+    Attributes:
+        allocation: ``feasible`` (any torques in the limits) or ``power`` (with the preload:
+            mu >= preload_min, or with ``hold_pattern`` one held sign pattern).
+        preload_min: mu_min, N m; None: PAPER_PRELOAD_MIN under ``power`` without a held
+            pattern, none otherwise.
+        tau_min: the held pattern's dead band, N m; None: HOLD_TAU_MIN.
+        hold_pattern: hold one sign pattern along the whole path (the fastest one).
+        margin: F in [0, 1), the fraction of every limit kept free.
+        grid: the number of stages.
+    """
+
+    allocation: str = "feasible"
+    preload_min: float | None = None
+    tau_min: float | None = None
+    hold_pattern: bool = False
+    margin: float = 0.0
+    grid: int = GRID_DEFAULT
+
+    def __post_init__(self) -> None:
+        if self.allocation not in ALLOCATIONS:
+            raise AllocationError(
+                f"allocation {self.allocation!r}: expected one of {', '.join(ALLOCATIONS)}"
+            )
+        if self.allocation == "feasible" and (
+            self.hold_pattern or self.preload_min is not None or self.tau_min is not None
+        ):
+            raise AllocationError(
+                "--preload-min, --tau-min and --hold-pattern need --allocation power"
+            )
+        if self.tau_min is not None and not self.hold_pattern:
+            raise AllocationError(
+                "--tau-min is the dead band of a held pattern: add --hold-pattern"
+            )
+
+    def limits(self, n: int, pattern: tuple[int, ...] | None = None) -> Limits:
+        mu = self.preload_min
+        if mu is None and self.allocation == "power" and not self.hold_pattern:
+            mu = PAPER_PRELOAD_MIN
+        tau_min = HOLD_TAU_MIN if self.tau_min is None else self.tau_min
+        return Limits(margin=self.margin, preload_min=mu, pattern=pattern, tau_min=tau_min)
+
+
+@dataclass(frozen=True)
+class RetimeResult:
+    """A time-optimal profile along a path.
+
+    Attributes:
+        path: the path.
+        constraints: the stage constraints of the profile (viscous friction at its s').
+        projection: their (u, x) half-planes.
+        u: s'' per stage (K + 1,), the last one the final stage's (at rest).
+        x: s'^2 per grid point (K + 1,).
+        t: times of the grid points (K + 1,), s.
+        time: the minimum time (TOPP-RA), s.
+        pattern: the held sign pattern, or None.
+        trajectory: the retimed trajectory at the grid points.
+    """
+
+    path: Path
+    constraints: StageConstraints
+    projection: Projection
+    u: np.ndarray
+    x: np.ndarray
+    t: np.ndarray
+    time: float
+    pattern: tuple[int, ...] | None
+    trajectory: Trajectory
+
+    @property
+    def sd(self) -> np.ndarray:
+        return np.sqrt(self.x)
+
+
+def travel_time(s: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Times (K + 1,) of the grid points: 2 Delta / (sqrt x_i + sqrt x_{i+1}) per interval,
+    exact for constant s'' on each interval."""
+    sd = np.sqrt(np.maximum(x, 0.0))
+    with np.errstate(divide="ignore"):
+        dt = 2.0 * np.diff(s) / (sd[1:] + sd[:-1])
+    return np.r_[0.0, np.cumsum(dt)]
+
+
+def _final_u(proj: Projection, u_last: float) -> float:
+    """An s'' for the final grid point at rest: the last interval's, moved into the final
+    stage's feasible interval at x = 0 (the acceleration where the motion stops)."""
+    a, c = proj.a[-1], proj.c[-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -c / a
+    hi = np.min(np.where(a > 0, bound, np.inf))
+    lo = np.max(np.where(a < 0, bound, -np.inf))
+    if lo > hi or np.any((a == 0) & (c > 0)):
+        raise AllocationError("the limits cannot hold the platform at rest at the end of the path")
+    return float(np.clip(u_last, lo, hi))
+
+
+def _profile(mech, dyn, limits: Limits, s: np.ndarray):
+    """TOPP-RA with the viscous friction iterated to its fixed point."""
+    sd = None
+    for _ in range(VISCOUS_ITERATIONS):
+        sc = stage_constraints(mech, dyn, limits, sd=sd)
+        proj = project(sc)
+        u, x = solve_toppra(proj, s)
+        new = np.sqrt(x)
+        if not _has_viscous(mech) or (
+            sd is not None and np.abs(new - sd).max() <= VISCOUS_REL * new.max()
+        ):
+            return sc, proj, u, x
+        sd = new
+    return sc, proj, u, x
+
+
+def _has_viscous(mech: Mechanism) -> bool:
+    return any(c.drive is not None and c.drive.viscous > 0 for c in mech.chains)
+
+
+def patterns(n: int) -> list[tuple[int, ...]]:
+    """All 2^n sign patterns, in the allocation's order (+ before -)."""
+    from rrr_drake.allocation import sign_patterns
+
+    return [tuple(int(v) for v in row) for row in sign_patterns(n)[1]]
+
+
+def retime(mech: Mechanism, traj: Trajectory, settings: RetimeSettings) -> RetimeResult:
+    """The time-optimal profile of ``traj``'s path under ``settings`` (TOPP-RA).
+
+    Raises:
+        TrajectoryError: a bad grid or path.
+        AllocationError: bad settings, or no motion satisfies the limits.
+        UnreachablePoseError: a pose of the path that some chain cannot reach.
+    """
+    path = path_from_trajectory(traj, grid=settings.grid)
+    return retime_path(mech, path, settings)
+
+
+def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> RetimeResult:
+    """:func:`retime` on a :class:`Path`."""
+    dyn = stage_dynamics(mech, path)
+    s = path.s
+    if settings.hold_pattern:
+        best = None
+        for sigma in patterns(mech.n):
+            try:
+                sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n, sigma), s)
+            except AllocationError:
+                continue
+            T = float(travel_time(s, x)[-1])
+            if best is None or T < best[0]:
+                best = (T, sigma, sc, proj, u, x)
+        if best is None:
+            raise AllocationError(
+                f"{mech.name}: no sign pattern can be held along the whole path with |tau_i| >= "
+                f"{settings.limits(mech.n).tau_min:g} N m"
+            )
+        _, pattern, sc, proj, u, x = best
+    else:
+        pattern = None
+        sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n), s)
+    u_all = np.r_[u, _final_u(proj, u[-1])]
+    t = travel_time(s, x)
+    sd = np.sqrt(x)
+    retimed = Trajectory(
+        t=t,
+        x=path.x.copy(),
+        xi=path.dx * sd[:, None],
+        xi_dot=path.dx * u_all[:, None] + path.ddx * x[:, None],
+        wrench=None if path.wrench is None else path.wrench.copy(),
+        name=f"{path.name}-retimed",
+    )
+    return RetimeResult(
+        path=path,
+        constraints=sc,
+        projection=proj,
+        u=u_all,
+        x=x,
+        t=t,
+        time=float(t[-1]),
+        pattern=pattern,
+        trajectory=retimed,
+    )
+
+
+def certify(result: RetimeResult):
+    """The convex programme on the same stage constraints: (its time, s; relative gap)."""
+    from rrr_drake.retime.convex import solve_convex
+
+    sol = solve_convex(result.constraints, result.path.s)
+    T = float(travel_time(result.path.s, sol.x)[-1])
+    return T, abs(T - result.time) / result.time
+
+
+# --------------------------------------------------------------------------- what binds
+
+
+def _family(label: str) -> tuple[str, str]:
+    head, _, motor = label.partition(", motor ")
+    return head, motor
+
+
+def active_labels(result: RetimeResult) -> list[str]:
+    """Per grid point, the constraint(s) that bind at the profile (``""`` where none)."""
+    p, sc = result.projection, result.constraints
+    r = p.a * result.u[:, None] + p.b * result.x[:, None] + p.c
+    out = []
+    for k in range(r.shape[0]):
+        names: dict[str, set[str]] = {}
+        size = np.abs(p.a[k] * result.u[k]) + np.abs(p.b[k] * result.x[k]) + np.abs(p.c[k])
+        on = np.flatnonzero(r[k] > -ACTIVE_TOL * size)
+        for row in on:
+            for j in p.pair[row]:
+                if j >= 0:
+                    head, motor = _family(sc.labels[j])
+                    names.setdefault(head, set()).add(motor)
+        if np.isfinite(p.x_max[k]) and result.x[k] >= (1.0 - ACTIVE_TOL) * p.x_max[k]:
+            names.setdefault("motor speed limit", set())
+        parts = []
+        for head in sorted(names):
+            motors = sorted(m for m in names[head] if m)
+            parts.append(head + (f" (motor {', '.join(motors)})" if motors else ""))
+        out.append("; ".join(parts))
+    return out
+
+
+def active_runs(result: RetimeResult) -> list[tuple[float, float, str]]:
+    """Runs (s_start, s_end, label) of the same binding constraint along the path, m."""
+    labels = active_labels(result)
+    s = result.path.s
+    runs, start = [], 0
+    for k in range(1, len(labels) + 1):
+        if k == len(labels) or labels[k] != labels[start]:
+            runs.append((float(s[start]), float(s[k - 1]), labels[start] or "none"))
+            start = k
+    return runs
