@@ -81,6 +81,22 @@ def _quiet():
         log.setLevel(level)
 
 
+def _algorithm(proj: Projection, s: np.ndarray):
+    toppra, GridPath, StageRows = _classes()
+    return toppra.algorithm.TOPPRA(
+        [StageRows(proj, s)], GridPath(s), gridpoints=s, solver_wrapper="seidel"
+    )
+
+
+def velocity_limit(proj: Projection, s: np.ndarray) -> np.ndarray:
+    """The velocity limit curve: the largest s' each stage admits with some s'', (K + 1,)
+    (toppra's feasible sets; inf where nothing bounds it, NaN where the stage is infeasible)."""
+    with _quiet():
+        X = _algorithm(proj, s).compute_feasible_sets()
+    x_hi = np.asarray(X, dtype=float)[:, 1]
+    return np.where(x_hi >= 0.5 * X_CAP, np.inf, np.sqrt(x_hi))
+
+
 def solve_toppra(proj: Projection, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(u (K,), x (K + 1,)): the time-optimal profile, rest to rest.
 
@@ -88,11 +104,8 @@ def solve_toppra(proj: Projection, s: np.ndarray) -> tuple[np.ndarray, np.ndarra
         AllocationError: no profile exists (a stage with no feasible (u, x) at all, for
             example the load cannot be held at rest there), naming the first such stage.
     """
-    toppra, GridPath, StageRows = _classes()
     with _quiet():
-        algo = toppra.algorithm.TOPPRA(
-            [StageRows(proj, s)], GridPath(s), gridpoints=s, solver_wrapper="seidel"
-        )
+        algo = _algorithm(proj, s)
         sdd, sd, _, K = algo.compute_parameterization(0.0, 0.0, return_data=True)
     if sd is None or np.any(~np.isfinite(sd)):
         bad = np.flatnonzero(~np.isfinite(K).all(axis=1)) if K is not None else []
