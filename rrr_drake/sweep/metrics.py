@@ -33,6 +33,7 @@ class Study:
     workspace: WorkspaceGrid
     simulate: bool
     sim_time_step: float | None
+    retime: bool = False
 
     @classmethod
     def from_spec(cls, spec: SweepSpec) -> Study:
@@ -43,6 +44,7 @@ class Study:
             workspace=spec.workspace,
             simulate=spec.simulate,
             sim_time_step=spec.sim_time_step,
+            retime=spec.retime,
         )
 
 
@@ -127,6 +129,34 @@ WORKSPACE_METRICS = (
     "accel_capability_preload",
 )
 SIM_METRICS = ("sim_max_error", "sim_max_loop_gap")
+RETIME_METRICS = ("cycle_time", "cycle_time_preload")
+
+#: Stages of a sweep's retiming. At 100 stages the presets' minimum times lie within 0.1 % of
+#: their 800-stage values on the paper path (free 0.01 %, held pattern 0.07 %; circle: see
+#: docs/retime.md), at an eighth of the default grid's cost.
+SWEEP_RETIME_GRID = 100
+
+
+def retime_metrics(mech: Mechanism, traj: Trajectory) -> dict:
+    """Minimum time of the trajectory's path, s: ``cycle_time`` with any torques in the
+    limits, ``cycle_time_preload`` with one held sign pattern (|tau_i| >= 0.2 N m); NaN where
+    no motion satisfies them (or the design has no torque limit)."""
+    from rrr_drake.errors import AllocationError
+    from rrr_drake.retime import RetimeSettings, retime
+
+    out = {}
+    for key, settings in (
+        ("cycle_time", RetimeSettings(grid=SWEEP_RETIME_GRID)),
+        (
+            "cycle_time_preload",
+            RetimeSettings(allocation="power", hold_pattern=True, grid=SWEEP_RETIME_GRID),
+        ),
+    ):
+        try:
+            out[key] = retime(mech, traj, settings).time
+        except AllocationError:
+            out[key] = math.nan
+    return out
 
 
 def evaluate_design(study: Study, design: Design) -> list[dict]:
@@ -142,12 +172,16 @@ def evaluate_design(study: Study, design: Design) -> list[dict]:
         row.update(ws)
         if study.simulate:
             row.update(dict.fromkeys(SIM_METRICS, math.nan))
+        if study.retime:
+            row.update(dict.fromkeys(RETIME_METRICS, math.nan))
         try:
             row.update(trajectory_metrics(mech, traj))
         except UnreachablePoseError as exc:
             row.update(status="unreachable", reason=str(exc))
         except SingularityError as exc:
             row.update(status="singular", reason=str(exc))
+        if study.retime and row["status"] == "ok":
+            row.update(retime_metrics(mech, traj))
         if study.simulate and row["status"] == "ok":
             from rrr_drake.sweep.simulate import simulate_design
 

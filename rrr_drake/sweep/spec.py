@@ -45,7 +45,7 @@ else:  # pragma: no cover
 DERIVED_PATHS = ("base_radius", "platform_radius")
 
 _TOP_KEYS = {"base", "trajectories", "samples", "seed", "grid", "simulate", "parameters"}
-_TOP_KEYS |= {"workspace", "simulation"}
+_TOP_KEYS |= {"workspace", "simulation", "retime"}
 _PARAMETER_KEYS = {"name", "path", "range", "values"}
 _WORKSPACE_KEYS = {"half_width", "resolution", "phi", "cond_limit", "preload_min"}
 _SIMULATION_KEYS = {"time_step"}
@@ -125,6 +125,7 @@ class SweepSpec:
     simulate: bool
     workspace: WorkspaceGrid
     sim_time_step: float | None
+    retime: bool = False
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -152,7 +153,7 @@ class SweepSpec:
             "simulate": self.simulate,
             "workspace": self.workspace.__dict__,
             "sim_time_step": self.sim_time_step,
-        }
+        } | ({"retime": True} if self.retime else {})  # specs without it keep their hash
 
 
 def _err(source: str, msg: str) -> SweepError:
@@ -335,7 +336,8 @@ def parse_spec(text: str, *, source: str = "<spec>", base_dir: str | Path = ".")
         raise _err(source, "trajectories: listed twice")
     grid = data.get("grid", False)
     simulate = data.get("simulate", False)
-    for key, v in (("grid", grid), ("simulate", simulate)):
+    retime = data.get("retime", False)
+    for key, v in (("grid", grid), ("simulate", simulate), ("retime", retime)):
         if not isinstance(v, bool):
             raise _err(source, f"{key}: expected true or false, got {v!r}")
     seed = data.get("seed", 0)
@@ -390,6 +392,7 @@ def parse_spec(text: str, *, source: str = "<spec>", base_dir: str | Path = ".")
         simulate=simulate,
         workspace=ws,
         sim_time_step=time_step,
+        retime=retime,
     )
     designs(spec)  # every design must be a valid mechanism, before any work
     return spec

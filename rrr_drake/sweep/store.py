@@ -26,7 +26,12 @@ import pyarrow.parquet as pq
 
 from rrr_drake.errors import SweepError
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
-from rrr_drake.sweep.metrics import SIM_METRICS, TRAJECTORY_METRICS, WORKSPACE_METRICS
+from rrr_drake.sweep.metrics import (
+    RETIME_METRICS,
+    SIM_METRICS,
+    TRAJECTORY_METRICS,
+    WORKSPACE_METRICS,
+)
 from rrr_drake.sweep.spec import Design, SweepSpec
 
 #: Unit of every results column (1: dimensionless; '' for labels).
@@ -48,6 +53,8 @@ UNITS = {
     "accel_capability_preload": "m/s^2",
     "sim_max_error": "m",
     "sim_max_loop_gap": "m",
+    "cycle_time": "s",
+    "cycle_time_preload": "s",
 }
 
 RESULTS = "results.parquet"
@@ -66,7 +73,8 @@ def schema(spec: SweepSpec) -> pa.Schema:
     ]
     fields += [pa.field(name, pa.float64()) for name in spec.parameter_names]
     fields += [pa.field("status", pa.string()), pa.field("reason", pa.string())]
-    for name in TRAJECTORY_METRICS + WORKSPACE_METRICS + (SIM_METRICS if spec.simulate else ()):
+    names = TRAJECTORY_METRICS + WORKSPACE_METRICS + (SIM_METRICS if spec.simulate else ())
+    for name in names + (RETIME_METRICS if spec.retime else ()):
         fields.append(pa.field(name, pa.bool_() if name == "preload_feasible" else pa.float64()))
     return pa.schema(fields)
 
