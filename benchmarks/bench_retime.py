@@ -4,7 +4,9 @@
 mass, base and platform radii) x the ``paper`` path, each with its screw metrics, workspace
 maps and the two minimum times ``cycle_time`` (any torques in the limits) and
 ``cycle_time_preload`` (one held sign pattern), on a local Dask cluster; wall clock from the
-spec to the merged results. The target is under 5 minutes on 2 workers.
+spec to the merged results. The target is under 5 minutes on 2 workers. It also prints the
+CPU time per design of the same rows computed in this process (64 designs, with and without
+the retiming), which does not depend on what else the machine runs.
 
 Not a test: nothing is asserted; the figures depend on what else the machine runs.
 
@@ -21,9 +23,17 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.bench import SWEEP_SPEC, machine_info, versions
-from rrr_drake.sweep import parse_spec, run_sweep
+from rrr_drake.sweep import parse_spec, run_sweep, sweep_rows
 
 TARGET_S = 300.0  # 1000 designs x paper, retimed, 2 workers
+CPU_DESIGNS = 64
+
+
+def _spec(designs: int, *, retime: bool):
+    text = SWEEP_SPEC.format(samples=designs, simulate="false")
+    if retime:
+        text = text.replace("simulate = false", "simulate = false\nretime = true", 1)
+    return parse_spec(text, source="bench retime sweep")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,9 +44,13 @@ def main(argv: list[str] | None = None) -> int:
     info, ver = machine_info(), versions()
     print(f"machine: {info['cpu']}, {info['cores']} cores; python {ver['python']}, "
           f"drake {ver['drake']}")  # fmt: skip
-    text = SWEEP_SPEC.format(samples=args.designs, simulate="false")
-    text = text.replace("simulate = false", "simulate = false\nretime = true", 1)
-    spec = parse_spec(text, source="bench retime sweep")
+    spec = _spec(args.designs, retime=True)
+    for retime in (False, True):
+        c0 = time.process_time()
+        sweep_rows(_spec(CPU_DESIGNS, retime=retime))
+        cpu = (time.process_time() - c0) / CPU_DESIGNS
+        print(f"in-process CPU time per design, {'with' if retime else 'without'} retime: "
+              f"{1e3 * cpu:.1f} ms")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = run_sweep(spec, Path(tmp) / "out", workers=args.workers)

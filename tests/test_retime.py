@@ -61,9 +61,9 @@ def _massless(mech):
     return dataclasses.replace(mech, chains=chains)
 
 
-def _capability_along(mech, path, direction):
+def _capability_along(mech, poses, direction):
     """Largest acceleration along ``direction`` (unit, in the plane) at each pose, at rest."""
-    rd = rest_dynamics(mech, path.x)
+    rd = rest_dynamics(mech, poses)
     C, h = zonotope_halfspaces(rd.J, mech.torque_limits)
     return ray_length(C, h, rd.A, rd.g, np.asarray(direction, dtype=float))
 
@@ -76,8 +76,8 @@ def test_short_line_of_a_massless_platform_takes_twice_sqrt_L_over_a(name):
     mech = _massless(load_mechanism(name))
     L = 1.0e-5
     path = straight_line(start=(0.0, 0.0, 0.0), end=(L, 0.0, 0.0), grid=GRID_MIN)
-    a_acc = _capability_along(mech, path, (1.0, 0.0))
-    a_dec = _capability_along(mech, path, (-1.0, 0.0))
+    a_acc = _capability_along(mech, path.x, (1.0, 0.0))
+    a_dec = _capability_along(mech, path.x, (-1.0, 0.0))
     assert np.ptp(np.r_[a_acc, a_dec]) / a_acc.min() < 1e-4  # one constant limit
     a = a_acc.mean()
     result = retime_path(mech, path, RetimeSettings(grid=GRID_MIN))
@@ -94,13 +94,14 @@ def test_paper_line_of_a_massless_platform_is_the_bang_bang_of_the_capability():
     # capability's half-spaces, against retime on 400 stages.
     mech = _massless(load_mechanism("4rrr"))
     L = 0.0784
-    fine = straight_line(start=(0, 0, 0), end=(L, 0, 0), grid=20_000)
-    a_acc = _capability_along(mech, fine, (1.0, 0.0))
-    a_dec = _capability_along(mech, fine, (-1.0, 0.0))
-    ds = np.diff(fine.s)
+    s_fine = np.linspace(0.0, L, 20_001)
+    poses = s_fine[:, None] * np.array([1.0, 0.0, 0.0])
+    a_acc = _capability_along(mech, poses, (1.0, 0.0))
+    a_dec = _capability_along(mech, poses, (-1.0, 0.0))
+    ds = np.diff(s_fine)
     fwd = np.r_[0.0, np.cumsum(ds * (a_acc[1:] + a_acc[:-1]))]
     bwd = np.r_[np.cumsum((ds * (a_dec[1:] + a_dec[:-1]))[::-1])[::-1], 0.0]
-    T_ref = travel_time(fine.s, np.minimum(fwd, bwd))[-1]
+    T_ref = travel_time(s_fine, np.minimum(fwd, bwd))[-1]
     result = retime_path(
         mech, straight_line(start=(0, 0, 0), end=(L, 0, 0), grid=400), RetimeSettings()
     )

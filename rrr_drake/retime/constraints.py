@@ -62,6 +62,8 @@ class StageDynamics:
         theta_dot_1: J x', the actuated rates per unit s', (K + 1, n), rad/m.
         theta_ddot_a, theta_ddot_b: thetaddot = theta_ddot_a u + theta_ddot_b x, (K + 1, n),
             rad/m.
+        tau_p: the min-norm torques of a_b, b_b and c_b, (3, K + 1, n): tau_p(u, x) =
+            tau_p[0] u + tau_p[1] x + tau_p[2] solves J^T tau = b(u, x).
     """
 
     a_b: np.ndarray
@@ -71,6 +73,7 @@ class StageDynamics:
     theta_dot_1: np.ndarray
     theta_ddot_a: np.ndarray
     theta_ddot_b: np.ndarray
+    tau_p: np.ndarray
 
 
 def stage_dynamics(mech: Mechanism, path: Path) -> StageDynamics:
@@ -88,14 +91,16 @@ def stage_dynamics(mech: Mechanism, path: Path) -> StageDynamics:
     dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False, with_cond=False)
     b, thdd = dyn.b.reshape(3, K1, 3), dyn.theta_ddot.reshape(3, K1, mech.n)
     J = np.ascontiguousarray(dyn.jac.J[:K1])
+    a_b, b_b, c_b = b[1] - b[0], b[2] - b[0], b[0].copy()
     return StageDynamics(
-        a_b=b[1] - b[0],
-        b_b=b[2] - b[0],
-        c_b=b[0].copy(),
+        a_b=a_b,
+        b_b=b_b,
+        c_b=c_b,
         J=J,
         theta_dot_1=np.einsum("kij,kj->ki", J, path.dx),
         theta_ddot_a=thdd[1] - thdd[0],
         theta_ddot_b=thdd[2] - thdd[0],
+        tau_p=np.stack([min_norm_torques(J, v) for v in (a_b, b_b, c_b)]),
     )
 
 
@@ -233,23 +238,12 @@ def stage_constraints(
                 "use --preload-min 0 or --hold-pattern"
             )
         add(-B, zeros, zeros, np.full(K1, limits.preload_min), "preload mu >= mu_min")
-    if limits.pattern is not None:
-        if len(limits.pattern) != n:
-            raise AllocationError(f"pattern {limits.pattern!r}: expected {n} signs")
-        for i, sigma in enumerate(limits.pattern):
-            add(
-                -float(sigma) * eye[i],
-                zeros,
-                zeros,
-                np.full(K1, limits.tau_min),
-                f"held sign pattern, motor {i + 1}",
-            )
     E, e_u, e_x, e_0 = (np.stack([r[j] for r in rows], axis=1) for j in range(4))
     W = motor_speed_limits(mech)
     w1 = np.abs(dyn.theta_dot_1) * gear_ratios(mech)  # motor speed per unit s'
     with np.errstate(divide="ignore"):
         x_max = np.min(np.where(w1 > 0, (keep * W / w1) ** 2, np.inf), axis=1)
-    return StageConstraints(
+    sc = StageConstraints(
         dyn=dyn,
         E=E,
         e_u=np.ascontiguousarray(e_u),
@@ -258,6 +252,28 @@ def stage_constraints(
         labels=tuple(labels),
         x_max=x_max,
         B=B,
+    )
+    if limits.pattern is None:
+        return sc
+    return with_pattern(sc, limits.pattern, limits.tau_min)
+
+
+def with_pattern(sc: StageConstraints, pattern, tau_min: float) -> StageConstraints:
+    """``sc`` plus the rows of a held sign pattern: sigma_i tau_i >= tau_min (N m)."""
+    K1, n = sc.E.shape[0], sc.E.shape[2]
+    if len(pattern) != n:
+        raise AllocationError(f"pattern {pattern!r}: expected {n} signs")
+    E = -np.asarray(pattern, dtype=float)[:, None] * np.eye(n)
+    zero = np.zeros((K1, n))
+    return StageConstraints(
+        dyn=sc.dyn,
+        E=np.concatenate((sc.E, np.broadcast_to(E, (K1, n, n))), axis=1),
+        e_u=np.concatenate((sc.e_u, zero), axis=1),
+        e_x=np.concatenate((sc.e_x, zero), axis=1),
+        e_0=np.concatenate((sc.e_0, np.full((K1, n), float(tau_min))), axis=1),
+        labels=sc.labels + tuple(f"held sign pattern, motor {i + 1}" for i in range(n)),
+        x_max=sc.x_max,
+        B=sc.B,
     )
 
 
@@ -285,8 +301,7 @@ def project(sc: StageConstraints) -> Projection:
     z_r = 0 stay; every pair with z_p > 0 > z_q gives ``(row_p / z_p) + (row_q / |z_q|)``.
     Rows are normalised to |(a, b)| = 1 where that is not 0.
     """
-    d = sc.dyn
-    P = [min_norm_torques(d.J, v) for v in (d.a_b, d.b_b, d.c_b)]  # tau_p = P0 u + P1 x + P2
+    P = sc.dyn.tau_p  # tau_p = P0 u + P1 x + P2
     p = np.einsum("kmn,kn->km", sc.E, P[0]) + sc.e_u
     q = np.einsum("kmn,kn->km", sc.E, P[1]) + sc.e_x
     k = np.einsum("kmn,kn->km", sc.E, P[2]) + sc.e_0

@@ -26,12 +26,13 @@ from rrr_drake.trajectory import Trajectory
 ROTATION_LENGTH = 0.05
 
 #: Fewest and most stages (intervals of s) a retime accepts. Below 20 stages the discrete
-#: optimum of the presets is more than a few per cent from its converged value (a figure that
-#: moves when the grid is refined); above 20,000 the stage problems cost minutes for nothing.
+#: optimum is more than about 2 % from its converged value (1.5 % on the asymmetric test
+#: mechanism at 20); above 5,000 the projected rows (up to m + m^2 per stage, ~460 with drives
+#: and a held pattern) take hundreds of MB while the time moved by < 0.05 % from 400 to 800.
 GRID_MIN = 20
-GRID_MAX = 20_000
+GRID_MAX = 5_000
 #: The default: the presets' minimum time moves by less than 0.1 % from 400 to 800 stages
-#: (docs/retime.md, "Grid").
+#: (docs/retime.md, "Answers").
 GRID_DEFAULT = 400
 
 #: Consecutive samples whose pose chord is below this fraction of the path length are one point

@@ -8,6 +8,7 @@ torques as decision variables, without the projection TOPP-RA needs, and certifi
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,7 @@ from rrr_drake.retime.constraints import (
     project,
     stage_constraints,
     stage_dynamics,
+    with_pattern,
 )
 from rrr_drake.retime.path import GRID_DEFAULT, Path, path_from_trajectory
 from rrr_drake.retime.topp_ra import solve_toppra
@@ -136,24 +138,51 @@ def travel_time(s: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.r_[0.0, np.cumsum(dt)]
 
 
+def _rest_interval(proj: Projection, k: int) -> tuple[float, float]:
+    """The s'' interval stage ``k`` admits at rest (x = 0); (inf, -inf) when none."""
+    a, c = proj.a[k], proj.c[k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -c / a
+    hi = float(np.min(np.where(a > 0, bound, np.inf)))
+    lo = float(np.max(np.where(a < 0, bound, -np.inf)))
+    if lo > hi or np.any((a == 0) & (c > 0)):
+        return np.inf, -np.inf
+    return lo, hi
+
+
 def _final_u(proj: Projection, u_last: float) -> float:
     """An s'' for the final grid point at rest: the last interval's, moved into the final
     stage's feasible interval at x = 0 (the acceleration where the motion stops)."""
-    a, c = proj.a[-1], proj.c[-1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = -c / a
-    hi = np.min(np.where(a > 0, bound, np.inf))
-    lo = np.max(np.where(a < 0, bound, -np.inf))
-    if lo > hi or np.any((a == 0) & (c > 0)):
+    lo, hi = _rest_interval(proj, -1)
+    if lo > hi:
         raise AllocationError("the limits cannot hold the platform at rest at the end of the path")
     return float(np.clip(u_last, lo, hi))
 
 
-def _profile(mech, dyn, limits: Limits, s: np.ndarray):
-    """TOPP-RA with the viscous friction iterated to its fixed point."""
+def _can_start_and_stop(sc: StageConstraints) -> bool:
+    """Whether the platform can leave the first pose (some s'' > 0 at rest) and rest at the
+    last: necessary for any profile, checked on the two end stages before a full solve."""
+    k = [0, -1]
+    d = sc.dyn
+    ends = dataclasses.replace(
+        sc, E=sc.E[k], e_u=sc.e_u[k], e_x=sc.e_x[k], e_0=sc.e_0[k], x_max=sc.x_max[k],
+        B=sc.B[k], dyn=dataclasses.replace(d, tau_p=d.tau_p[:, k]),
+    )  # fmt: skip
+    proj = project(ends)
+    lo0, hi0 = _rest_interval(proj, 0)
+    lo1, hi1 = _rest_interval(proj, 1)
+    return hi0 > 0 and hi0 >= lo0 and hi1 >= lo1
+
+
+def _profile(mech, dyn, limits: Limits, s: np.ndarray, first: StageConstraints | None = None):
+    """TOPP-RA with the viscous friction iterated to its fixed point (``first``: the stage
+    constraints at s' = 0, if already built)."""
     sd = None
     for _ in range(VISCOUS_ITERATIONS):
-        sc = stage_constraints(mech, dyn, limits, sd=sd)
+        if sd is None and first is not None:
+            sc = first
+        else:
+            sc = stage_constraints(mech, dyn, limits, sd=sd)
         proj = project(sc)
         u, x = solve_toppra(proj, s)
         new = np.sqrt(x)
@@ -194,9 +223,14 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
     s = path.s
     if settings.hold_pattern:
         best = None
+        base = stage_constraints(mech, dyn, settings.limits(mech.n))  # rows without a pattern
+        tau_min = settings.limits(mech.n).tau_min
         for sigma in patterns(mech.n):
+            first = with_pattern(base, sigma, tau_min)
+            if not _can_start_and_stop(first):
+                continue
             try:
-                sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n, sigma), s)
+                sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n, sigma), s, first)
             except AllocationError:
                 continue
             T = float(travel_time(s, x)[-1])
