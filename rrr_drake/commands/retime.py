@@ -69,7 +69,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--hold-pattern",
         action="store_true",
-        help="hold one torque sign pattern along the whole path (backlash never crossed)",
+        help="hold one torque sign pattern along the whole path (no planned torque crosses zero)",
     )
     p.add_argument(
         "--margin",

@@ -131,9 +131,9 @@ WORKSPACE_METRICS = (
 SIM_METRICS = ("sim_max_error", "sim_max_loop_gap")
 RETIME_METRICS = ("cycle_time", "cycle_time_preload")
 
-#: Stages of a sweep's retiming. At 100 stages the presets' minimum times lie within 0.1 % of
-#: their 800-stage values on the paper path (free 0.01 %, held pattern 0.07 %; circle: see
-#: docs/retime.md), at an eighth of the default grid's cost.
+#: Stages of a sweep's retiming. At 100 stages the presets' minimum times lie within 0.07 % of
+#: their 800-stage values on the paper path and within 0.19 % on the circle (3rrr and 4rrr,
+#: free and held pattern), at an eighth of the default grid's cost.
 SWEEP_RETIME_GRID = 100
 
 
