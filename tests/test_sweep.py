@@ -264,3 +264,29 @@ def test_a_five_chain_base_is_refused_before_any_work(tmp_path):
     text = "base = 'five.toml'\ntrajectories = ['paper']\nsamples = 2\n"
     with pytest.raises(SweepError, match="5 chains"):
         parse_spec(text, source="spec.toml", base_dir=tmp_path)
+
+
+def test_retime_columns_are_the_minimum_times_of_the_design(tmp_path):
+    # Plumbing, as above: the worker's cycle times against the retiming called here on the
+    # design built by hand (the retiming itself is held to closed forms, a second algorithm
+    # and per-sample LPs in test_retime). The held-pattern time can only be longer.
+    from rrr_drake.retime import RetimeSettings, retime
+    from rrr_drake.sweep.metrics import SWEEP_RETIME_GRID
+
+    text = SPEC.replace("samples = 3", "samples = 1\nretime = true")
+    spec = parse_spec(text, source="spec")
+    rows = run_sweep(spec, tmp_path / "o", workers=1).table.to_pylist()
+    assert len(rows) == 2  # one design per base x the paper path
+    for row in rows:
+        mech = _by_hand(row["base"], row["l1"], row["mp"], row["rb"])
+        free = retime(mech, load_trajectory("paper"), RetimeSettings(grid=SWEEP_RETIME_GRID))
+        assert row["cycle_time"] == pytest.approx(free.time, rel=SAME_RTOL)
+        if row["chains"] == 3:  # torques must change sign on a rest-to-rest move
+            assert math.isnan(row["cycle_time_preload"])
+        else:
+            assert row["cycle_time_preload"] > row["cycle_time"]
+    plain = parse_spec(SPEC, source="spec")
+    assert plain.fingerprint() != spec.fingerprint()
+    assert "retime" not in plain.canonical()  # specs without it keep their fingerprint
+    with pytest.raises(SweepError, match="retime: expected true or false"):
+        parse_spec(SPEC.replace("samples = 3", "samples = 3\nretime = 1"), source="spec")
