@@ -63,7 +63,7 @@ def test_retime_held_pattern_names_the_pattern(tmp_path):
 @pytest.mark.parametrize(
     ("args", "words"),
     [
-        (["--grid", "19"], "between 20 and"),
+        (["--grid", "59"], "between 60 and"),
         (["--margin", "1"], "[0, 1)"),
         (["--margin", "-0.1"], "[0, 1)"),
         (["--tau-min", "0.5", "--allocation", "power"], "--hold-pattern"),

@@ -178,9 +178,21 @@ def test_retimed_motion_is_feasible_bang_bang_and_infeasible_two_percent_faster(
     assert gap <= AGREE_REL
 
 
+@pytest.mark.parametrize("hold", [False, True])
+def test_circle_at_the_coarsest_grid_agrees_with_the_convex_programme(hold):
+    # The circle's velocity terms bind: where TOPP-RA's greedy pass is furthest from the
+    # discrete optimum (see GRID_MIN).
+    mech = load_mechanism(str(ASYM))
+    settings = RetimeSettings(allocation="power", hold_pattern=True, grid=GRID_MIN)
+    if not hold:
+        settings = RetimeSettings(grid=GRID_MIN)
+    _, gap = certify(retime(mech, preset("circle"), settings))
+    assert gap <= AGREE_REL
+
+
 def test_circle_and_held_pattern_agree_with_the_convex_programme_and_hold_their_signs():
     mech = load_mechanism(str(ASYM))
-    settings = RetimeSettings(allocation="power", hold_pattern=True, grid=GRID_MIN * 5)
+    settings = RetimeSettings(allocation="power", hold_pattern=True, grid=GRID_MIN)
     result = retime(mech, preset("circle"), settings)
     _, gap = certify(result)
     assert gap <= AGREE_REL

@@ -25,11 +25,15 @@ from rrr_drake.trajectory import Trajectory
 #: (the platform radius of the presets, 50 mm). Any positive value gives the same optimum.
 ROTATION_LENGTH = 0.05
 
-#: Fewest and most stages (intervals of s) a retime accepts. Below 20 stages the discrete
-#: optimum is more than about 2 % from its converged value (1.5 % on the asymmetric test
-#: mechanism at 20); above 5,000 the projected rows (up to m + m^2 per stage, ~460 with drives
-#: and a held pattern) take hundreds of MB while the time moved by < 0.05 % from 400 to 800.
-GRID_MIN = 20
+#: Fewest and most stages (intervals of s) a retime accepts. On coarse grids TOPP-RA's greedy
+#: forward pass is not the optimum of the discrete problem where velocity-dependent limits
+#: bind (it can take a higher s' that leaves a lower one reachable next): on the circle the
+#: convex programme was up to 4.7 % faster at 20 stages and 0.75 % at 30-40, at most 0.21 % at
+#: 60 (3rrr-geared, 4rrr, the asymmetric test mechanism, free and held), inside the 0.5 % the
+#: two must agree to. Above 5,000 the projected rows (up to m + m^2 per stage, ~460 with
+#: drives and a held pattern) take hundreds of MB while the time moved by < 0.05 % from 400
+#: to 800.
+GRID_MIN = 60
 GRID_MAX = 5_000
 #: The default: the presets' minimum time moves by less than 0.1 % from 400 to 800 stages
 #: (docs/retime.md, "Answers").
