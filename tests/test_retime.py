@@ -34,9 +34,9 @@ from rrr_drake.trajectory import Trajectory, parse_trajectory_csv, preset, traje
 
 ASYM = Path(__file__).parent / "mechanisms" / "asym4-geared-limits.toml"
 
-#: The closed-form case: the contract's 0.1 %. Measured 1e-6 or below (the discrete profile is
-#: exact for a constant limit; what is left is toppra's 1e-4 guard on x, which costs ~1e-5 in T,
-#: and the link masses of 1e-9 kg).
+#: The closed-form case: the contract's 0.1 %. Measured 2.5e-5 (TOPP-RA) and 3e-6 (convex):
+#: the discrete profile is exact for a constant limit; what is left is toppra's 1e-4 guard on
+#: x (about 1e-5 in T), the interior-point tolerance and the link masses of 1e-9 kg.
 CLOSED_FORM_REL = 1.0e-3
 #: Negligible link masses, kg (Link needs a positive mass): 1e-9 of the platform's 0.5 kg.
 NEGLIGIBLE_MASS = 1.0e-9

@@ -16,6 +16,7 @@ import numpy as np
 from rrr_drake.allocation import PAPER_PRELOAD_MIN
 from rrr_drake.errors import AllocationError
 from rrr_drake.mechanism import Mechanism
+from rrr_drake.progress import Progress
 from rrr_drake.retime.constraints import (
     Limits,
     Projection,
@@ -225,17 +226,19 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
         best = None
         base = stage_constraints(mech, dyn, settings.limits(mech.n))  # rows without a pattern
         tau_min = settings.limits(mech.n).tau_min
-        for sigma in patterns(mech.n):
-            first = with_pattern(base, sigma, tau_min)
-            if not _can_start_and_stop(first):
-                continue
-            try:
-                sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n, sigma), s, first)
-            except AllocationError:
-                continue
-            T = float(travel_time(s, x)[-1])
-            if best is None or T < best[0]:
-                best = (T, sigma, sc, proj, u, x)
+        with Progress(2**mech.n, "sign patterns") as bar:
+            for sigma in patterns(mech.n):
+                bar.update(1)
+                first = with_pattern(base, sigma, tau_min)
+                if not _can_start_and_stop(first):
+                    continue
+                try:
+                    sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n, sigma), s, first)
+                except AllocationError:
+                    continue
+                T = float(travel_time(s, x)[-1])
+                if best is None or T < best[0]:
+                    best = (T, sigma, sc, proj, u, x)
         if best is None:
             raise AllocationError(
                 f"{mech.name}: no sign pattern can be held along the whole path with |tau_i| >= "
