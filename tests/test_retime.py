@@ -258,3 +258,13 @@ def test_mechanism_without_limits_is_refused():
     mech = load_mechanism(str(Path(__file__).parents[1] / "verify" / "mechanisms" / "asym4.toml"))
     with pytest.raises(AllocationError, match="no torque limit"):
         retime(mech, preset("paper"), RetimeSettings())
+
+
+def test_external_wrench_is_carried_along_the_path_and_held():
+    mech = load_mechanism("4rrr")
+    traj = preset("paper").with_wrench(np.array([2.0, 1.0, 0.05]))  # N, N, N m on the platform
+    result = retime(mech, traj, RetimeSettings(grid=200))
+    assert np.array_equal(result.trajectory.wrench[0], [2.0, 1.0, 0.05])
+    usage = _lp_usage(mech, _through_csv(result.trajectory))  # the LP sees the CSV's wrench
+    assert usage.max() <= 1.0 + LP_FEAS_TOL
+    assert np.mean(usage[1:-1] >= NEAR_LIMIT) >= NEAR_FRACTION
