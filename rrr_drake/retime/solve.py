@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake.allocation import PAPER_PRELOAD_MIN
-from rrr_drake.errors import AllocationError
+from rrr_drake.errors import AllocationError, ConvergenceError
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.progress import Progress
 from rrr_drake.retime.constraints import (
@@ -178,7 +178,7 @@ def _can_start_and_stop(sc: StageConstraints) -> bool:
 def _profile(mech, dyn, limits: Limits, s: np.ndarray, first: StageConstraints | None = None):
     """TOPP-RA with the viscous friction iterated to its fixed point (``first``: the stage
     constraints at s' = 0, if already built)."""
-    sd = None
+    sd, change = None, np.inf
     for _ in range(VISCOUS_ITERATIONS):
         if sd is None and first is not None:
             sc = first
@@ -187,12 +187,15 @@ def _profile(mech, dyn, limits: Limits, s: np.ndarray, first: StageConstraints |
         proj = project(sc)
         u, x = solve_toppra(proj, s)
         new = np.sqrt(x)
-        if not _has_viscous(mech) or (
-            sd is not None and np.abs(new - sd).max() <= VISCOUS_REL * new.max()
-        ):
+        if sd is not None:
+            change = float(np.abs(new - sd).max())
+        if not _has_viscous(mech) or change <= VISCOUS_REL * new.max():
             return sc, proj, u, x
         sd = new
-    return sc, proj, u, x
+    raise ConvergenceError(
+        f"{mech.name}: the viscous friction did not settle in {VISCOUS_ITERATIONS} rounds "
+        f"(s' still moves by {change:.3g} m/s)"
+    )
 
 
 def _has_viscous(mech: Mechanism) -> bool:
