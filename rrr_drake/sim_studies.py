@@ -60,8 +60,12 @@ PREDICTED_ORDER = 1.0
 #: the paper trajectory are 1.00 +- 0.01; 0.15 still separates first from second order clearly.
 ORDER_TOL = 0.15
 #: Allowed relative distance of the feedforward error from the translation's leading term
-#: a h T / 2: the rotating links make the mechanism's constant differ by ~3 per cent.
-LEADING_TERM_TOL = 0.08
+#: a h T / 2 (the stepping's velocity offset a h / 2 carried over the run). A stated target,
+#: not a derived bound: the term leaves out the links' rotation and inertia, which shift the
+#: mechanism's constant by a few per cent; 10 per cent is what separates a h T / 2 from the
+#: nearest wrong constants (a h T, a h T / 4: 50-100 per cent off). The order in h is held
+#: separately by the halving ratio.
+LEADING_TERM_TOL = 0.10
 #: Tracking target: computed-torque within 0.1 mm of the plan at h = 1e-4 s.
 TRACKING_TOL = 1.0e-4
 TRACKING_STEP = 1.0e-4

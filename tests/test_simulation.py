@@ -20,6 +20,7 @@ from rrr_drake.sim_studies import (
     DECAY_OFFSET,
     DECAY_STEP,
     DECAY_TOL,
+    LEADING_TERM_TOL,
     TORQUE_CHECK_RTOL,
     applied_torque_check,
     decay_deviation,
@@ -58,12 +59,6 @@ START_POSE_TOL = 1e-15
 #: Feedforward error ratio when h halves: first order predicts 2; measured 2.004 (1e-3 -> 5e-4).
 HALVING_RATIO = 2.0
 HALVING_TOL = 0.1
-#: Feedforward error against the translation's leading term a h T / 2 (the stepping's velocity
-#: offset a h / 2 carried over the run). A target, not a derived bound: the term leaves out the
-#: links' rotation and inertia, which shift the constant by a few per cent (3.2 % measured);
-#: 10 % is what separates it from the nearest wrong constants (a h T, a h T / 4: 50-100 %
-#: off); the order in h is held by HALVING_RATIO.
-LEADING_TERM_RTOL = 0.10
 #: feedforward-pd lags the plan by a h / w (the PD against the stepping's velocity offset
 #: a h / 2); measured within 0.1 % at h = 1e-4 s, allowed 2 %.
 LAG_PREDICTION_RTOL = 0.02
@@ -205,7 +200,7 @@ def test_feedforward_error_is_first_order_in_h(mech, paper):
     assert abs(e[0] / e[1] - HALVING_RATIO) < HALVING_TOL
     for r in runs:
         lead = _acceleration(paper) * r.time_step * r.simulated_time / 2
-        assert abs(r.max_position_error / lead - 1) < LEADING_TERM_RTOL
+        assert abs(r.max_position_error / lead - 1) < LEADING_TERM_TOL
 
 
 def test_computed_torque_tracks_within_the_target(ct_run):
