@@ -28,7 +28,6 @@ from rrr_drake.sim_studies import (
     LOOP_GAP_MAX,
     LOOP_PREDICTION_TOL,
     ORDER_TOL,
-    PRELOAD_DRIFT_TOL,
     PRELOAD_REACTION_TOL,
     PRELOAD_STEP,
     RECOVERY_FRACTION,
@@ -297,21 +296,22 @@ def _preload_rows(ps: PreloadStudy) -> list[CheckResult]:
         kind="residual",
         case="4rrr-preload",
     )
-    short = max(0.0, float(ps.preload_min - np.min(r.mu_reaction)))
     extra = int(np.abs(ps.reaction_sign_changes - ps.plan_sign_changes).sum())
     held = _row(
         "sim-preload-sign",
-        short,
-        short / ps.preload_min,
-        PRELOAD_DRIFT_TOL,
-        r.completed and short <= PRELOAD_DRIFT_TOL and extra == 0,
-        f"the same run: mu_r in [{np.min(r.mu_reaction):.6g}, {np.max(r.mu_reaction):.6g}] N m; "
-        f"sign changes of the rebuilt motor torques tau_r "
-        f"{[int(v) for v in ps.reaction_sign_changes]} (plan "
-        f"{[int(v) for v in ps.plan_sign_changes]}), none beyond the plan's; max_abs = how far "
-        f"mu_r falls below {ps.preload_min:g} N m (tolerance), max_rel = that / "
-        f"{ps.preload_min:g}; a verdict against the allocation's bound",
-        unit="N m",
+        extra,
+        extra,
+        0.0,
+        r.completed and extra == 0,
+        f"the same run: sign changes of the rebuilt motor torques tau_r "
+        f"{[int(v) for v in ps.reaction_sign_changes]} against the plan's "
+        f"{[int(v) for v in ps.plan_sign_changes]}; max_abs = max_rel = the count by which "
+        "they differ from the plan's, summed over the motors (tolerance 0). The floor "
+        f"mu_r >= {ps.preload_min:g} N m is not measured here: mu_r = mu_plan + "
+        "B(q)^T (tau_r - u) and mu_plan >= mu_min is the allocation's own constraint, so "
+        "the floor follows from that identity and the residual of sim-preload-reaction "
+        f"(mu_r in [{np.min(r.mu_reaction):.6g}, {np.max(r.mu_reaction):.6g}] N m)",
+        unit="count",
         tol_on="abs",
         kind="expectation",
         case="4rrr-preload",

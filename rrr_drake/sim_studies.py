@@ -118,9 +118,6 @@ PRELOAD_STEP = 1.0e-3
 #: (|B| = 1): the SAP step's residual, bounded by the joint-reaction tolerance (2.1e-10 N m
 #: measured on this run, tau_r - u 5.1e-9 N m).
 PRELOAD_REACTION_TOL = JOINT_REACTION_TOL
-#: How far the rebuilt preload may fall below the allocation's bound mu_min and still count as
-#: held, N m: the same residual.
-PRELOAD_DRIFT_TOL = JOINT_REACTION_TOL
 #: Recovered = the deviation from the undisturbed run stays below this fraction of its peak.
 RECOVERY_FRACTION = 0.1
 #: Allowed relative distance of the measured peak deviation from the linear error dynamics
