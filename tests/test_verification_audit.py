@@ -16,6 +16,7 @@ import rrr_drake.verification.suite as suite
 from rrr_drake.cli import main
 from rrr_drake.errors import RRRError
 from rrr_drake.verification import case_files, load_case, run_case, run_verification
+from rrr_drake.verification.audit import described
 
 #: Samples per case under a fault: the audit reads the plant once, the poses only place it.
 FAULT_SAMPLES = 3
@@ -137,21 +138,50 @@ def test_without_a_fault_every_audit_row_passes():
         assert "working-mode" in rows
 
 
+def _audited_datum(check: str, case) -> tuple:
+    """What an audit row of ``case`` reads in the files, from the TOML as written (the test's
+    own view of it, not the audit's key).
+
+    Gravity: the vector and whether the case file or the mechanism file writes it. The drive
+    rows: the chains' drive tables. Every other audit row: the mechanism file without what
+    describes no body (its name, gravity, the chains' elbow, torque limits and drives).
+    """
+    mech = described(case.mechanism_file)
+    if check == "audit-gravity":
+        own = described(case.source)
+        if "gravity" in own:
+            return ("case", tuple(own["gravity"]))
+        return ("file", tuple(mech.get("gravity", (0.0, 0.0))))
+    if check in ("audit-gear-ratio", "audit-rotor-inertia"):
+        return tuple(json.dumps(c.get("drive"), sort_keys=True) for c in mech["chains"])
+    drop = {"elbow", "torque_limit", "motor_torque_limit", "drive"}
+    chains = [{k: v for k, v in c.items() if k not in drop} for c in mech["chains"]]
+    return (json.dumps(mech["platform"], sort_keys=True), json.dumps(chains, sort_keys=True))
+
+
 def test_no_two_independent_rows_repeat_each_other():
     """In the verify JSON, no two cases hold the same independent row.
 
-    A row repeats another when its check name, its values (max_abs, max_rel) and its note are
-    the same: the note says what was compared on what (the mechanism file, the worst pose, the
-    step), so two rows that agree in all three are one computation counted twice. (Values alone
-    do not tell: an exact read-back gives 0 in every mechanism, and errors of one ulp of the
-    same link length coincide between different files.)
+    A row repeats another when its check name and its values (max_abs, max_rel) are the same
+    and it compares the same thing. For the audit rows that thing is the described datum they
+    read back (:func:`_audited_datum`): two files that describe the same bodies (a geared
+    preset and its base preset) or two cases that write the same gravity give the same read-back
+    of the same build, whatever file the note names. For the other rows it is what the note
+    says was compared on what (the case, the worst pose, the step). (Values alone do not tell:
+    an exact read-back gives 0 in every mechanism, and errors of one ulp of the same link length
+    coincide between different files.)
     """
     data = json.loads(run_verification(quick=True, progress=False).to_json())  # with sim rows
+    cases = {c.name: c for c in map(load_case, case_files())}
     where = collections.defaultdict(list)
     for c in data["cases"]:
         for row in c["checks"]:
             if row["kind"] == "independent":
-                key = (row["check"], row["max_abs"], row["max_rel"], row["note"])
+                if row["check"].startswith("audit-"):
+                    what = _audited_datum(row["check"], cases[c["name"]])
+                else:
+                    what = row["note"]
+                key = (row["check"], row["max_abs"], row["max_rel"], what)
                 where[key].append(c["name"])
     twins = {k[0]: v for k, v in where.items() if len(v) > 1}
     assert not twins

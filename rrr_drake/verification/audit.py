@@ -20,10 +20,14 @@ are applied) and compares it with what Drake's ``MultibodyPlant`` holds:
 * the working mode: ``working-mode`` (:func:`~rrr_drake.verification.frame_checks.
   working_mode_row`, every case, every sample) against the file's ``elbow``.
 
-All are ``independent``: the two sides share only the file's bytes. The rows above are read
-once per mechanism file (gravity once per file and gravity): the cases that share a file would
-repeat the same read-back of the same plant, so the first of them reports it
-(:func:`audit_rows` with the keys already read).
+All are ``independent``: the two sides share only the file's bytes. Each row is reported once
+per distinct described datum it audits, not once per file: the body rows (mass, inertia, com,
+base, links, attach) once per distinct described bodies (platform and every chain's base,
+attach and links, :func:`body_key`), the drive rows once per distinct set of drive tables,
+gravity once per described gravity and where it is written (mechanism file or case file). Two
+cases, or two files, that describe the same data would repeat the same read-back of the same
+build (a geared preset keeps its base preset's bodies and adds drives), so the first of them
+reports it (:func:`audit_rows` with the keys already read).
 """
 
 from __future__ import annotations
@@ -55,6 +59,25 @@ def _label(path: str | Path) -> str:
     """The file's path in the repository (a preset's: in the package), else its name."""
     p = Path(path).resolve()
     return p.relative_to(REPO_ROOT).as_posix() if p.is_relative_to(REPO_ROOT) else p.name
+
+
+def body_key(data: dict) -> tuple:
+    """The described bodies of a mechanism file: what the body rows audit, hashable.
+
+    The platform's mass, inertia and centroid, and every chain's base, attach and links, with
+    the format's defaults; not the name, gravity, elbow, torque limits or drives.
+    """
+    p = data["platform"]
+    platform = (p["mass"], p["inertia"], tuple(p.get("com", (0.0, 0.0))))
+    chains = tuple(
+        (
+            tuple(c["base"]),
+            tuple(c["attach"]),
+            *(tuple(sorted(c[f"link{j}"].items())) for j in (1, 2)),
+        )
+        for c in data["chains"]
+    )
+    return platform, chains
 
 
 def _relative_row(name: str, check: str, built, wanted, *, unit: str, note: str) -> CheckResult:
@@ -122,7 +145,7 @@ def audit_rows(
         if case.gravity_override
         else f"{file}'s gravity"
     )
-    if want(("audit-gravity", str(path), g_file)):
+    if want(("audit-gravity", bool(case.gravity_override), tuple(g_file))):
         g = plant.gravity_field().gravity_vector()
         wanted = np.array([g_file[0], g_file[1], 0.0])
         rows.append(
@@ -137,7 +160,7 @@ def audit_rows(
                 f"{list(g_file)} (rel. to its magnitude, at least 1 m/s^2)",
             )
         )
-    if want(("audit-bodies", str(path))):
+    if want(("audit-bodies", body_key(data))):
         bodies = _bodies(ref, data)
         M = [b.CalcSpatialInertiaInBodyFrame(ctx) for _, b, *_ in bodies]
         com = np.array([m.get_com()[:2] for m in M])
@@ -199,33 +222,35 @@ def audit_rows(
                 "base (rel. to the longest link)",
             )
         )
-        if any("drive" in c for c in data["chains"]):
-            actuators = [
-                plant.GetJointActuatorByName(names.joint(i, 1), model)
-                for i in range(1, len(data["chains"]) + 1)
-            ]
-            drives = [{**_DIRECT_DRIVE, **c.get("drive", {})} for c in data["chains"]]
-            rows += [
-                _relative_row(
-                    name,
-                    "audit-gear-ratio",
-                    [a.gear_ratio(ctx) for a in actuators],
-                    [d["gear_ratio"] for d in drives],
-                    unit="",
-                    note=f"each actuator's gear ratio read back from Drake against {file} "
-                    "(a chain without a drive table: 1)",
-                ),
-                _relative_row(
-                    name,
-                    "audit-rotor-inertia",
-                    [a.rotor_inertia(ctx) for a in actuators],
-                    [d["rotor_inertia"] for d in drives],
-                    unit="kg m^2",
-                    note=f"each actuator's rotor inertia read back from Drake against {file} (a "
-                    "chain without a drive table: 0; rel. to the largest)",
-                ),
-            ]
         rows += _pose_rows(name, ref, data, file, q, points)
+    drives = [{**_DIRECT_DRIVE, **c.get("drive", {})} for c in data["chains"]]
+    drives_key = tuple(tuple(sorted(d.items())) for d in drives)
+    if any("drive" in c for c in data["chains"]) and want(("audit-drives", drives_key)):
+        names, model = ref.names, ref.model
+        actuators = [
+            plant.GetJointActuatorByName(names.joint(i, 1), model)
+            for i in range(1, len(data["chains"]) + 1)
+        ]
+        rows += [
+            _relative_row(
+                name,
+                "audit-gear-ratio",
+                [a.gear_ratio(ctx) for a in actuators],
+                [d["gear_ratio"] for d in drives],
+                unit="",
+                note=f"each actuator's gear ratio read back from Drake against {file} "
+                "(a chain without a drive table: 1)",
+            ),
+            _relative_row(
+                name,
+                "audit-rotor-inertia",
+                [a.rotor_inertia(ctx) for a in actuators],
+                [d["rotor_inertia"] for d in drives],
+                unit="kg m^2",
+                note=f"each actuator's rotor inertia read back from Drake against {file} (a "
+                "chain without a drive table: 0; rel. to the largest)",
+            ),
+        ]
     return rows
 
 
