@@ -47,13 +47,21 @@ DEAD_BAND = 0.3
 #: The reproduction's mu' against the dead-band formula evaluated here (SVD null vector, SVD
 #: pseudo-inverse, a division by |B'_i| ~ 0.5): both sides are rounding away from the exact
 #: value, ~1e-15 of the torque scale (~1 N m) for the closed form (1.8e-15 N m measured);
-#: 1e-12 N m leaves margin.
+#: 1e-12 N m leaves margin. The figures' closed-form backend evaluates the same per-pattern
+#: bound (tau_min - s_i tau0_i) / (s_i B_i), so this is an identity between two evaluations of
+#: one formula; the MathematicalProgram, which does not use it, is compared at MP_MU_ATOL.
 IDENTITY_ATOL = 1e-12  # N m
 
 #: Min-norm against power under the same bounds, both through the MathematicalProgram: each
 #: stops within ~1e-10 of the torque scale (<= 1 N m here) of the bound it lands on, so their
 #: difference is below 2e-10 N m; 1e-9 N m allowed (measured 7e-12).
 MP_GAP_ATOL = 1e-9  # N m
+
+#: The MathematicalProgram's mu' against the dead-band formula evaluated here: the solver does
+#: not use the formula; it stops within ~1e-10 of the torque scale (<= 1 N m) of the dead-band
+#: bound it lands on, and mu' = that torque shortfall / |B'_i| with |B'_i| >= 0.26 on this move,
+#: so within ~4e-10 N m; 1e-9 N m allowed (1.3e-11 N m measured).
+MP_MU_ATOL = 1e-9  # N m
 
 #: The property test: a product B_i tau_i counts as signed when |B_i tau_i| exceeds this times
 #: the sample's torque scale. Above the floor sum_i q_i B_i tau_i = 0 holds to rounding
@@ -207,7 +215,8 @@ def test_reproduction_is_the_dead_band_bound_on_the_orientation_of_B():
 def test_reproduction_min_norm_under_the_same_bounds_is_the_power_allocation():
     # Where the dead band sets mu', the objective plays no part: two different programmes
     # (min tau^T tau, min tau^T Theta^2 tau) solved by Drake's MathematicalProgram land on the
-    # same torques.
+    # same torques, and on the dead-band mu' derived here (the closed form's per-pattern bound,
+    # which the identity test above shares with the figures' backend, plays no part in them).
     m = load_mechanism("4rrr")
     tr = load_trajectory("sway")
     dyn = inverse_dynamics(m, tr.x, tr.xi, tr.xi_dot, t=tr.t)
@@ -215,6 +224,9 @@ def test_reproduction_min_norm_under_the_same_bounds_is_the_power_allocation():
     pw = allocate(m, dyn.J, dyn.b, dyn.theta_dot, method="power", t=tr.t, **kw)
     mn = allocate(m, dyn.J, dyn.b, dyn.theta_dot, method="min-norm", t=tr.t, **kw)
     np.testing.assert_allclose(pw.tau, mn.tau, rtol=0, atol=MP_GAP_ATOL)
+    tau, mu_p, _, _ = _dead_band_solution("4rrr", "sway")
+    np.testing.assert_allclose(-pw.mu, mu_p, rtol=0, atol=MP_MU_ATOL)
+    np.testing.assert_allclose(pw.tau, tau, rtol=0, atol=MP_GAP_ATOL)
 
 
 def test_reproduction_does_not_move_with_the_step():
