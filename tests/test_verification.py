@@ -56,7 +56,8 @@ INDEPENDENT = (
     "acc-fd",
     "working-mode",
 )
-#: The model audit's rows, in the first case of each mechanism file (run_case alone: all).
+#: The model audit's rows, in the first case that reads each described datum (run_case alone:
+#: all).
 AUDIT = (
     "audit-gravity",
     "audit-mass",
@@ -204,7 +205,9 @@ def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
         "case", "check", "kind", "max", "abs", "unit", "max", "rel", "tol", "on", "result"
     ]  # fmt: skip
     rows = [ln for ln in lines if ln.startswith(("3rrr-paper ", "4rrr-wrench "))]
-    n_rows = 2 * (len(INDEPENDENT) + len(RESIDUAL) + len(AUDIT))
+    # Both mechanism files write gravity (0, 0): one audit-gravity row between the two cases.
+    n_audit = 2 * len(AUDIT) - 1
+    n_rows = 2 * (len(INDEPENDENT) + len(RESIDUAL)) + n_audit
     assert len(rows) == n_rows and all(ln.endswith("PASS") for ln in rows)
     assert sum(" resid " in ln for ln in rows) == 2 * len(RESIDUAL)
     assert "about 1e-9 relative or better" in text.out
@@ -213,7 +216,7 @@ def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
     assert d["passed"] is True
     counts = d["counts"]
     assert counts == {
-        "independent": 2 * (len(INDEPENDENT) + len(AUDIT)),
+        "independent": 2 * len(INDEPENDENT) + n_audit,
         "residual": 2 * len(RESIDUAL),
         "expectation": 0,
     }

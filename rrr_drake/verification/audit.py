@@ -224,7 +224,7 @@ def audit_rows(
         )
         rows += _pose_rows(name, ref, data, file, q, points)
     drives = [{**_DIRECT_DRIVE, **c.get("drive", {})} for c in data["chains"]]
-    drives_key = tuple(tuple(sorted(d.items())) for d in drives)
+    drives_key = tuple((d["gear_ratio"], d["rotor_inertia"]) for d in drives)
     if any("drive" in c for c in data["chains"]) and want(("audit-drives", drives_key)):
         names, model = ref.names, ref.model
         actuators = [
