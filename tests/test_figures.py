@@ -57,6 +57,14 @@ IDENTITY_ATOL = 1e-12  # N m
 #: difference is below 2e-10 N m; 1e-9 N m allowed (measured 7e-12).
 MP_GAP_ATOL = 1e-9  # N m
 
+#: The reproduction's figures at half the step against the figures' sampling: the findings
+#: quote mu' and the swings to four significant digits (mu' in [0.6007, 1.187] N m), so a
+#: converged figure moves by less than half a unit in the fourth digit, 5e-4 relative.
+QUOTED_RTOL = 5e-4
+#: The sampling's bound |f''| h^2 / 8 on a sampled extremum must lie well inside QUOTED_RTOL for
+#: that comparison to mean convergence: 1e-4 of the figure.
+SAMPLING_RTOL = 1e-4
+
 #: The MathematicalProgram's mu' against the dead-band formula evaluated here: the solver does
 #: not use the formula; it stops within ~1e-10 of the torque scale (<= 1 N m) of the dead-band
 #: bound it lands on, and mu' = that torque shortfall / |B'_i| with |B'_i| >= 0.26 on this move,
@@ -229,15 +237,51 @@ def test_reproduction_min_norm_under_the_same_bounds_is_the_power_allocation():
     np.testing.assert_allclose(pw.tau, tau, rtol=0, atol=MP_GAP_ATOL)
 
 
-def test_reproduction_does_not_move_with_the_step():
-    # mu' is set sample by sample by the pose, so halving the step gives the same values at the
-    # common samples (the peak and trough samples among them).
+def _reported(res) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The reproduction's figures as the findings report them: peak and trough times of mu' (s),
+    the ends of mu' (N m) and the swing per motor (N m)."""
+    d = data()
+    f = {
+        x["id"]: x
+        for x in F.paper_findings(tau_4rrr=d.tau_4rrr, tau_3rrr=d.tau_3rrr, reproduction=res)
+    }
+    shape = f["mu_shape"]["value"]
+    mu_p = -res.mu
+    ends = np.array([mu_p.min(), mu_p.max()])
+    times = np.array(shape["peaks_t"] + shape["troughs_t"])
+    return times, ends, np.array(f["swing"]["value"]), mu_p
+
+
+def test_reproduction_figures_converge_when_the_sampling_is_refined():
+    """The findings' peak and trough times, the ends of mu' and the swings at the figures' 601
+    samples against 1201 (half the step): they must not move at the precision they are quoted.
+
+    A smooth extremum sampled every h is off by at most |f''| h^2 / 8; with f'' read off the
+    fine samples around the two peaks of mu' that is 1.2e-5 of mu' there, inside QUOTED_RTOL.
+    An extremum's time moves by at most h / 2 + h / 4 < h. (Measured: no figure moves; the
+    extrema fall on 1.5, 3.0 and 4.5 s, samples of both grids.) A figure set by the sampling (a
+    spike where a component of B passes near zero, as on the asymmetric design of
+    docs/figures.md) moves far more.
+    """
+    coarse = data().reproduction
     m = load_mechanism("4rrr")
-    fine = preset("sway", n_samples=1201)
-    dyn = inverse_dynamics(m, fine.x, fine.xi, fine.xi_dot, t=fine.t)
-    r = allocate(m, dyn.J, dyn.b, dyn.theta_dot, method="power", preload_min=MU_FLOOR,
-                 preload_sign="negative", tau_min=DEAD_BAND, backend="closed-form")  # fmt: skip
-    np.testing.assert_allclose(r.mu[::2], data().reproduction.mu, rtol=0, atol=IDENTITY_ATOL)
+    fine_traj = preset("sway", n_samples=2 * coarse.t.size - 1)
+    dyn = inverse_dynamics(m, fine_traj.x, fine_traj.xi, fine_traj.xi_dot, t=fine_traj.t)
+    fine = allocate(m, dyn.J, dyn.b, dyn.theta_dot, method="power", preload_min=MU_FLOOR,
+                    preload_sign="negative", tau_min=DEAD_BAND, backend="closed-form",
+                    t=fine_traj.t)  # fmt: skip
+    t_c, ends_c, swing_c, _ = _reported(coarse)
+    t_f, ends_f, swing_f, mu_f = _reported(fine)
+    h, h_f = coarse.t[1] - coarse.t[0], fine.t[1] - fine.t[0]
+    # The sampling's own bound at the two peaks (smooth maxima; the trough of the max over
+    # the motors may be a kink): |mu''| h^2 / 8, mu'' from the fine samples around each peak.
+    k = np.searchsorted(fine.t, t_f[:2])
+    curvature = np.abs(mu_f[k - 1] - 2 * mu_f[k] + mu_f[k + 1]) / h_f**2
+    np.testing.assert_array_less(curvature * h**2 / 8, SAMPLING_RTOL * mu_f[k])
+    assert t_c.size == t_f.size == 3  # two peaks and a trough on both grids
+    np.testing.assert_array_less(np.abs(t_f - t_c), h)
+    np.testing.assert_allclose(ends_f, ends_c, rtol=QUOTED_RTOL, atol=0)
+    np.testing.assert_allclose(swing_f, swing_c, rtol=QUOTED_RTOL, atol=0)
 
 
 def test_findings_of_the_reproduction_are_its_numbers():
