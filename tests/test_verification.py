@@ -205,8 +205,9 @@ def test_cli_verify_prints_the_table_and_writes_json(tmp_path, capsys):
         "case", "check", "kind", "max", "abs", "unit", "max", "rel", "tol", "on", "result"
     ]  # fmt: skip
     rows = [ln for ln in lines if ln.startswith(("3rrr-paper ", "4rrr-wrench "))]
-    # Both mechanism files write gravity (0, 0): one audit-gravity row between the two cases.
-    n_audit = 2 * len(AUDIT) - 1
+    # Both mechanism files write gravity (0, 0): one audit-gravity row between the two cases;
+    # 4rrr-wrench's case file gives a wrench: its audit-wrench row.
+    n_audit = 2 * len(AUDIT) - 1 + 1
     n_rows = 2 * (len(INDEPENDENT) + len(RESIDUAL)) + n_audit
     assert len(rows) == n_rows and all(ln.endswith("PASS") for ln in rows)
     assert sum(" resid " in ln for ln in rows) == 2 * len(RESIDUAL)

@@ -93,6 +93,28 @@ def test_a_flipped_gravity_fails_the_audit(monkeypatch):
         assert results[name]["audit-gravity"].passed, name
 
 
+def test_the_case_files_gravity_and_wrench_are_read_from_the_case_file():
+    """A case whose override or wrench was read wrongly (both formulations see the wrong value,
+    the parsed override included) fails audit-gravity / audit-wrench: the audit reads the case
+    file itself."""
+    grav = _case("4rrr-gravity")
+    g = tuple(-v for v in grav.gravity_override)
+    bad = dataclasses.replace(
+        grav, mechanism=dataclasses.replace(grav.mechanism, gravity=g), gravity_override=g
+    )
+    rows = {r.check: r for r in run_case(bad, max_samples=FAULT_SAMPLES).checks}
+    assert not rows["audit-gravity"].passed
+    assert all(rows[c].passed for c in CROSS_CHECKS)
+    assert run_case(grav, max_samples=FAULT_SAMPLES).passed
+    wr = _case("4rrr-wrench")
+    bad = dataclasses.replace(wr, trajectory=wr.trajectory.with_wrench(-wr.trajectory.wrench[0]))
+    rows = {r.check: r for r in run_case(bad, max_samples=FAULT_SAMPLES).checks}
+    assert not rows["audit-wrench"].passed
+    assert all(rows[c].passed for c in CROSS_CHECKS)
+    good = {r.check: r for r in run_case(wr, max_samples=FAULT_SAMPLES).checks}
+    assert good["audit-wrench"].passed and good["audit-wrench"].max_abs == 0.0
+
+
 def test_verify_exits_1_on_the_audit_under_a_loader_fault(monkeypatch, capsys):
     _inject(monkeypatch, _flip_gravity)
     monkeypatch.setattr(suite, "sim_study_results", lambda quick: [])  # the case alone
@@ -142,16 +164,18 @@ def _audited_datum(check: str, case) -> tuple:
     """What an audit row of ``case`` reads in the files, from the TOML as written (the test's
     own view of it, not the audit's key).
 
-    Gravity: the vector and whether the case file or the mechanism file writes it. The drive
-    rows: the chains' drive tables. Every other audit row: the mechanism file without what
-    describes no body (its name, gravity, the chains' elbow, torque limits and drives).
+    Gravity: the vector and whether the case file or the mechanism file writes it. The wrench:
+    the case file's. The drive rows: the chains' drive tables. Every other audit row: the
+    mechanism file without what describes no body (its name, gravity, the chains' elbow,
+    torque limits and drives).
     """
-    mech = described(case.mechanism_file)
+    mech, own_case = described(case.mechanism_file), described(case.source)
     if check == "audit-gravity":
-        own = described(case.source)
-        if "gravity" in own:
-            return ("case", tuple(own["gravity"]))
+        if "gravity" in own_case:
+            return ("case", tuple(own_case["gravity"]))
         return ("file", tuple(mech.get("gravity", (0.0, 0.0))))
+    if check == "audit-wrench":
+        return tuple(own_case["wrench"])
     if check in ("audit-gear-ratio", "audit-rotor-inertia"):
         return tuple(json.dumps(c.get("drive"), sort_keys=True) for c in mech["chains"])
     drop = {"elbow", "torque_limit", "motor_torque_limit", "drive"}

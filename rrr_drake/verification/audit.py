@@ -7,7 +7,9 @@ file itself with ``tomllib`` (never through the loader, only the format's docume
 are applied) and compares it with what Drake's ``MultibodyPlant`` holds:
 
 * ``audit-gravity``: the plant's gravity vector against the file's ``gravity`` (or the case
-  file's override);
+  file's override, read from the case file itself);
+* ``audit-wrench`` (cases whose file gives a ``wrench``): the external wrench the Drake reference
+  is given at every sample against the case file's;
 * ``audit-mass``, ``audit-inertia``, ``audit-com``: every body's mass, rotational inertia about
   its centroid and centroid position in its body frame, from the plant's spatial inertias;
 * ``audit-base``: O_i, the pose of joint i1's frame in the world;
@@ -53,6 +55,12 @@ _DIRECT_DRIVE = {"gear_ratio": 1.0, "rotor_inertia": 0.0}
 def described(path: str | Path) -> dict:
     """The mechanism file as written (``tomllib`` only, no validation beyond TOML)."""
     return tomllib.loads(Path(path).read_text())
+
+
+def _case_file(case) -> dict:
+    """The case file as written (``tomllib``), or {} for a case built in code (no file)."""
+    p = Path(case.source)
+    return described(p) if p.is_file() else {}
 
 
 def _label(path: str | Path) -> str:
@@ -113,16 +121,26 @@ def _bodies(ref, data: dict):
 
 
 def audit_rows(
-    name: str, ref, case, q: np.ndarray, points, *, seen: set | None = None
+    name: str,
+    ref,
+    case,
+    q: np.ndarray,
+    points,
+    *,
+    wrench: np.ndarray | None = None,
+    seen: set | None = None,
 ) -> list[CheckResult]:
-    """The plant against the file: gravity, bodies, O_i, the drives, links and attachments.
+    """The plant against the files: gravity, bodies, O_i, the drives, links and attachments, and
+    the case's external wrench.
 
     Args:
         ref: the case's :class:`~rrr_drake.drake_reference.DrakeReference`.
-        case: the :class:`~rrr_drake.verification.cases.Case` (its ``mechanism_file`` and
-            ``gravity_override``).
+        case: the :class:`~rrr_drake.verification.cases.Case` (its ``mechanism_file`` and its
+            case file, ``source``, read again here for the gravity override and the wrench).
         q: the tree positions of the case's samples (N, nq); points: Drake's
             :class:`~rrr_drake.drake_reference.ChainPoints` at them.
+        wrench: the external wrench the Drake reference was given at those samples (N, 3), or
+            None.
         seen: keys of rows already reported by an earlier case (updated); a row whose key is
             in it is not repeated. None: report every row.
     """
@@ -139,13 +157,11 @@ def audit_rows(
         seen.add(key)
         return True
 
-    g_file = case.gravity_override or tuple(data.get("gravity", (0.0, 0.0)))
-    g_src = (
-        f"the case file's gravity (it replaces {file}'s)"
-        if case.gravity_override
-        else f"{file}'s gravity"
-    )
-    if want(("audit-gravity", bool(case.gravity_override), tuple(g_file))):
+    own = _case_file(case)
+    overridden = "gravity" in own
+    g_file = tuple(own["gravity"] if overridden else data.get("gravity", (0.0, 0.0)))
+    g_src = f"the case file's gravity (it replaces {file}'s)" if overridden else f"{file}'s gravity"
+    if want(("audit-gravity", overridden, g_file)):
         g = plant.gravity_field().gravity_vector()
         wanted = np.array([g_file[0], g_file[1], 0.0])
         rows.append(
@@ -158,6 +174,22 @@ def audit_rows(
                 unit="m/s^2",
                 note=f"Drake's gravity vector {np.round(g, 12).tolist()} m/s^2 against {g_src} "
                 f"{list(g_file)} (rel. to its magnitude, at least 1 m/s^2)",
+            )
+        )
+    if "wrench" in own:
+        w_case = np.asarray(own["wrench"], dtype=float)
+        err = np.full(len(q), np.inf) if wrench is None else np.abs(wrench - w_case).max(axis=1)
+        rows.append(
+            scaled_error(
+                name,
+                "audit-wrench",
+                err,
+                scale=max(float(np.max(np.abs(w_case))), 1.0),
+                tol=AUDIT_TOL,
+                unit="N, N m",
+                note=f"the external wrench at O' the Drake reference is given at each of the "
+                f"{len(q)} samples against the case file's wrench {w_case.tolist()} (N, N, N m; "
+                "rel. to its largest component, at least 1)",
             )
         )
     if want(("audit-bodies", body_key(data))):

@@ -228,7 +228,7 @@ def run_case(
         rows += fd_rows(name, traj, ref, dr, time_scale=case.time_scale, length=L)
     points = ref.chain_points(dr.q)
     if case.mechanism_file is not None:  # a case built in code has no file to audit against
-        rows += audit_rows(name, ref, case, dr.q, points, seen=audited)
+        rows += audit_rows(name, ref, case, dr.q, points, wrench=traj.wrench, seen=audited)
     rows.append(working_mode_row(name, _elbow(case), points))
     if case.expect_tau is not None:
         rows.append(_expected_tau_row(case, tau_s, dr.tau))
