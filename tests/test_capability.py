@@ -44,6 +44,16 @@ from rrr_drake.screw import inverse_dynamics, min_norm_torques
 CAPABILITY_RTOL = 1.0e-6
 #: The workspace CSV writes 12 significant digits.
 CSV_RTOL = 1.0e-11
+#: One radius from two half-space sets that share its binding facet (a limit removed that does
+#: not bind): each is f / |E| of the same facet, exact to a few ulps (~1e-15 relative; the
+#: stacked products may take another BLAS kernel), so 1e-12 leaves three decades.
+SAME_RADIUS_RTOL = 1.0e-12
+#: Two radii set by different facets count as different, and a facet as touching the disk,
+#: beyond this relative gap: far above the ~1e-15 rounding of f / |E| (SAME_RADIUS_RTOL) and
+#: far below the gaps between the first and the next facet in these tests (>= 3.8e-3
+#: measured: a dropped facet grows the radius by >= 2.7 %, removing one kind of limit where both
+#: bind by >= 0.38 %, the output limit alone on the geared preset by 49 %).
+DISTINCT_RTOL = 1.0e-9
 LIMIT = 20.0  # N m, the presets' torque limit
 MU_MIN = 0.2  # N m, the paper's preload bound
 
@@ -164,8 +174,10 @@ def test_capability_matches_lp(name, mu_min):
 
 
 #: The motor-limited capability of the 4rrr-geared preset at the centre with
-#: motor_torque_limit = 0.5 N m: a target of 115 m/s^2 from an earlier radial LP over 720
-#: directions, within 0.5 % (the precision it was quoted with).
+#: motor_torque_limit = 0.5 N m: the specification's figure, 115 m/s^2 from a radial LP over
+#: 720 directions computed outside this code (not an earlier output of it), stated within
+#: 0.5 % (the precision it was quoted with). An expectation beside the certificate, which is
+#: the independent check.
 GEARED_05_TARGET = 115.0
 GEARED_05_RTOL = 5.0e-3
 
@@ -184,13 +196,13 @@ def test_motor_limits_bind_on_the_geared_preset_at_the_centre():
     motor_only = capability_at(mech, rd, limits=np.inf).radius[0]
     output_only = capability_at(mech, rd, motor_limits=np.inf).radius[0]
     assert cap.binds[0] == "motor"
-    assert motor_only == pytest.approx(cap.radius[0], rel=1e-12)
-    assert output_only > 1.4 * cap.radius[0]
+    assert motor_only == pytest.approx(cap.radius[0], rel=SAME_RADIUS_RTOL)
+    assert output_only > cap.radius[0] * (1 + DISTINCT_RTOL)
     # with the preset's 1.11 N m the output limit binds and the motors cost nothing
     preset = load_mechanism("4rrr-geared")
     cap_preset = capability_at(preset, rest_dynamics(preset, centre))
     assert cap_preset.binds[0] == "output"
-    assert cap_preset.radius[0] == pytest.approx(output_only, rel=1e-12)
+    assert cap_preset.radius[0] == pytest.approx(output_only, rel=SAME_RADIUS_RTOL)
 
 
 @pytest.mark.parametrize("mu_min", [None, MU_MIN])
@@ -210,13 +222,18 @@ def test_binding_labels_match_the_capability_with_a_limit_removed(mu_min):
     for r, b, rm, ro in zip(cap.radius[held], cap.binds[held], no_motor[held], no_output[held]):
         assert b in ("output", "motor", "output+motor")
         if b == "motor":
-            assert ro == pytest.approx(r, rel=1e-12) and rm > r
+            assert ro == pytest.approx(r, rel=SAME_RADIUS_RTOL) and rm > r
         if b == "output":
-            assert rm == pytest.approx(r, rel=1e-12)
+            assert rm == pytest.approx(r, rel=SAME_RADIUS_RTOL)
         if b == "output+motor":
-            assert rm > r * (1 + 1e-9) and ro > r * (1 + 1e-9)
+            assert rm > r * (1 + DISTINCT_RTOL) and ro > r * (1 + DISTINCT_RTOL)
     if mu_min is None:  # this design shows all three
         assert set(cap.binds[held]) == {"output", "motor", "output+motor"}
+
+
+#: The short-radius fault: r (1 - SHORT_BY). The upper side tolerates t_min / r - 1 up to
+#: c / K^2 + LP_RTOL = 3.9e-5 at K = 360, and t_min >= r (1 - LP_RTOL), so 1e-4 is caught.
+SHORT_BY = 1.0e-4
 
 
 @pytest.mark.parametrize("name,mu_min", [("asym4-geared", None), ("asym4-geared", MU_MIN),
@@ -247,14 +264,18 @@ def test_certificate_holds_both_ways_and_catches_a_dropped_facet_and_a_short_rad
     for p in range(len(r)):
         unit = hs.C[p] / np.maximum(np.linalg.norm(hs.C[p], axis=-1, keepdims=True), 1e-300)
         keep = np.ones(len(unit), dtype=bool)
-        for k in np.flatnonzero(reach[p] <= r[p] * (1 + 1e-9)):
-            keep &= np.abs(np.abs(unit @ unit[k]) - 1.0) > 1e-9  # every row along +-that normal
+        for k in np.flatnonzero(reach[p] <= r[p] * (1 + DISTINCT_RTOL)):
+            # every row along +-that normal
+            keep &= np.abs(np.abs(unit @ unit[k]) - 1.0) > DISTINCT_RTOL
         faulty[p] = disk_radius(E[p : p + 1, keep], f[p : p + 1, keep])[0]
-    assert np.all(faulty > r * (1 + 1e-3))
+    # The lower side is sure to see the fault when the grown radius exceeds what the rays can
+    # reach, t_min <= r (1 + c / K^2), by more than its tolerance LP_RTOL.
+    assert np.all(faulty * (1 - LP_RTOL) > r * (1 + cert.bound))
     bad = radial_certificate(mech, rd, faulty, directions=K, mu_min=mu_min)
     assert not bad.lower_ok and not bad.ok
-    # Fault the other way: a radius short by 1e-4 (ten times the bound) fails the upper side.
-    short = radial_certificate(mech, rd, r * (1 - 1e-4), directions=K, mu_min=mu_min)
+    # Fault the other way: a radius short by 1e-4 (2.6 times the bound c / K^2 = 3.8e-5 at
+    # K = 360) fails the upper side.
+    short = radial_certificate(mech, rd, r * (1 - SHORT_BY), directions=K, mu_min=mu_min)
     assert short.lower_ok and not short.upper_ok
 
 

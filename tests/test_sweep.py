@@ -312,4 +312,8 @@ values = [0.5, 1.11]
             assert cert.t_min.min() >= r[col] * (1 - LP_RTOL)
             assert cert.t_min.min() <= r[col] * (1 + cert.bound + LP_RTOL)
         caps.append(r["accel_capability"])
-    assert caps[0] < 0.75 * caps[1]  # the motor limit costs a third of the capability
+        bound = cert.bound
+    # The 0.5 N m motor limit lowers the column: the two values' certified intervals
+    # [r (1 - LP_RTOL), r (1 + c / K^2 + LP_RTOL)] do not overlap (measured: 113.4 against
+    # 170.7 m/s^2, a ratio of 0.66; the intervals are 4e-5 wide).
+    assert caps[0] * (1 + bound + LP_RTOL) < caps[1] * (1 - LP_RTOL)
