@@ -22,7 +22,7 @@ r both ways:
   .. math:: \\min_j t(d_j) \\le r \\sec(\\pi / K) = r (1 + c / K^2),\\quad
             c = K^2 (\\sec(\\pi / K) - 1) \\to \\pi^2 / 2,
 
-  c = 4.9350 at K = 360 and 4.9349 at K = 720 (:func:`certificate_c`). An r that is too small
+  c = 4.93496 at K = 360 and 4.93484 at K = 720 (:func:`certificate_c`). An r that is too small
   fails this.
 
 The K rays of one pose are one sparse LP of K independent blocks (its objective, the sum of the
