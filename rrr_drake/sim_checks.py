@@ -243,10 +243,14 @@ def _torque_row(tc: TorqueCheck) -> CheckResult:
         TORQUE_CHECK_RTOL,
         tc.max_rel <= TORQUE_CHECK_RTOL,
         f"the decay run's applied torques at {len(tc.t)} sampled steps (t = {tc.t[0]:g} .. "
-        f"{tc.t[-1]:g} s) against Drake's inverse dynamics (DrakeReference: the tree's, loops "
-        "closed by projection; no screw code) at the logged plant state and commanded "
-        "acceleration (LogVectorOutput), allocated as the controller does, (J(q)^T)^+ b + "
-        "mu_plan B(q) at Drake's joint angles; max_rel = / the sample's largest torque",
+        f"{tc.t[-1]:g} s) against torques rebuilt from Drake's inverse dynamics at the logged "
+        "plant state and commanded acceleration (LogVectorOutput): the wrench b is "
+        "DrakeReference's (the tree's, loops closed by projection; it shares only the "
+        "closed-form IK that seeds the positions), the rest is shared with the controller: "
+        "its J(q) and B(q) (the screw Jacobian and its null direction at Drake's joint "
+        "angles) and the plan's mu, combined as (J(q)^T)^+ b + mu_plan B(q) by normal "
+        "equations here; so the independent part is b. max_rel = / the sample's largest "
+        "torque",
         unit="N m",
     )
 
