@@ -134,8 +134,10 @@ def test_rotated_attachments_fail_the_audit(monkeypatch):
             assert not rows["audit-attach"].passed, name
     audited = [n for n, rows in results.items() if "audit-attach" in rows]
     assert len(audited) >= 8
-    # A fault that moves a pose out of reach stops verify instead (exit 2), never passes.
-    assert set(refused) <= {p.stem for p in case_files()}
+    # A fault that moves a pose out of reach stops verify instead (exit 2), never passes: the
+    # rotated attachments of hand4 put C_i 0.256 m from O_i, beyond l1 + l2 = 0.24 m, at its
+    # one pose; every other case's poses stay reachable.
+    assert refused == ["hand4-translation"]
 
 
 def test_swapped_link_masses_fail_the_audit(monkeypatch):
