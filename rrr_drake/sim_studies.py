@@ -60,8 +60,12 @@ PREDICTED_ORDER = 1.0
 #: the paper trajectory are 1.00 +- 0.01; 0.15 still separates first from second order clearly.
 ORDER_TOL = 0.15
 #: Allowed relative distance of the feedforward error from the translation's leading term
-#: a h T / 2: the rotating links make the mechanism's constant differ by ~3 per cent.
-LEADING_TERM_TOL = 0.08
+#: a h T / 2 (the stepping's velocity offset a h / 2 carried over the run). A stated target,
+#: not a derived bound: the term leaves out the links' rotation and inertia, which shift the
+#: mechanism's constant by a few per cent; 10 per cent is what separates a h T / 2 from the
+#: nearest wrong constants (a h T, a h T / 4: 50-100 per cent off). The order in h is held
+#: separately by the halving ratio.
+LEADING_TERM_TOL = 0.10
 #: Tracking target: computed-torque within 0.1 mm of the plan at h = 1e-4 s.
 TRACKING_TOL = 1.0e-4
 TRACKING_STEP = 1.0e-4
@@ -114,9 +118,6 @@ PRELOAD_STEP = 1.0e-3
 #: (|B| = 1): the SAP step's residual, bounded by the joint-reaction tolerance (2.1e-10 N m
 #: measured on this run, tau_r - u 5.1e-9 N m).
 PRELOAD_REACTION_TOL = JOINT_REACTION_TOL
-#: How far the rebuilt preload may fall below the allocation's bound mu_min and still count as
-#: held, N m: the same residual.
-PRELOAD_DRIFT_TOL = JOINT_REACTION_TOL
 #: Recovered = the deviation from the undisturbed run stays below this fraction of its peak.
 RECOVERY_FRACTION = 0.1
 #: Allowed relative distance of the measured peak deviation from the linear error dynamics

@@ -16,6 +16,7 @@ import rrr_drake.verification.suite as suite
 from rrr_drake.cli import main
 from rrr_drake.errors import RRRError
 from rrr_drake.verification import case_files, load_case, run_case, run_verification
+from rrr_drake.verification.audit import described
 
 #: Samples per case under a fault: the audit reads the plant once, the poses only place it.
 FAULT_SAMPLES = 3
@@ -92,6 +93,28 @@ def test_a_flipped_gravity_fails_the_audit(monkeypatch):
         assert results[name]["audit-gravity"].passed, name
 
 
+def test_the_case_files_gravity_and_wrench_are_read_from_the_case_file():
+    """A case whose override or wrench was read wrongly (both formulations see the wrong value,
+    the parsed override included) fails audit-gravity / audit-wrench: the audit reads the case
+    file itself."""
+    grav = _case("4rrr-gravity")
+    g = tuple(-v for v in grav.gravity_override)
+    bad = dataclasses.replace(
+        grav, mechanism=dataclasses.replace(grav.mechanism, gravity=g), gravity_override=g
+    )
+    rows = {r.check: r for r in run_case(bad, max_samples=FAULT_SAMPLES).checks}
+    assert not rows["audit-gravity"].passed
+    assert all(rows[c].passed for c in CROSS_CHECKS)
+    assert run_case(grav, max_samples=FAULT_SAMPLES).passed
+    wr = _case("4rrr-wrench")
+    bad = dataclasses.replace(wr, trajectory=wr.trajectory.with_wrench(-wr.trajectory.wrench[0]))
+    rows = {r.check: r for r in run_case(bad, max_samples=FAULT_SAMPLES).checks}
+    assert not rows["audit-wrench"].passed
+    assert all(rows[c].passed for c in CROSS_CHECKS)
+    good = {r.check: r for r in run_case(wr, max_samples=FAULT_SAMPLES).checks}
+    assert good["audit-wrench"].passed and good["audit-wrench"].max_abs == 0.0
+
+
 def test_verify_exits_1_on_the_audit_under_a_loader_fault(monkeypatch, capsys):
     _inject(monkeypatch, _flip_gravity)
     monkeypatch.setattr(suite, "sim_study_results", lambda quick: [])  # the case alone
@@ -111,8 +134,10 @@ def test_rotated_attachments_fail_the_audit(monkeypatch):
             assert not rows["audit-attach"].passed, name
     audited = [n for n, rows in results.items() if "audit-attach" in rows]
     assert len(audited) >= 8
-    # A fault that moves a pose out of reach stops verify instead (exit 2), never passes.
-    assert set(refused) <= {p.stem for p in case_files()}
+    # A fault that moves a pose out of reach stops verify instead (exit 2), never passes: the
+    # rotated attachments of hand4 put C_i 0.256 m from O_i, beyond l1 + l2 = 0.24 m, at its
+    # one pose; every other case's poses stay reachable.
+    assert refused == ["hand4-translation"]
 
 
 def test_swapped_link_masses_fail_the_audit(monkeypatch):
@@ -137,21 +162,52 @@ def test_without_a_fault_every_audit_row_passes():
         assert "working-mode" in rows
 
 
+def _audited_datum(check: str, case) -> tuple:
+    """What an audit row of ``case`` reads in the files, from the TOML as written (the test's
+    own view of it, not the audit's key).
+
+    Gravity: the vector and whether the case file or the mechanism file writes it. The wrench:
+    the case file's. The drive rows: the chains' drive tables. Every other audit row: the
+    mechanism file without what describes no body (its name, gravity, the chains' elbow,
+    torque limits and drives).
+    """
+    mech, own_case = described(case.mechanism_file), described(case.source)
+    if check == "audit-gravity":
+        if "gravity" in own_case:
+            return ("case", tuple(own_case["gravity"]))
+        return ("file", tuple(mech.get("gravity", (0.0, 0.0))))
+    if check == "audit-wrench":
+        return tuple(own_case["wrench"])
+    if check in ("audit-gear-ratio", "audit-rotor-inertia"):
+        return tuple(json.dumps(c.get("drive"), sort_keys=True) for c in mech["chains"])
+    drop = {"elbow", "torque_limit", "motor_torque_limit", "drive"}
+    chains = [{k: v for k, v in c.items() if k not in drop} for c in mech["chains"]]
+    return (json.dumps(mech["platform"], sort_keys=True), json.dumps(chains, sort_keys=True))
+
+
 def test_no_two_independent_rows_repeat_each_other():
     """In the verify JSON, no two cases hold the same independent row.
 
-    A row repeats another when its check name, its values (max_abs, max_rel) and its note are
-    the same: the note says what was compared on what (the mechanism file, the worst pose, the
-    step), so two rows that agree in all three are one computation counted twice. (Values alone
-    do not tell: an exact read-back gives 0 in every mechanism, and errors of one ulp of the
-    same link length coincide between different files.)
+    A row repeats another when its check name and its values (max_abs, max_rel) are the same
+    and it compares the same thing. For the audit rows that thing is the described datum they
+    read back (:func:`_audited_datum`): two files that describe the same bodies (a geared
+    preset and its base preset) or two cases that write the same gravity give the same read-back
+    of the same build, whatever file the note names. For the other rows it is what the note
+    says was compared on what (the case, the worst pose, the step). (Values alone do not tell:
+    an exact read-back gives 0 in every mechanism, and errors of one ulp of the same link length
+    coincide between different files.)
     """
     data = json.loads(run_verification(quick=True, progress=False).to_json())  # with sim rows
+    cases = {c.name: c for c in map(load_case, case_files())}
     where = collections.defaultdict(list)
     for c in data["cases"]:
         for row in c["checks"]:
             if row["kind"] == "independent":
-                key = (row["check"], row["max_abs"], row["max_rel"], row["note"])
+                if row["check"].startswith("audit-"):
+                    what = _audited_datum(row["check"], cases[c["name"]])
+                else:
+                    what = row["note"]
+                key = (row["check"], row["max_abs"], row["max_rel"], what)
                 where[key].append(c["name"])
     twins = {k[0]: v for k, v in where.items() if len(v) > 1}
     assert not twins
