@@ -10,12 +10,14 @@ without one is a direct drive (N = 1, no rotor, no play, no friction). Conventio
 * ``tau_motor`` is the torque at the motor shaft:
 
   .. math:: \\tau_{m,i} = \\tau_i / N + I_r N \\ddot\\theta_i
-            + c\\,\\mathrm{sign}(\\dot\\theta_i) + d\\,N \\dot\\theta_i
+            + c\\,\\tanh(N \\dot\\theta_i / \\omega_s) + d\\,N \\dot\\theta_i
 
   with theta_i the actuated joint angle, I_r the rotor inertia about the motor shaft, c the
-  Coulomb and d the viscous friction at the motor shaft (speed N thetadot_i). sign(0) = 0: at
-  rest the Coulomb term is taken as zero (static friction is then anywhere in [-c, c]; the
-  inverse dynamics assumes the stiction-free value).
+  Coulomb and d the viscous friction at the motor shaft (speed N thetadot_i), omega_s the
+  drive's ``stiction_velocity``. One friction law (:func:`friction_at_motor`) serves the
+  inverse dynamics, the controllers and the simulated plant: the tanh is a stiction-free
+  regularisation of sign(omega) of width omega_s (0 at rest; static friction would be
+  anywhere in [-c, c] there).
 * The output-equivalent (joint-side) torque of a frictionless drive is
   N tau_motor = tau_i + N^2 I_r thetaddot_i: Drake's reflected inertia N^2 I_r on the joint.
 """
@@ -35,7 +37,8 @@ from rrr_drake.errors import MechanismError
 if TYPE_CHECKING:  # pragma: no cover
     from rrr_drake.mechanism import Mechanism
 
-#: Keys of a ``drive`` table: (minimum, strict, required, unit). Optional keys default to 0.
+#: Keys of a ``drive`` table: (minimum, strict, required, unit). Optional keys take the
+#: :class:`Drive` defaults (0; ``stiction_velocity`` :data:`DEFAULT_STICTION_VELOCITY`).
 _SPEC: dict[str, tuple[float, bool, bool, str]] = {
     "gear_ratio": (1.0, False, True, "1"),
     "rotor_inertia": (0.0, False, True, "kg m^2"),
@@ -44,7 +47,15 @@ _SPEC: dict[str, tuple[float, bool, bool, str]] = {
     "mesh_damping": (0.0, False, False, "N m s/rad"),
     "coulomb": (0.0, False, False, "N m"),
     "viscous": (0.0, False, False, "N m s/rad"),
+    "stiction_velocity": (0.0, True, False, "rad/s"),
 }
+#: Default width omega_s of the smooth Coulomb law, rad/s at the motor shaft (about 10 rpm,
+#: 0.3 % of a 3000 rpm servo motor's rated speed). It is a chosen regularisation, not a
+#: catalogue value (datasheets give no Stribeck velocity): wide enough that an explicit step
+#: of h <= 1e-4 s stays monotone on the presets' rotors (h c / (omega_s I_r) <= 1/2 needs
+#: omega_s >= 0.29 rad/s there), narrow against the motor speeds of the moves (tens to
+#: hundreds of rad/s), so the law is the sign law except within a few rpm of a reversal.
+DEFAULT_STICTION_VELOCITY = 1.0
 
 
 def _checked(value: Any, where: str, minimum: float, strict: bool) -> float:
@@ -72,6 +83,9 @@ class Drive:
         mesh_damping: c >= 0, damping of the tooth contact at the output, N m s/rad.
         coulomb: Coulomb friction torque at the motor shaft, N m (>= 0).
         viscous: viscous friction at the motor shaft, N m s/rad (>= 0), per rad/s of motor speed.
+        stiction_velocity: omega_s > 0, the width of the smooth Coulomb law
+            c tanh(omega / omega_s), rad/s at the motor shaft
+            (default :data:`DEFAULT_STICTION_VELOCITY`).
     """
 
     gear_ratio: float
@@ -81,6 +95,7 @@ class Drive:
     mesh_damping: float = 0.0
     coulomb: float = 0.0
     viscous: float = 0.0
+    stiction_velocity: float = DEFAULT_STICTION_VELOCITY
 
     def __post_init__(self) -> None:
         for key, (minimum, strict, _, _) in _SPEC.items():
@@ -145,6 +160,7 @@ _DIRECT = {
     "coulomb": 0.0,
     "viscous": 0.0,
     "reflected_inertia": 0.0,
+    "stiction_velocity": DEFAULT_STICTION_VELOCITY,
 }
 
 
@@ -176,26 +192,40 @@ def motor_torque_limits(mech: Mechanism) -> np.ndarray:
 # --------------------------------------------------------------------------- inverse dynamics
 
 
+def friction_at_motor(omega_m, coulomb, viscous, stiction_velocity) -> np.ndarray:
+    """The friction torque the motor must overcome, c tanh(omega_m / omega_s) + d omega_m, N m.
+
+    The one friction law of a drive (the plant's rotor feels its negative).
+
+    Args:
+        omega_m: motor-shaft speed, rad/s; coulomb c (N m), viscous d (N m s/rad) and
+            stiction_velocity omega_s (rad/s): scalars or arrays that broadcast with it.
+    """
+    omega_m = np.asarray(omega_m, dtype=float)
+    return coulomb * np.tanh(omega_m / stiction_velocity) + viscous * omega_m
+
+
 def motor_torques(
     mech: Mechanism, tau: np.ndarray, theta_dot: np.ndarray, theta_ddot: np.ndarray
 ) -> np.ndarray:
-    """Motor-shaft torques tau_i / N + I_r N thetaddot_i + c sign(thetadot_i) + d N thetadot_i.
+    """Motor-shaft torques tau_i / N + I_r N thetaddot_i + friction at N thetadot_i.
 
     Args:
         tau: output-side torques, (N, n), N m.
-        theta_dot, theta_ddot: actuated joint rates (rad/s) and accelerations (rad/s^2), (N, n).
+        theta_dot, theta_ddot: actuated joint rates (rad/s) and accelerations (rad/s^2), (N, n)
+            (the rates drive the friction, :func:`friction_at_motor` at N thetadot_i).
 
     Returns:
-        (N, n) N m. sign(0) = 0 (see the module docstring).
+        (N, n) N m.
     """
     N, I_r = _column(mech, "gear_ratio"), _column(mech, "rotor_inertia")
     c, visc = _column(mech, "coulomb"), _column(mech, "viscous")
+    w_s = _column(mech, "stiction_velocity")
     theta_dot = np.asarray(theta_dot, dtype=float)
     return (
         np.asarray(tau, dtype=float) / N
         + (I_r * N) * np.asarray(theta_ddot, dtype=float)
-        + c * np.sign(theta_dot)
-        + (visc * N) * theta_dot
+        + friction_at_motor(N * theta_dot, c, visc, w_s)
     )
 
 

@@ -1,9 +1,9 @@
 """The backlash study: does the internal preload keep every gear on one flank?
 
 On ``4rrr-geared`` (and ``3rrr-geared``, which has no internal force to preload), computed-
-torque control at h = 1e-4 s on two moves (h = 5e-4 s is below half the meshes' stability
-limit, 9.2e-4 s, but too coarse for the impacts: there even the held pattern's preload-1s run
-rings into a limit cycle, 297 crossings, while at 1e-4 s it crosses none):
+torque control at the default bandwidth (half the largest stable one,
+:mod:`rrr_drake.simulation.stability`) at h = 1e-4 s and at h / 2 (every figure is shown at
+both: a figure that moves when h is halved is not converged), on two moves:
 
 * ``preload-1s``: the ``preload`` preset's rest-to-rest quintic (80 mm along x), in 1 s
   instead of 6 s so that its torques are large enough to matter and the run is short; its
@@ -25,8 +25,11 @@ import math
 import os
 from dataclasses import dataclass
 
-#: The time step of the study, s (see the module docstring for why not 5e-4 s).
+#: The time step of the study, s: below the presets' accuracy step, 2.9e-4 s
+#: (:func:`rrr_drake.gear_mesh.accurate_time_step`); every figure is also given at h / 2.
 STUDY_TIME_STEP = 1.0e-4
+#: The steps every table shows its figures at.
+STUDY_TIME_STEPS = (STUDY_TIME_STEP, STUDY_TIME_STEP / 2)
 #: The allocations of the study: label -> AllocationSettings keywords.
 ALLOCATIONS = {
     "min-norm": {"method": "min-norm"},
@@ -108,6 +111,7 @@ def backlash_run(
     scenario: str = "nominal",
     preload_min: float | None = None,
     controller: str = "computed-torque",
+    time_step: float = STUDY_TIME_STEP,
 ) -> BacklashRun:
     """Simulate one (mechanism, move, allocation, scenario) of the study (cached per process).
 
@@ -128,7 +132,7 @@ def backlash_run(
             mech,
             traj,
             controller=controller,
-            time_step=STUDY_TIME_STEP,
+            time_step=time_step,
             allocation=AllocationSettings(**settings),
             t_end=float(traj.t[0]) + duration,
             cross_check=False,
@@ -153,16 +157,23 @@ def backlash_run(
 
 
 @functools.cache
-def backlash_study() -> tuple[BacklashRun, ...]:
+def backlash_study(time_step: float = STUDY_TIME_STEP) -> tuple[BacklashRun, ...]:
     """Every run of the study (4rrr-geared: 2 moves x 3 allocations; 3rrr-geared: 2 moves,
     min-norm, its only allocation), computed-torque, and open loop (feedforward) for min-norm
     and the held pattern: the crossings the torque reversals alone cause. Cached per process."""
     held = "power, held pattern, tau_min 0.1"
-    runs = [backlash_run("4rrr-geared", move, alloc) for move in MOVES for alloc in ALLOCATIONS]
-    runs += [backlash_run("3rrr-geared", move, "min-norm") for move in MOVES]
+    h = time_step
+    runs = [
+        backlash_run("4rrr-geared", move, alloc, time_step=h)
+        for move in MOVES
+        for alloc in ALLOCATIONS
+    ]
+    runs += [backlash_run("3rrr-geared", move, "min-norm", time_step=h) for move in MOVES]
     for mech, allocs in (("4rrr-geared", ("min-norm", held)), ("3rrr-geared", ("min-norm",))):
         runs += [
-            backlash_run(mech, move, a, controller="feedforward") for move in MOVES for a in allocs
+            backlash_run(mech, move, a, controller="feedforward", time_step=h)
+            for move in MOVES
+            for a in allocs
         ]
     return tuple(runs)
 
@@ -182,15 +193,19 @@ class PreloadBisection:
     lo: float
     hi: float
     runs: tuple[tuple[float, int], ...]
+    time_step: float = STUDY_TIME_STEP
 
 
 @functools.cache
-def preload_bisection(move: str, scenario: str = "nominal") -> PreloadBisection:
-    """Bisect mu_min on 4rrr-geared (computed-torque) for zero flank crossings."""
+def preload_bisection(
+    move: str, scenario: str = "nominal", time_step: float = STUDY_TIME_STEP
+) -> PreloadBisection:
+    """Bisect mu_min on 4rrr-geared (computed-torque) for zero flank crossings (a stopped or
+    diverged run counts as crossing)."""
     alloc = "power, mu >= 0.2"
 
     def crossings(mu: float) -> int:
-        r = backlash_run("4rrr-geared", move, alloc, scenario, preload_min=mu)
+        r = backlash_run("4rrr-geared", move, alloc, scenario, preload_min=mu, time_step=time_step)
         return r.crossings if r.stopped is None else 10**9
 
     runs = []
@@ -201,7 +216,7 @@ def preload_bisection(move: str, scenario: str = "nominal") -> PreloadBisection:
         if c == 0:
             break
         if hi >= BISECTION_HI_MAX:
-            return PreloadBisection(move, scenario, hi, math.nan, tuple(runs))
+            return PreloadBisection(move, scenario, hi, math.nan, tuple(runs), time_step)
         hi *= 2.0
     lo = 0.0 if hi == BISECTION_HI else hi / 2.0
     while hi - lo > BISECTION_TOL:
@@ -209,37 +224,57 @@ def preload_bisection(move: str, scenario: str = "nominal") -> PreloadBisection:
         c = crossings(mid)
         runs.append((mid, c))
         lo, hi = (lo, mid) if c == 0 else (mid, hi)
-    return PreloadBisection(move, scenario, lo, hi, tuple(runs))
+    return PreloadBisection(move, scenario, lo, hi, tuple(runs), time_step)
 
 
-def bisection_table() -> list[str]:
-    """The preload bisections as Markdown table rows."""
+def bisection_table(
+    scenarios: tuple[str, ...] = tuple(SCENARIOS), time_steps: tuple[float, ...] = STUDY_TIME_STEPS
+) -> list[str]:
+    """The preload bisections as Markdown table rows, one per (move, scenario, h)."""
     lines = [
-        "| move | scenario | smallest mu_min with zero crossings (N m) "
+        "| move | scenario | h (s) | smallest mu_min with zero crossings (N m) "
         "| runs (mu_min: crossings) |",
-        "|---|---|---|---|",
+        "|---|---|---|---|---|",
     ]
     for move in MOVES:
-        for sc in SCENARIOS:
-            b = preload_bisection(move, sc)
-            runs = ", ".join(f"{mu:.4g}: {c}" for mu, c in b.runs)
-            val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.4g} .. {b.hi:.4g}"
-            lines.append(f"| {move} | {sc} | {val} | {runs} |")
+        for sc in scenarios:
+            for h in time_steps:
+                b = preload_bisection(move, sc, h)
+                runs = ", ".join(f"{mu:.4g}: {c}" for mu, c in b.runs)
+                val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.4g} .. {b.hi:.4g}"
+                lines.append(f"| {move} | {sc} | {h:g} | {val} | {runs} |")
     return lines
 
 
-def study_table() -> list[str]:
-    """The study as Markdown table rows (for the docs and the report)."""
+def _figure(run: BacklashRun, fmt, get) -> str:
+    """A run's figure, or why it has none (a stopped or diverged run gives no result)."""
+    if run.stopped:
+        return "diverged" if run.stopped.startswith("diverged") else "stopped"
+    return fmt(get(run))
+
+
+def study_table(time_steps: tuple[float, ...] = STUDY_TIME_STEPS) -> list[str]:
+    """The study as Markdown table rows (for the docs and the report): each figure at h and
+    h / 2 as ``a / b`` (one value where they agree to the digits shown)."""
     lines = [
         "| mechanism | move | allocation | controller | crossings | longest time in gap (s) | "
         "peak error (mm) | largest impact (N m) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for r in backlash_study():
+    studies = [backlash_study(h) for h in time_steps]
+    for rs in zip(*studies, strict=True):
+        r = rs[0]
+
+        def fig(fmt, get, rs=rs):
+            vals = [_figure(x, fmt, get) for x in rs]
+            return vals[0] if len(set(vals)) == 1 else " / ".join(vals)
+
         lines.append(
-            f"| {r.mechanism} | {r.move} | {r.allocation} | {r.controller} | {r.crossings} | "
-            f"{r.max_time_in_gap:.4g} | {r.max_position_error * 1e3:.4g} | "
-            f"{r.max_impact:.3g} |"
+            f"| {r.mechanism} | {r.move} | {r.allocation} | {r.controller} | "
+            f"{fig(str, lambda x: x.crossings)} | "
+            f"{fig(lambda v: f'{v:.3g}', lambda x: x.max_time_in_gap)} | "
+            f"{fig(lambda v: f'{v:.3g}', lambda x: x.max_position_error * 1e3)} | "
+            f"{fig(lambda v: f'{v:.3g}', lambda x: x.max_impact)} |"
         )
     return lines
 

@@ -21,10 +21,11 @@ forward), -1 the other, 0 inside the gap. The play output is delta itself: 0 at 
 the gap, +-b/2 at the flanks, beyond them the mesh deflection.
 
 Rotor friction (at the motor shaft): tau_f = -(coulomb tanh(omega_r / omega_s) + viscous
-omega_r). The tanh is a stiction-free regularisation of sign(omega_r); its slope at rest,
-coulomb / omega_s, acts as a damper on the rotor alone, and an explicit step stays monotone
-(no chatter) when h coulomb / (omega_s I_r) <= 1/2: the default omega_s is the smallest that
-meets this, omega_s = 2 h coulomb / I_r (see :func:`default_coulomb_speed`).
+omega_r), the one law of :func:`rrr_drake.drive.friction_at_motor` with the drive's
+``stiction_velocity`` omega_s (a physical parameter of the drive, independent of the step).
+The tanh's slope at rest, coulomb / omega_s, acts as a damper on the rotor alone, and an
+explicit step stays monotone (no chatter) when h coulomb / (omega_s I_r) <= 1/2
+(:data:`COULOMB_STEP_FRACTION`): a larger step is refused.
 
 Both forces are explicit: the plant's discrete step evaluates them at the state at the start
 of the step. The mesh spring-damper is then stable when h^2 omega^2 + 2 h c / J_eff < 4, with
@@ -54,13 +55,20 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from rrr_drake.drive import Drive
+from rrr_drake.drive import Drive, friction_at_motor
 from rrr_drake.errors import SimulationError
 
 #: The time step must be at most this fraction of the explicit mesh's critical step (the
 #: symplectic-Euler limit h^2 omega^2 + 2 h c / J_eff = 4): at half of it the step's amplitude
 #: and phase errors stay small (h omega <= 1) instead of merely bounded.
 MESH_STEP_SAFETY = 0.5
+#: Accuracy, not stability: a step is accurate for the figures of a run (crossings, time in
+#: the gap, impacts) when h omega <= this, omega the mesh mode's frequency in contact. A
+#: contact from the gap is located to within one step, a phase error of h omega of the mesh
+#: oscillation; the impact peak, sampled once per step, is then low by at most
+#: 1 - cos(h omega / 2) = 1.1 %, and symplectic Euler's frequency error (h omega)^2 / 24 is
+#: 0.4 %. A step above it is accepted with a warning (the refusal is the stability limit).
+ACCURACY_H_OMEGA = 0.3
 #: The regularised Coulomb friction's slope at rest, times h / I_r, stays at or below this (an
 #: explicit step of a damper with h slope / I_r <= 1/2 decays monotonically, no chatter).
 COULOMB_STEP_FRACTION = 0.5
@@ -98,18 +106,17 @@ def flank(delta: np.ndarray, backlash) -> np.ndarray:
     return np.subtract(delta > half, delta < -half, dtype=float)
 
 
-def friction_torque(omega_r: np.ndarray, coulomb, viscous, coulomb_speed) -> np.ndarray:
+def friction_torque(omega_r: np.ndarray, coulomb, viscous, stiction_velocity) -> np.ndarray:
     """Rotor friction torque (acting on the rotor), -(c tanh(omega_r / omega_s) + d omega_r)."""
-    omega_r = np.asarray(omega_r, dtype=float)
-    return -(coulomb * np.tanh(omega_r / coulomb_speed) + viscous * omega_r)
+    return -friction_at_motor(omega_r, coulomb, viscous, stiction_velocity)
 
 
-def default_coulomb_speed(drive: Drive, time_step: float) -> float:
-    """omega_s = h coulomb / (COULOMB_STEP_FRACTION I_r), rad/s at the motor shaft (1.0 when
-    there is no Coulomb friction, where it does not matter)."""
+def friction_step_limit(drive: Drive) -> float:
+    """The largest h at which the explicit smooth Coulomb law stays monotone at rest, s:
+    COULOMB_STEP_FRACTION omega_s I_r / c (inf without Coulomb friction)."""
     if drive.coulomb == 0.0:
-        return 1.0
-    return time_step * drive.coulomb / (COULOMB_STEP_FRACTION * drive.rotor_inertia)
+        return math.inf
+    return COULOMB_STEP_FRACTION * drive.stiction_velocity * drive.rotor_inertia / drive.coulomb
 
 
 def mesh_inertia(drive: Drive, link_inertia: float) -> float:
@@ -129,6 +136,11 @@ def mesh_critical_step(drive: Drive, link_inertia: float) -> float:
     return (-bc + math.sqrt(bc * bc + 4.0 * a)) / a
 
 
+def accurate_time_step(drive: Drive, link_inertia: float) -> float:
+    """The largest step at which the mesh's figures are accurate, ACCURACY_H_OMEGA / omega, s."""
+    return ACCURACY_H_OMEGA / mesh_frequency(drive, link_inertia)
+
+
 def check_time_step(
     drives: Sequence[Drive], link_inertias: Sequence[float], time_step: float
 ) -> None:
@@ -144,6 +156,15 @@ def check_time_step(
             )
         if not (J_l > 0.0 and math.isfinite(J_l)):
             raise SimulationError(f"drive {i}: link inertia must be positive, got {J_l!r}")
+        h_f = friction_step_limit(d)
+        if time_step > h_f:
+            raise SimulationError(
+                f"drive {i}: time step h = {time_step:.3g} s is above the limit {h_f:.3g} s of "
+                f"its explicit smooth Coulomb law (h c / (omega_s I_r) <= "
+                f"{COULOMB_STEP_FRACTION:g} with c = {d.coulomb:.4g} N m, stiction_velocity "
+                f"omega_s = {d.stiction_velocity:.4g} rad/s, I_r = {d.rotor_inertia:.3g} "
+                f"kg m^2); use h <= {h_f:.3g} s"
+            )
         h_max = MESH_STEP_SAFETY * mesh_critical_step(d, J_l)
         if time_step > h_max:
             J_eff = mesh_inertia(d, J_l)
@@ -180,12 +201,10 @@ class GearDrives(LeafSystem):
         time_step: the plant's discrete step h, s (checked by :func:`check_time_step`).
         link_inertias: (n,) a lower bound of the inertia the mesh drives on the output side
             (for a chain: link i1 about O_i), kg m^2, for the stability check.
-        coulomb_speeds: (n,) omega_s of the regularised Coulomb friction, rad/s at the motor
-            shaft; default :func:`default_coulomb_speed`.
 
     Raises:
-        SimulationError: the time step is above a drive's stability limit, a rotor has no
-            inertia, or an omega_s is below the stable minimum.
+        SimulationError: the time step is above a drive's stability limit (mesh or friction),
+            or a rotor has no inertia.
     """
 
     def __init__(
@@ -200,21 +219,11 @@ class GearDrives(LeafSystem):
         num_velocities: int,
         time_step: float,
         link_inertias: Sequence[float],
-        coulomb_speeds: Sequence[float] | None = None,
     ) -> None:
         super().__init__()
         self.set_name("gear_drives")
         n = len(drives)
         check_time_step(drives, link_inertias, time_step)
-        if coulomb_speeds is None:
-            coulomb_speeds = [default_coulomb_speed(d, time_step) for d in drives]
-        for i, (d, w) in enumerate(zip(drives, coulomb_speeds, strict=True), start=1):
-            w_min = default_coulomb_speed(d, time_step)
-            if d.coulomb > 0.0 and not (w >= w_min * (1.0 - 1e-12)):
-                raise SimulationError(
-                    f"drive {i}: Coulomb smoothing speed {w:.3g} rad/s is below the stable "
-                    f"minimum {w_min:.3g} rad/s at h = {time_step:.3g} s"
-                )
         self.drives = tuple(drives)
         self._N = np.array([d.gear_ratio for d in drives])
         self._b = np.array([d.backlash for d in drives])
@@ -222,7 +231,7 @@ class GearDrives(LeafSystem):
         self._c = np.array([d.mesh_damping for d in drives])
         self._cf = np.array([d.coulomb for d in drives])
         self._df = np.array([d.viscous for d in drives])
-        self._ws = np.array(coulomb_speeds, dtype=float)
+        self._ws = np.array([d.stiction_velocity for d in drives])
         nq = int(num_positions)
         self._iq_r, self._iq_l = np.array(rotor_q, int), np.array(link_q, int)
         self._iv_r = nq + np.array(rotor_v, int)
@@ -290,7 +299,6 @@ def gear_drives_for(
     rotor_joints: Sequence,
     link_joints: Sequence,
     link_inertias: Sequence[float],
-    coulomb_speeds: Sequence[float] | None = None,
 ) -> GearDrives:
     """A :class:`GearDrives` for a finalized discrete ``plant`` and its rotor and link joints.
 
@@ -307,7 +315,6 @@ def gear_drives_for(
         num_velocities=plant.num_velocities(),
         time_step=plant.time_step(),
         link_inertias=link_inertias,
-        coulomb_speeds=coulomb_speeds,
     )
 
 

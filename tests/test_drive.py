@@ -191,8 +191,8 @@ def test_id_tau_motor_balances_the_power_at_each_motor_shaft(tmp_path, name):
     """Energy balance per drive, from the CSV: the motor's power tau_motor N thetadot goes into
     the link (tau thetadot), into the rotor's kinetic energy E_r = I_r (N thetadot)^2 / 2
     (its rate by finite differences in time of FD rates of the IK angles) and into friction
-    at the motor shaft (Coulomb c |N thetadot|, viscous d (N thetadot)^2). No part of the
-    library's motor-torque formula enters."""
+    at the motor shaft (the smooth Coulomb law's power c omega tanh(omega / omega_s), viscous
+    d omega^2, omega = N thetadot). No part of the library's motor-torque formula enters."""
     out = tmp_path / "id.csv"
     assert main(["id", "-m", name, "-t", "paper", "-o", str(out)]) == 0
     header, data = _read(out)
@@ -207,6 +207,7 @@ def test_id_tau_motor_balances_the_power_at_each_motor_shaft(tmp_path, name):
     traj = preset("paper")
     d = mech.chains[0].drive  # the presets carry one drive on every chain
     N, I_r, c, visc = d.gear_ratio, d.rotor_inertia, d.coulomb, d.viscous
+    w_s = d.stiction_velocity
     E_r = {
         m: 0.5 * I_r * (N * _fd_theta_dot(mech, traj, traj.t + m * FD_OUTER_STEP)) ** 2
         for m in (-2, -1, 1, 2)
@@ -214,12 +215,12 @@ def test_id_tau_motor_balances_the_power_at_each_motor_shaft(tmp_path, name):
     dE_r = (8 * (E_r[1] - E_r[-1]) - (E_r[2] - E_r[-2])) / (12 * FD_OUTER_STEP)
     omega_m = N * theta_dot  # motor shaft speed
     P_motor = tau_motor * omega_m
-    P_parts = tau * theta_dot + dE_r + c * np.abs(omega_m) + visc * omega_m**2
+    P_parts = tau * theta_dot + dE_r + c * omega_m * np.tanh(omega_m / w_s) + visc * omega_m**2
     scale = np.abs(P_motor).max()
     np.testing.assert_allclose(P_motor, P_parts, rtol=0, atol=POWER_RTOL * scale)
     # The rotor's share is not negligible (else the balance would not test it).
     assert np.abs(dE_r).max() > 1e3 * POWER_RTOL * scale
-    # The move starts at rest: sign(0) = 0, no Coulomb term, and no power, in the first row.
+    # The move starts at rest: tanh(0) = 0, no Coulomb term, and no power, in the first row.
     assert np.all(theta_dot[0] == 0.0)
 
 

@@ -24,7 +24,7 @@ from rrr_drake.gear_mesh import (
     MESH_STEP_SAFETY,
     add_rotor,
     check_time_step,
-    default_coulomb_speed,
+    friction_step_limit,
     gear_drives_for,
     mesh_critical_step,
 )
@@ -194,32 +194,46 @@ def test_positive_motor_torque_loads_flank_plus_one_and_momentum_balances():
 
 
 def test_stability_limit_refuses_a_too_large_step():
-    h_crit = mesh_critical_step(DRIVE, J_LINK)
+    mesh = replace(DRIVE, coulomb=0.0)  # the mesh's own limit (the friction's is below)
+    h_crit = mesh_critical_step(mesh, J_LINK)
     # The critical step is where the explicit step's amplification matrix for the in-contact
     # oscillator, v+ = v + h (-k q - c v) / J, q+ = q + h v+, reaches spectral radius 1.
-    J_eff = 1.0 / (1.0 / DRIVE.reflected_inertia + 1.0 / J_LINK)
-    k, c = DRIVE.mesh_stiffness / J_eff, DRIVE.mesh_damping / J_eff
+    J_eff = 1.0 / (1.0 / mesh.reflected_inertia + 1.0 / J_LINK)
+    k, c = mesh.mesh_stiffness / J_eff, mesh.mesh_damping / J_eff
 
     def radius(h):
         A = np.array([[1.0 - h * h * k, h - h * h * c], [-h * k, 1.0 - h * c]])
         return max(abs(np.linalg.eigvals(A)))
 
     assert radius(0.999 * h_crit) <= 1.0 < radius(1.001 * h_crit)
-    check_time_step([DRIVE], [J_LINK], MESH_STEP_SAFETY * h_crit * 0.999)
+    check_time_step([mesh], [J_LINK], MESH_STEP_SAFETY * h_crit * 0.999)
     with pytest.raises(SimulationError) as info:
-        check_time_step([DRIVE], [J_LINK], MESH_STEP_SAFETY * h_crit * 1.01)
+        check_time_step([mesh], [J_LINK], MESH_STEP_SAFETY * h_crit * 1.01)
     msg = str(info.value)
     assert "\n" not in msg and msg.startswith("drive 1:") and "h sqrt(k / J_eff)" in msg
     # Building the system on a plant with that step refuses too, before any run.
     plant = MultibodyPlant(time_step=0.9 * h_crit)
-    _, jr, _ = add_rotor(plant, name="rotor", drive=DRIVE, frame=plant.world_frame())
+    _, jr, _ = add_rotor(plant, name="rotor", drive=mesh, frame=plant.world_frame())
     body = plant.AddRigidBody("link", SpatialInertia(1.0, np.zeros(3), UnitInertia(1, 1, 1)))
     jl = plant.AddJoint(RevoluteJoint("j", plant.world_frame(), body.body_frame(), [0, 0, 1.0]))
     plant.Finalize()
     with pytest.raises(SimulationError, match="stability limit"):
         gear_drives_for(
-            plant, drives=[DRIVE], rotor_joints=[jr], link_joints=[jl], link_inertias=[J_LINK]
+            plant, drives=[mesh], rotor_joints=[jr], link_joints=[jl], link_inertias=[J_LINK]
         )
+
+
+def test_friction_step_limit_refuses_a_step_where_the_smooth_coulomb_law_chatters():
+    """An explicit step of the rotor alone near rest, w+ = w - h (c / omega_s) w / I_r, is
+    monotone (no sign flip) for h <= omega_s I_r / c and the limit keeps half of that."""
+    d = DRIVE
+    slope = d.coulomb / (d.stiction_velocity * d.rotor_inertia)  # 1/s
+    h_f = friction_step_limit(d)
+    assert 1.0 - h_f * slope == pytest.approx(0.5, rel=1e-12)  # half-way to the sign flip
+    check_time_step([d], [J_LINK], 0.999 * h_f)
+    with pytest.raises(SimulationError, match="smooth Coulomb law") as info:
+        check_time_step([d], [J_LINK], 1.01 * h_f)
+    assert "\n" not in str(info.value) and "stiction_velocity" in str(info.value)
 
 
 def test_a_drive_without_rotor_inertia_cannot_be_simulated():
@@ -240,7 +254,7 @@ def test_coulomb_friction_stops_the_rotor_in_the_analytic_time_without_chatter()
     w = x[2]
     decel = d.coulomb / d.rotor_inertia
     t_stop = omega0 / decel
-    w_s = default_coulomb_speed(d, h)
+    w_s = d.stiction_velocity
     # While omega_r >> omega_s, tanh(omega_r / omega_s) = 1 to below 1e-8 (omega_r > 10 omega_s)
     # and an explicit step integrates a constant deceleration exactly: rounding only.
     fast = omega0 - decel * t > 10.0 * w_s
@@ -249,7 +263,12 @@ def test_coulomb_friction_stops_the_rotor_in_the_analytic_time_without_chatter()
     )
     # After the stop: no sign change (no chatter), decaying to rest within a few steps.
     assert np.all(w >= 0.0)
-    assert np.all(w[t > t_stop + 20 * h] < AT_REST_SHARE * w_s)
+    # Near rest the law is a damper of slope c / omega_s: one step multiplies the speed by
+    # rho = 1 - h c / (omega_s I_r) (0.86 here), so it is below AT_REST_SHARE omega_s within
+    # log(AT_REST_SHARE) / log(rho) steps of reaching omega_s; 10 steps more for the approach.
+    rho = 1.0 - h * d.coulomb / (w_s * d.rotor_inertia)
+    settle = math.ceil(math.log(AT_REST_SHARE) / math.log(rho)) + 10
+    assert np.all(w[t > t_stop + settle * h] < AT_REST_SHARE * w_s)
 
 
 def test_viscous_friction_decays_the_rotor_exponentially():

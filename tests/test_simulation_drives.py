@@ -22,13 +22,14 @@ ASYM = str(HERE / "mechanisms" / "asym4-geared-all.toml")
 #: The held sign pattern with a preload of at least 0.2 N m and a 0.1 N m dead band.
 HELD = ["--allocation", "power", "--preload-min", "0.2", "--tau-min", "0.1", "--hold-pattern"]
 MIN_NORM = ["--allocation", "min-norm"]
-#: The runs: (mechanism, time step, PD bandwidth). 4rrr-geared at h = 5e-4 s is below half its
-#: mesh's stability limit (9.2e-4 s); the asymmetric one's stiffest mesh (8e3 N m/rad on
-#: 2e-2 kg m^2 reflected) needs h <= 3.9e-4 s, and its undamped meshes keep the computed-torque
-#: loop stable at 15 Hz (the 40 Hz default rings: the link's share of the platform raises the
-#: inertia the meshes drive, lowering the Routh limit k / J of the motor-rate damping).
+#: The runs: (mechanism, time step, PD bandwidth). 4rrr-geared at h = 2.5e-4 s is below its
+#: smooth Coulomb law's step limit (3.5e-4 s) and its mesh's accuracy step (2.9e-4 s), and
+#: 40 Hz below its largest stable bandwidth (about 50 Hz); the asymmetric one's stiffest mesh
+#: (8e3 N m/rad on 2e-2 kg m^2 reflected) needs h <= 3.9e-4 s, and 15 Hz is below its largest
+#: stable bandwidth (28 Hz, :mod:`rrr_drake.simulation.stability`; the 40 Hz of the presets
+#: rings there: the platform's share raises the inertia the meshes drive).
 RUNS = {
-    "4rrr-geared": ("4rrr-geared", "5e-4", "40"),
+    "4rrr-geared": ("4rrr-geared", "2.5e-4", "40"),
     "asym4-geared-all": (ASYM, "2.5e-4", "15"),
 }
 #: CSV values carry 12 significant digits: the start's mesh torque equals the first command to
@@ -128,7 +129,7 @@ def test_plan_over_a_motor_torque_limit_is_refused(tmp_path, capsys):
     carry it: the output-side allocation does not depend on the motor limit)."""
     weak = str(HERE / "mechanisms" / "4rrr-geared-weak-motor3.toml")
     out = tmp_path / "weak.csv"
-    h = 5e-4
+    h = 2.5e-4
     assert main(["simulate", "-m", weak, "-H", str(h), "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and not out.exists()

@@ -5,9 +5,13 @@ followed by ``play_1..n,flank_1..n,tau_mesh_1..n``), one row per time step, stre
 temporary file beside ``--out`` as the run goes and renamed onto it at the end. A run that the
 mechanism stops early (a singular configuration, a chain passing through alignment, a torn loop)
 still writes the complete rows logged up to then, prints their summary and exits 2 with one line
-naming the time; a plan that cannot be simulated at all (unreachable or singular planned pose,
-infeasible allocation, bad options, a time step that does not divide the duration or makes too
-many steps) writes nothing.
+naming the time. A run with drives under feedback that diverges (its tracking error grows past
+the monitor's bound) keeps its rows up to then, followed by one line ``# diverged at t = ...``,
+prints no figures and exits 1. With drives and feedback, a ``--bandwidth`` at which the
+linearised closed loop is unstable is refused before the run (exit 2); without the option the
+bandwidth is half the largest stable one (printed). A plan that cannot be simulated at all
+(unreachable or singular planned pose, infeasible allocation, bad options, a time step that does
+not divide the duration or makes too many steps) writes nothing.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+
+import numpy as np
 
 from rrr_drake.commands import _common
 from rrr_drake.errors import InputError, SimulationError
@@ -111,9 +117,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--bandwidth",
         type=_common.finite_float,
-        default=DEFAULT_BANDWIDTH_HZ,
+        default=None,
         metavar="HZ",
-        help=f"task-space PD bandwidth, Hz (default {DEFAULT_BANDWIDTH_HZ:g})",
+        help=f"task-space PD bandwidth, Hz (default {DEFAULT_BANDWIDTH_HZ:g}; with drives half "
+        "the largest stable bandwidth of the linearised loop, at most that, printed; an "
+        "unstable one is refused)",
     )
     p.add_argument(
         "--damping",
@@ -263,7 +271,18 @@ def backlash_lines(bl) -> list[str]:
     return lines
 
 
+def saturation_lines(bl, limits) -> list[str]:
+    """Per motor with a limit: the steps at which the amplifier saturated its command."""
+    parts = [
+        f"motor {i}: {counted(int(k), 'step')}"
+        for i, (k, lim) in enumerate(zip(bl.saturated_steps, limits, strict=True), start=1)
+        if math.isfinite(lim)
+    ]
+    return [f"  motor saturation   {', '.join(parts)} at motor_torque_limit"]
+
+
 def run(args: argparse.Namespace) -> int:
+    from rrr_drake.drive import motor_torque_limits
     from rrr_drake.progress import Progress
     from rrr_drake.simulation import (
         AllocationSettings,
@@ -278,10 +297,12 @@ def run(args: argparse.Namespace) -> int:
         replay_stride,
     )
     from rrr_drake.simulation import run as run_simulation
+    from rrr_drake.simulation.drives import drive_step_warning
+    from rrr_drake.simulation.stability import gains_for
 
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
-    gains = Gains(bandwidth_hz=args.bandwidth, damping_ratio=args.damping)
+    Gains(bandwidth_hz=args.bandwidth or 1.0, damping_ratio=args.damping)  # validates
     _common.check_preload_sign(args, args.allocation, "--allocation")
     settings = AllocationSettings(
         method=args.allocation,
@@ -295,6 +316,9 @@ def run(args: argparse.Namespace) -> int:
     )
     check_drive_step(mech, args.time_step)
     hold_steps(args.control_period, args.time_step)
+    warning = drive_step_warning(mech, args.time_step)
+    if warning:
+        print(f"rrr-drake simulate: {warning}", file=sys.stderr)
     try:
         plan = make_plan(
             mech,
@@ -310,6 +334,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"rrr-drake simulate: {exc}", file=sys.stderr)
         return 1
     out = sys.stderr if args.out == "-" else sys.stdout
+    gains, stability = gains_for(
+        mech, plan, controller=args.controller, bandwidth_hz=args.bandwidth,
+        damping_ratio=args.damping, hold_steps=hold_steps(args.control_period, args.time_step),
+    )  # fmt: skip
+    if stability is not None and args.bandwidth is None:
+        print(stability.default_note(), file=out)
     with streamed_write(args.out) as stream:
         with Progress(plan.steps + 1, "simulate") as bar:
             setup = build_simulation(
@@ -330,7 +360,17 @@ def run(args: argparse.Namespace) -> int:
             res = run_simulation(setup)
         if res.rows == 0:
             raise SimulationError(f"{res.stopped}; nothing was logged, no file written")
+        if setup.monitor.diverged:
+            stream.write(f"# {res.stopped}\n")
         stream.finish(keep=True)
+    if setup.monitor.diverged:
+        where = "standard output" if args.out == "-" else args.out
+        print(
+            f"rrr-drake simulate: {res.stopped}; the {counted(res.rows, 'row')} up to then are "
+            f"in {where}, marked by its last line",
+            file=sys.stderr,
+        )
+        return 1
     html_note = None
     if args.html:
         html, slowdown = export_html(mech, res)
@@ -342,7 +382,11 @@ def run(args: argparse.Namespace) -> int:
             f"a Meshcat replay of the run in one HTML page, no server; plays offline, "
             f"{slowdown:g}x slower than real time"
         )
-    for line in summary_lines(res, gains=gains):
+    lines = summary_lines(res, gains=gains)
+    limits = motor_torque_limits(mech)
+    if res.summary.backlash is not None and np.isfinite(limits).any():
+        lines[-2:-2] = saturation_lines(res.summary.backlash, limits)
+    for line in lines:
         print(line, file=out)
     where = "standard output" if args.out == "-" else args.out
     _common.wrote(args.out, f"{counted(res.rows, 'row')}{'' if res.completed else ', partial'}")

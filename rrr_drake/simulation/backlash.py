@@ -11,6 +11,9 @@ Per motor, from the per-step flank (+1, -1, 0 inside the gap) and mesh torque:
   after contact, so a period holds the impact and its first rebound, and the steady load of a
   contact that never opened is not counted. 0 when the gap never closes onto a flank.
 
+With motor torque limits the summary also counts, per motor, the steps at which the command
+exceeded the limit and the amplifier saturated it (:meth:`BacklashSummary.add_saturation`).
+
 Only running counters are kept (memory independent of the run's length). A direct-drive chain
 (no play) has no figures: it is marked NaN.
 """
@@ -40,6 +43,7 @@ class BacklashSummary:
     gap_steps: np.ndarray = field(init=False)
     max_impact: np.ndarray = field(init=False)
     max_abs_mesh: np.ndarray = field(init=False)
+    saturated_steps: np.ndarray = field(init=False)
     _last: np.ndarray = field(init=False, repr=False)
     _window: np.ndarray = field(init=False, repr=False)
     _prev: np.ndarray | None = field(init=False, repr=False, default=None)
@@ -50,6 +54,7 @@ class BacklashSummary:
         self.gap_steps = np.zeros(n, dtype=int)
         self.max_impact = np.zeros(n)
         self.max_abs_mesh = np.zeros(n)
+        self.saturated_steps = np.zeros(n, dtype=int)
         self._last = np.zeros(n)
         self._window = np.zeros(n, dtype=int)
 
@@ -69,6 +74,10 @@ class BacklashSummary:
         self.gap_steps += g & ~loaded
         self._last = np.where(loaded, flank, self._last)
         self._prev = np.array(flank, dtype=float)
+
+    def add_saturation(self, saturated: np.ndarray) -> None:
+        """One step's per-motor flags, True where the command exceeded its limit, (n,)."""
+        self.saturated_steps += np.asarray(saturated, dtype=bool)
 
     def _masked(self, v) -> np.ndarray:
         return np.where(self.geared, np.asarray(v, dtype=float), math.nan)

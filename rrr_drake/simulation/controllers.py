@@ -4,8 +4,9 @@ Every port is named; a controller reads the plan through the :class:`PlanSource`
 measured state through ``plant_state``, and writes ``tau`` (the n output-side torques tau_i,
 N m, at joints i1) and ``actuation`` (the n motor torques, N m). Without drives the two are the
 same. With drives (:mod:`rrr_drake.drive`) the actuation is the motor-shaft torque of the
-controller's model, ``u_m = tau / N + I_r N thetaddot + c sign(thetadot) + d N thetadot``
-(:func:`rrr_drake.drive.motor_torques`): the reflected inertia and the friction included.
+controller's model, ``u_m = tau / N + I_r N thetaddot + c tanh(N thetadot / omega_s) + d N
+thetadot`` (:func:`rrr_drake.drive.motor_torques`): the reflected inertia and the friction
+included, the friction with the plant's smooth law and the model's parameters.
 
 * ``feedforward``: ``u = tau_plan(t_k)`` (the plan source's ``tau_plan`` drives the plant).
 * ``feedforward-pd`` (:class:`FeedforwardPDController`): ``u = tau_plan(t_k) + (J(x)^T)^+
@@ -117,6 +118,13 @@ class MotorRates:
     def __init__(self, mech, motor_v: np.ndarray | None) -> None:
         self.motor_v = None if motor_v is None else np.asarray(motor_v, dtype=int)
         self._N = gear_ratios(mech)
+
+    def joint_rates(self, v: np.ndarray, theta_dot_link: np.ndarray) -> np.ndarray:
+        """thetadot_m (n,): the encoders' output-side rates omega_r / N (the link's rate on a
+        direct chain, or without drives ``theta_dot_link`` itself)."""
+        if self.motor_v is None:
+            return theta_dot_link
+        return v[self.motor_v] / self._N
 
     def twist(self, v: np.ndarray, xi: np.ndarray, J: np.ndarray) -> np.ndarray:
         """The damped twist from the plant's velocities ``v``, the platform's ``xi`` and J."""
@@ -244,8 +252,9 @@ class ComputedTorqueController(_TorqueController):
     preload at the simulated pose: B(x)^T u = mu_plan exactly, whatever the tracking error,
     since range(J(x)) is orthogonal to B(x); the range part realises the commanded wrench.
     The planned external wrench is part of b (it is known); a disturbance is not.
-    With drives the actuation is :func:`rrr_drake.drive.motor_torques` of tau at the measured
-    link rates thetadot_i and the commanded accelerations thetaddot_i (those of a_cmd).
+    With drives the actuation is :func:`rrr_drake.drive.motor_torques` of tau at the motors'
+    measured rates (the friction is that of the rotor's speed, as the plant's) and the
+    commanded accelerations thetaddot_i (those of a_cmd).
 
     Input ports: ``plant_state``, ``x_ref``, ``xi_ref`` (connected to the plan's
     ``xi_step_ref``: the plant's velocity state is the mean over the step just taken),
@@ -292,7 +301,7 @@ class ComputedTorqueController(_TorqueController):
             tau += self.GetInputPort("mu_plan").Eval(context)[0] * B
         if not self.drives:
             return tau, tau
-        theta_dot = state[s.nq :][s.v1]
+        theta_dot = self._rates.joint_rates(state[s.nq :], state[s.nq :][s.v1])
         u = motor_torques(self.mech, tau[None], theta_dot[None], theta_ddot[None])[0]
         return tau, u
 

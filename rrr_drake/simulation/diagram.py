@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rrr_drake.drive import has_drives, motor_torques
+from rrr_drake.drive import has_drives, motor_torque_limits, motor_torques
 from rrr_drake.errors import SimulationError
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT
 from rrr_drake.mechanism import Mechanism
@@ -35,6 +35,7 @@ from rrr_drake.simulation.controllers import (
 )
 from rrr_drake.simulation.drives import (
     DriveBodies,
+    MotorSaturation,
     add_drive_bodies,
     make_gear_drives,
     set_loaded_start,
@@ -188,6 +189,12 @@ def build_simulation(
         builder.Connect(plant.get_state_output_port(), ctrl.GetInputPort("plant_state"))
         actuation = ctrl.GetOutputPort("actuation")
         tau_port = ctrl.GetOutputPort("tau")
+    command_port = limits = None
+    if bodies is not None and np.isfinite(motor_torque_limits(mech)).any():
+        limits = motor_torque_limits(mech)
+        amp = builder.AddSystem(MotorSaturation(limits))
+        builder.Connect(actuation, amp.GetInputPort("command"))
+        command_port, actuation = actuation, amp.GetOutputPort("actuation")
     builder.Connect(actuation, plant.get_actuation_input_port())
     wrench_port = None
     if plan.wrench is not None or disturbance is not None:
@@ -225,6 +232,8 @@ def build_simulation(
     monitor = RunMonitor(
         plant, measurements, log, wrench_port=wrench_port, cond_limit=cond_limit,
         label=controller, progress=progress, tau_port=tau_port, drives=bodies, gear=gear,
+        divergence=ctrl is not None and bodies is not None, command_port=command_port,
+        limits=limits,
     )  # fmt: skip
     simulator.set_monitor(monitor)
     return SimulationSetup(

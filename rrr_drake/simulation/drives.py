@@ -18,9 +18,33 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
 
 from rrr_drake.drive import Drive
 from rrr_drake.mechanism import Mechanism
+
+
+class MotorSaturation(LeafSystem):
+    """The drive amplifiers: each motor's torque command clipped to +-motor_torque_limit.
+
+    Input port ``command`` (n): the controller's motor torques, N m. Output port
+    ``actuation`` (n): clip(command, -L, L) (L = inf where a motor has no limit).
+
+    Args:
+        limits: (n,) per-motor limits, N m (:func:`rrr_drake.drive.motor_torque_limits`).
+    """
+
+    def __init__(self, limits: np.ndarray) -> None:
+        super().__init__()
+        self.set_name("motor_saturation")
+        self.limits = np.asarray(limits, dtype=float)
+        n = self.limits.shape[0]
+        self._in = self.DeclareVectorInputPort("command", n)
+        self.DeclareVectorOutputPort("actuation", n, self._calc)
+
+    def _calc(self, context, output) -> None:
+        u = self._in.Eval(context)
+        output.SetFromVector(np.clip(u, -self.limits, self.limits))
 
 
 @dataclass(frozen=True)
@@ -109,6 +133,37 @@ def check_drive_step(mech: Mechanism, time_step: float) -> None:
             [float(mech.I1_proximal[i]) for i in geared],
             float(time_step),
         )
+
+
+def drive_step_warning(mech: Mechanism, time_step: float) -> str | None:
+    """One line when ``time_step`` is stable but above a mesh's accuracy step
+    (:func:`rrr_drake.gear_mesh.accurate_time_step`), else None."""
+    from rrr_drake.gear_mesh import ACCURACY_H_OMEGA, accurate_time_step
+
+    for i, c in enumerate(mech.chains, start=1):
+        if c.drive is None:
+            continue
+        h_acc = accurate_time_step(c.drive, float(mech.I1_proximal[i - 1]))
+        if time_step > h_acc:
+            return (
+                f"warning: drive {i}: time step h = {time_step:.3g} s is stable but above the "
+                f"mesh's accuracy step {h_acc:.3g} s (h omega <= {ACCURACY_H_OMEGA:g}): "
+                "crossings, time in the gap and impacts may move with h; use h <= "
+                f"{h_acc:.3g} s"
+            )
+    return None
+
+
+def largest_accurate_step(mech: Mechanism) -> float:
+    """The smallest accuracy step over the drives, s (inf without drives)."""
+    from rrr_drake.gear_mesh import accurate_time_step
+
+    steps = [
+        accurate_time_step(c.drive, float(mech.I1_proximal[i]))
+        for i, c in enumerate(mech.chains)
+        if c.drive is not None
+    ]
+    return min(steps, default=float("inf"))
 
 
 def make_gear_drives(plant, mech: Mechanism, bodies: DriveBodies):

@@ -3,8 +3,12 @@
 Per step it reads Drake's context once: the measurements (:mod:`.measure`) go to the run log
 (:mod:`.log`), and the run ends with ``EventStatus.ReachedTermination`` when the mechanism is
 singular (cond(J) above the limit), a chain has passed through alignment into the other
-working mode, or a loop has come apart (gap above :data:`LOOP_GAP_LIMIT`). The log keeps every
-complete row before the stop.
+working mode, or a loop has come apart (gap above :data:`LOOP_GAP_LIMIT`). Under feedback it
+also stops a run that diverges: the platform's tracking error past
+:data:`DIVERGENCE_POSITION_ERROR` or :data:`DIVERGENCE_ORIENTATION_ERROR` (the stop message
+then starts ``diverged at t = ...``; the command exits 1 and marks its CSV). The log keeps every
+complete row before the stop. With motor torque limits, the steps at which a motor's command
+was saturated are counted per motor (:class:`~rrr_drake.simulation.backlash.BacklashSummary`).
 """
 
 from __future__ import annotations
@@ -12,10 +16,20 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
-from rrr_drake.simulation.controllers import step_index
+from rrr_drake.simulation.controllers import step_index, wrap_angle
 from rrr_drake.simulation.log import MeshRow, RunLog
 from rrr_drake.simulation.measure import StepMeasurement, StepMeasurements
 from rrr_drake.simulation.settings import LOOP_GAP_LIMIT
+
+#: A feedback run whose platform is this far from the plan (m) has diverged: 10 times the
+#: 1 mm a closed loop of these mechanisms is asked to track within; the stable loops of the
+#: drive study stay within 2.4 mm (unloaded meshes ringing included), an unstable one passes
+#: 10 mm within tenths of a second and keeps growing (85 mm and more).
+DIVERGENCE_POSITION_ERROR = 1.0e-2
+#: The same for the orientation, rad (0.1 rad = 5.7 deg; the stable runs stay below 0.01).
+DIVERGENCE_ORIENTATION_ERROR = 0.1
+#: The stop message of a diverged run starts with this.
+DIVERGED = "diverged"
 
 
 def stop_reason(m: StepMeasurement, mode0: np.ndarray, cond_limit: float) -> str | None:
@@ -51,11 +65,15 @@ class RunMonitor:
             ``tau``), or None when the actuation is tau itself.
         drives, gear: with drives, the :class:`~rrr_drake.simulation.drives.DriveBodies` and
             the :class:`~rrr_drake.gear_mesh.GearDrives` system whose outputs are logged.
+        divergence: stop a run whose tracking error passes the divergence bounds (feedback).
+        command_port: the output port of the unsaturated motor commands (motor limits), or
+            None; limits: the per-motor limits, (n,), N m.
     """
 
     def __init__(self, plant, measurements: StepMeasurements, log: RunLog, *, wrench_port,
                  cond_limit: float, label: str, progress=None, tau_port=None, drives=None,
-                 gear=None) -> None:  # fmt: skip
+                 gear=None, divergence=False, command_port=None,
+                 limits=None) -> None:  # fmt: skip
         self.plant, self.measurements, self.log = plant, measurements, log
         self.wrench_port = wrench_port
         self.tau_port, self.drives, self.gear = tau_port, drives, gear
@@ -66,6 +84,10 @@ class RunMonitor:
             self._direct = np.setdiff1d(np.arange(measurements.mech.n), drives.geared)
             self._motor_q = drives.motor_positions()
         self.cond_limit, self.label, self.progress = cond_limit, label, progress
+        self.divergence, self.diverged = bool(divergence), False
+        self._e0 = None
+        self.command_port, self.limits = command_port, limits
+        self._command_system = None if command_port is None else command_port.get_system()
         self.stopped: str | None = None  # the one-line message; when and why:
         self.stopped_at, self.stop_reason = float("nan"), None
         self._mode0 = None
@@ -84,6 +106,15 @@ class RunMonitor:
         if self._mode0 is None:
             self._mode0 = m.mode
         why = stop_reason(m, self._mode0, self.cond_limit)
+        if why is None and self.divergence:
+            why = self._divergence(m.x, plan.x[k])
+        if why is not None and why.startswith(DIVERGED):
+            self.diverged = True
+            self.stopped_at = float(plan.t[k])
+            self.stop_reason = why
+            detail = why[len(DIVERGED) + 2 :]
+            self.stopped = f"{DIVERGED} at t = {plan.t[k]:.6g} s ({self.label}): {detail}"
+            return EventStatus.ReachedTermination(None, self.stopped)
         if why is not None:
             x = m.x
             self.stopped_at = float(plan.t[k])
@@ -98,10 +129,30 @@ class RunMonitor:
                 self.wrench_port.get_system().GetMyContextFromRoot(root_context)
             )
         mesh = None if self.drives is None else self._mesh_row(root_context, m.q, u, tau)
+        if self.command_port is not None and self.log.summary.backlash is not None:
+            cmd = self.command_port.Eval(self._command_system.GetMyContextFromRoot(root_context))
+            self.log.summary.backlash.add_saturation(np.abs(cmd) > self.limits)
         self.log.add(k, m, tau, w, m.q[self._q1], mesh)
         if self.progress is not None:
             self.progress.update()
         return EventStatus.Succeeded()
+
+    def _divergence(self, x: np.ndarray, x_ref: np.ndarray) -> str | None:
+        """``"diverged: ..."`` when the tracking error has grown past a divergence bound above
+        the start's (an initial offset is not a divergence), else None."""
+        e = float(np.hypot(*(x[:2] - x_ref[:2])))
+        e_phi = abs(wrap_angle(float(x[2] - x_ref[2])))
+        if self._e0 is None:
+            self._e0 = (e, e_phi)
+        grown = (e - self._e0[0], e_phi - self._e0[1])
+        if grown[0] > DIVERGENCE_POSITION_ERROR or grown[1] > DIVERGENCE_ORIENTATION_ERROR:
+            return (
+                f"{DIVERGED}: the tracking error grew to {e * 1e3:.4g} mm, {e_phi:.3g} rad, past "
+                f"the bound of {DIVERGENCE_POSITION_ERROR * 1e3:g} mm or "
+                f"{DIVERGENCE_ORIENTATION_ERROR:g} rad above the start's (the closed loop is "
+                "unstable, or its meshes ring; no figure of this run is a result)"
+            )
+        return None
 
     def _mesh_row(self, root_context, q: np.ndarray, u: np.ndarray, tau: np.ndarray) -> MeshRow:
         """The drive trains' row, per chain: a direct chain has no play, its flank is the sign

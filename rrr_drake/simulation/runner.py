@@ -20,6 +20,7 @@ from rrr_drake.simulation.drives import check_drive_step
 from rrr_drake.simulation.log import SimulationResult
 from rrr_drake.simulation.plan import make_plan
 from rrr_drake.simulation.settings import (
+    DEFAULT_DAMPING_RATIO,
     DEFAULT_MAX_STEPS,
     DEFAULT_TIME_STEP,
     AllocationSettings,
@@ -98,11 +99,27 @@ def simulate(
             drives may differ from ``mech``, which is simulated): the plan and the controllers'
             inverse dynamics and motor torques use it. None: ``mech`` itself.
         control_period: see :func:`build_simulation`.
+        gains: the task-space PD; None: the default, with drives under feedback
+            :data:`~rrr_drake.simulation.stability.STABILITY_MARGIN` x the largest stable
+            bandwidth of the linearised loop (:func:`~rrr_drake.simulation.stability.gains_for`).
+
+    Raises:
+        SimulationError: with drives, requested gains at which the linearised closed loop is
+            unstable (before anything is simulated).
     """
+    from rrr_drake.simulation.diagram import hold_steps
+    from rrr_drake.simulation.stability import gains_for
+
     check_drive_step(mech, time_step)
     plan = make_plan(
         model or mech, traj, time_step=time_step, allocation=allocation, t_end=t_end,
         cond_limit=cond_limit, with_inertia=controller == "feedforward-pd", max_steps=max_steps,
+    )  # fmt: skip
+    gains, _ = gains_for(
+        mech, plan, controller=controller,
+        bandwidth_hz=None if gains is None else gains.bandwidth_hz,
+        damping_ratio=DEFAULT_DAMPING_RATIO if gains is None else gains.damping_ratio,
+        hold_steps=hold_steps(control_period, time_step), model=model,
     )  # fmt: skip
     setup = build_simulation(
         mech, plan, controller=controller, gains=gains, disturbance=disturbance,
