@@ -253,29 +253,36 @@ def _figure(run: BacklashRun, fmt, get) -> str:
     return fmt(get(run))
 
 
+#: The study's columns: header, format, getter.
+_COLUMNS = (
+    ("crossings", str, lambda r: r.crossings),
+    ("longest time in gap (s)", lambda v: f"{v:.3g}", lambda r: r.max_time_in_gap),
+    ("peak error (mm)", lambda v: f"{v:.3g}", lambda r: r.max_position_error * 1e3),
+    ("largest impact (N m)", lambda v: f"{v:.3g}", lambda r: r.max_impact),
+)
+STUDY_HEADER = ("mechanism", "move", "allocation", "controller", *(c[0] for c in _COLUMNS))
+
+
+def study_rows(runs_per_step: list[tuple[BacklashRun, ...]]) -> list[list[str]]:
+    """Table rows of the same runs at several steps: each figure as ``a / b`` (h, h / 2), one
+    value where they agree to the digits shown."""
+    rows = []
+    for rs in zip(*runs_per_step, strict=True):
+        r = rs[0]
+        figs = []
+        for _, fmt, get in _COLUMNS:
+            vals = [_figure(x, fmt, get) for x in rs]
+            figs.append(vals[0] if len(set(vals)) == 1 else " / ".join(vals))
+        rows.append([r.mechanism, r.move, r.allocation, r.controller, *figs])
+    return rows
+
+
 def study_table(time_steps: tuple[float, ...] = STUDY_TIME_STEPS) -> list[str]:
     """The study as Markdown table rows (for the docs and the report): each figure at h and
     h / 2 as ``a / b`` (one value where they agree to the digits shown)."""
-    lines = [
-        "| mechanism | move | allocation | controller | crossings | longest time in gap (s) | "
-        "peak error (mm) | largest impact (N m) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    studies = [backlash_study(h) for h in time_steps]
-    for rs in zip(*studies, strict=True):
-        r = rs[0]
-
-        def fig(fmt, get, rs=rs):
-            vals = [_figure(x, fmt, get) for x in rs]
-            return vals[0] if len(set(vals)) == 1 else " / ".join(vals)
-
-        lines.append(
-            f"| {r.mechanism} | {r.move} | {r.allocation} | {r.controller} | "
-            f"{fig(str, lambda x: x.crossings)} | "
-            f"{fig(lambda v: f'{v:.3g}', lambda x: x.max_time_in_gap)} | "
-            f"{fig(lambda v: f'{v:.3g}', lambda x: x.max_position_error * 1e3)} | "
-            f"{fig(lambda v: f'{v:.3g}', lambda x: x.max_impact)} |"
-        )
+    lines = ["| " + " | ".join(STUDY_HEADER) + " |", "|" + "---|" * len(STUDY_HEADER)]
+    for row in study_rows([backlash_study(h) for h in time_steps]):
+        lines.append("| " + " | ".join(row) + " |")
     return lines
 
 

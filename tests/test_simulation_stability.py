@@ -131,7 +131,7 @@ def test_default_bandwidth_is_stable_printed_and_tracks_the_held_preload(tmp_pat
     first = text.splitlines()[0]
     assert first.startswith("bandwidth ") and "0.5 x the largest stable" in first
     bw, f_max = float(first.split()[1]), float(first.split("stable ")[1].split()[0])
-    assert bw == pytest.approx(0.5 * f_max, rel=2e-3)  # both printed to 3 digits
+    assert bw == pytest.approx(0.5 * f_max, rel=1e-3)  # both printed to 4 digits
     err_mm = float(text.split("position error     max ")[1].split()[0])
     assert err_mm < 1.0 and "total 0 crossings" in text
 
@@ -143,22 +143,35 @@ def test_amplifier_clips_the_command():
     np.testing.assert_array_equal(sat.GetOutputPort("actuation").Eval(ctx), [0.5, -9.0])
 
 
+#: The motors' limit above the plan's peak motor torque: the calm run's feedback corrects
+#: micrometres (held preload) and stays far inside this 20 % headroom.
+LIMIT_HEADROOM = 1.2
+
+
 def test_motor_saturation_is_counted_where_feedback_asks_beyond_the_limit():
-    """4rrr-geared with 0.5 N m motors on the circle's first 0.1 s: the plan stays below the
-    limit (no step saturated); a 5 ms platform kick makes the feedback ask for more, and the
-    amplifier saturates some steps (and the run goes on)."""
+    """4rrr-geared with its motors limited 20 % above the plan's peak motor torque over the
+    circle's first 0.1 s (held preload): the calm run saturates no step; a 5 ms platform
+    kick makes the feedback ask for more, the amplifiers clip it and count the steps, and the
+    run goes on."""
+    from rrr_drake.drive import motor_torques
+    from rrr_drake.simulation import AllocationSettings
+
     base = load_mechanism("4rrr-geared")
-    mech = replace(base, chains=tuple(replace(c, motor_torque_limit=0.5) for c in base.chains))
     traj = preset("circle")
-    kw = dict(controller="computed-torque", time_step=2.5e-4, t_end=float(traj.t[0]) + 0.1,
+    alloc = AllocationSettings(method="power", preload_min=0.2, tau_min=0.1, hold_pattern=True)
+    h, t_end = 2.5e-4, float(traj.t[0]) + 0.1
+    plan = make_plan(base, traj, time_step=h, allocation=alloc, t_end=t_end, with_inertia=False)
+    peak = np.abs(motor_torques(base, plan.tau, plan.theta_dot, plan.theta_ddot)).max()
+    limit = LIMIT_HEADROOM * peak
+    mech = replace(base, chains=tuple(replace(c, motor_torque_limit=limit) for c in base.chains))
+    kw = dict(controller="computed-torque", time_step=h, t_end=t_end, allocation=alloc,
               cross_check=False, keep_series=False)  # fmt: skip
+    kick = Disturbance(0.03, 0.005, (0.0, 100.0, 0.0))
     with open(os.devnull, "w") as sink:
         calm = simulate(mech, traj, stream=sink, **kw)
-        kick = simulate(
-            mech, traj, stream=sink, disturbance=Disturbance(0.03, 0.005, (0, 60.0, 0)), **kw
-        )
+        kicked = simulate(mech, traj, stream=sink, disturbance=kick, **kw)
     assert calm.stopped is None and calm.summary.backlash.saturated_steps.sum() == 0
-    assert kick.summary.backlash.saturated_steps.sum() > 0
+    assert kicked.stopped is None and kicked.summary.backlash.saturated_steps.sum() > 0
 
 
 def test_accuracy_step_warns_above_and_not_below():

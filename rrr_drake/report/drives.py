@@ -18,36 +18,28 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
     from rrr_drake.drive_studies import (
         MOVES,
         SCENARIOS,
+        STUDY_HEADER,
         STUDY_TIME_STEP,
+        STUDY_TIME_STEPS,
         backlash_run,
         backlash_study,
         preload_bisection,
+        study_rows,
     )
 
+    held = "power, held pattern, tau_min 0.1"
     if quick:
-        runs = tuple(
-            backlash_run("4rrr-geared", "circle-0.5s", a)
-            for a in ("min-norm", "power, held pattern, tau_min 0.1")
-        )
-    else:
-        runs = backlash_study()
-    rows = [
-        [
-            r.mechanism,
-            r.move,
-            r.allocation,
-            r.controller,
-            str(r.crossings),
-            f"{r.max_time_in_gap:.4g}",
-            f"{r.max_position_error * 1e3:.4g}",
-            f"{r.max_impact:.3g}",
+        per_step = [
+            tuple(
+                backlash_run("4rrr-geared", "circle-0.5s", a, time_step=h)
+                for a in ("min-norm", held)
+            )
+            for h in STUDY_TIME_STEPS
         ]
-        for r in runs
-    ]
-    header = [
-        "mechanism", "move", "allocation", "controller", "crossings", "longest time in gap (s)",
-        "peak error (mm)", "largest impact (N m)",
-    ]  # fmt: skip
+    else:
+        per_step = [backlash_study(h) for h in STUDY_TIME_STEPS]
+    rows = study_rows(per_step)
+    header = list(STUDY_HEADER)
     return Section(
         id="drives",
         title="Gears with backlash: the preload in the simulation",
@@ -55,8 +47,11 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
             Para(
                 "Each drive is a rotor on its own joint coupled to link i1 by a gear mesh with "
                 "play (a spring-damper on either flank that never pulls) and rotor friction; "
-                f"computed-torque control at h = {STUDY_TIME_STEP:g} s, damping the motors' "
-                "rates. A crossing is a change of the loaded flank (+1 to -1 or back); the "
+                "computed-torque control at the default bandwidth (half the largest stable "
+                f"one), damping the motors' rates, at h = {STUDY_TIME_STEP:g} s and at h / 2: "
+                "each figure is given as a / b for the two steps (one value where they agree "
+                "to the digits shown; a figure that moves is not converged). A crossing is a "
+                "change of the loaded flank (+1 to -1 or back); the "
                 "impact torque is the largest mesh torque within one mesh period of a contact "
                 "made from inside the gap."
             ),
@@ -85,16 +80,21 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
 
 
 def _bisection_table(moves, scenarios, bisect) -> Table:
+    from rrr_drake.drive_studies import STUDY_TIME_STEPS
+
     rows = []
     for move in moves:
         for sc in scenarios:
-            b = bisect(move, sc)
-            val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.3g} .. {b.hi:.3g}"
-            rows.append([move, sc, val, ", ".join(f"{mu:.3g}: {c}" for mu, c in b.runs)])
+            for h in STUDY_TIME_STEPS:
+                b = bisect(move, sc, h)
+                val = f"> {b.lo:g}" if math.isnan(b.hi) else f"{b.lo:.3g} .. {b.hi:.3g}"
+                runs = ", ".join(f"{mu:.3g}: {c}" for mu, c in b.runs)
+                rows.append([move, sc, f"{h:g}", val, runs])
     return Table(
         header=[
             "move",
             "scenario",
+            "h (s)",
             "smallest mu_min, zero crossings (N m)",
             "runs (mu: crossings)",
         ],

@@ -149,7 +149,7 @@ class Mode:
     drive: int
 
     def describe(self) -> str:
-        where = f" (largest in drive {self.drive}'s rotor)" if self.drive else ""
+        where = f", strongest in drive {self.drive}'s rotor" if self.drive else ""
         return f"the closed-loop mode at {self.frequency_hz:.4g} Hz{where}"
 
 
@@ -182,8 +182,8 @@ class LoopStability:
     def default_note(self) -> str:
         """One line: the default bandwidth and where it comes from."""
         return (
-            f"bandwidth {self.default_hz:.3g} Hz: {STABILITY_MARGIN:g} x the largest stable "
-            f"{self.largest_stable_hz:.3g} Hz (limited by {self.limiting.describe()}; "
+            f"bandwidth {self.default_hz:.4g} Hz: {STABILITY_MARGIN:g} x the largest stable "
+            f"{self.largest_stable_hz:.4g} Hz (limited by {self.limiting.describe()}; "
             f"linearised loop at zeta {self.damping_ratio:g}, h = {self.h:g} s, command every "
             f"{self.hold_steps} step{'s' if self.hold_steps > 1 else ''})"
             if self.default_hz < DEFAULT_BANDWIDTH_HZ
@@ -201,10 +201,10 @@ class LoopStability:
         if not self.is_stable(bandwidth_hz):
             raise SimulationError(
                 f"--bandwidth {bandwidth_hz:g} Hz: the closed loop with these drives is "
-                f"unstable ({self.limiting.describe()} grows; linearised at the plan's poses, "
-                f"zeta {self.damping_ratio:g}, h = {self.h:g} s, command every "
+                f"unstable: {self.limiting.describe()}, grows (linearised at the plan's "
+                f"poses, zeta {self.damping_ratio:g}, h = {self.h:g} s, command every "
                 f"{self.hold_steps} step{'s' if self.hold_steps > 1 else ''}); the largest "
-                f"stable bandwidth is {self.largest_stable_hz:.3g} Hz"
+                f"stable bandwidth is {self.largest_stable_hz:.4g} Hz"
             )
 
 
