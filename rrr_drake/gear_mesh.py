@@ -72,6 +72,8 @@ ACCURACY_H_OMEGA = 0.3
 #: The regularised Coulomb friction's slope at rest, times h / I_r, stays at or below this (an
 #: explicit step of a damper with h slope / I_r <= 1/2 decays monotonically, no chatter).
 COULOMB_STEP_FRACTION = 0.5
+#: A step equal to a limit up to rounding of the limit's product is at the limit, not above.
+STEP_LIMIT_RTOL = 1.0e-12
 #: Fraction of the rotor's inertia about z given to each in-plane axis (any value that keeps
 #: the rotational inertia physically valid; the rotor only turns about z).
 _ROTOR_OFF_AXIS = 0.6
@@ -157,7 +159,7 @@ def check_time_step(
         if not (J_l > 0.0 and math.isfinite(J_l)):
             raise SimulationError(f"drive {i}: link inertia must be positive, got {J_l!r}")
         h_f = friction_step_limit(d)
-        if time_step > h_f:
+        if time_step > h_f * (1.0 + STEP_LIMIT_RTOL):
             raise SimulationError(
                 f"drive {i}: time step h = {time_step:.3g} s is above the limit {h_f:.3g} s of "
                 f"its explicit smooth Coulomb law (h c / (omega_s I_r) <= "

@@ -114,7 +114,9 @@ def test_cli_refuses_a_step_above_the_mesh_stability_limit(tmp_path, capsys):
     args = ["simulate", "-m", "4rrr-geared", "-t", "circle", "-H", "1e-3", "--out", str(out)]
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "stability limit" in err[0] and "drive 1" in err[0]
+    # 1e-3 s is above both the mesh's limit (9.2e-4 s) and the friction's (3.5e-4 s): the
+    # friction's is checked first and names its own limit
+    assert len(err) == 1 and "smooth Coulomb law" in err[0] and "drive 1" in err[0]
     assert not out.exists() and not list(tmp_path.glob(".coarse.csv.*"))
 
 
