@@ -286,7 +286,6 @@ def run(args: argparse.Namespace) -> int:
     from rrr_drake.progress import Progress
     from rrr_drake.simulation import (
         AllocationSettings,
-        Gains,
         InfeasiblePlanError,
         build_simulation,
         check_drive_step,
@@ -298,11 +297,11 @@ def run(args: argparse.Namespace) -> int:
     )
     from rrr_drake.simulation import run as run_simulation
     from rrr_drake.simulation.drives import drive_step_warning
-    from rrr_drake.simulation.stability import gains_for
+    from rrr_drake.simulation.stability import gains_for, validated_gains
 
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
-    Gains(bandwidth_hz=args.bandwidth or 1.0, damping_ratio=args.damping)  # validates
+    validated_gains(args.bandwidth, args.damping)  # bad gains are refused before the plan
     _common.check_preload_sign(args, args.allocation, "--allocation")
     settings = AllocationSettings(
         method=args.allocation,

@@ -291,7 +291,7 @@ def gains_for(
     if controller not in FEEDBACK_CONTROLLERS or not has_drives(mech):
         bw = DEFAULT_BANDWIDTH_HZ if bandwidth_hz is None else bandwidth_hz
         return Gains(bandwidth_hz=bw, damping_ratio=damping_ratio), None
-    Gains(bandwidth_hz=bandwidth_hz or 1.0, damping_ratio=damping_ratio)  # validates
+    validated_gains(bandwidth_hz, damping_ratio)
     stab = loop_stability(
         mech, plan, controller=controller, damping_ratio=damping_ratio,
         hold_steps=hold_steps, model=model,
@@ -300,3 +300,11 @@ def gains_for(
         return Gains(bandwidth_hz=stab.default_hz, damping_ratio=damping_ratio), stab
     stab.check(bandwidth_hz)
     return Gains(bandwidth_hz=bandwidth_hz, damping_ratio=damping_ratio), stab
+
+
+def validated_gains(bandwidth_hz: float | None, damping_ratio: float):
+    """The requested gains, validated (the default bandwidth where None)."""
+    from rrr_drake.simulation.settings import Gains
+
+    bw = DEFAULT_BANDWIDTH_HZ if bandwidth_hz is None else bandwidth_hz
+    return Gains(bandwidth_hz=bw, damping_ratio=damping_ratio)
