@@ -66,14 +66,14 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
             ),
             Para(
                 "Open loop (feedforward), min-norm crosses exactly where a motor's torque "
-                "reverses; the held pattern never. Under computed-torque one opening becomes a "
-                "limit cycle: once a mesh opens, the position loop accelerates the free rotor "
-                "across the gap and the impact on the lightly damped mesh opens it again "
-                "(hundreds of crossings, impacts of tens of N m, mm of error). The held sign "
-                "pattern with mu >= 0.2 N m and the 0.1 N m dead band keeps every torque away "
-                "from zero, so no mesh opens and the tracking error stays in micrometres. The "
-                "3-RRR has no internal force to preload: its torques reverse where the motion "
-                "asks, and it crosses on both moves."
+                "reverses; the held pattern never. Under computed-torque an opening mesh "
+                "rings: once it opens, the rotor is free in the gap (link i1 stays held by its "
+                "closed chain) and the position loop drives it across onto the other flank. "
+                "The closer the bandwidth is to the loop's stability limit, the harder the "
+                "impacts. The held sign pattern with mu >= 0.2 N m and the 0.1 N m dead band "
+                "keeps every torque away from zero, so no mesh opens and the tracking error "
+                "stays below a micrometre. The 3-RRR has no internal force to preload: its "
+                "torques reverse where the motion asks, and it crosses."
             ),
         ],
     )
