@@ -28,16 +28,17 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
     )
 
     held = "power, held pattern, tau_min 0.1"
-    if quick:
+    steps = STUDY_TIME_STEPS[:1] if quick else STUDY_TIME_STEPS
+    if quick:  # the verification's two runs, at h only (h / 2 doubles their cost)
         per_step = [
             tuple(
                 backlash_run("4rrr-geared", "circle-0.5s", a, time_step=h)
                 for a in ("min-norm", held)
             )
-            for h in STUDY_TIME_STEPS
+            for h in steps
         ]
     else:
-        per_step = [backlash_study(h) for h in STUDY_TIME_STEPS]
+        per_step = [backlash_study(h) for h in steps]
     rows = study_rows(per_step)
     header = list(STUDY_HEADER)
     return Section(
@@ -50,7 +51,9 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
                 "computed-torque control at the default bandwidth (half the largest stable "
                 f"one), damping the motors' rates, at h = {STUDY_TIME_STEP:g} s and at h / 2: "
                 "each figure is given as a / b for the two steps (one value where they agree "
-                "to the digits shown; a figure that moves is not converged). A crossing is a "
+                "to the digits shown; a figure that moves is not converged"
+                + ("; this quick report shows h only" if quick else "")
+                + "). A crossing is a "
                 "change of the loaded flank (+1 to -1 or back); the "
                 "impact torque is the largest mesh torque within one mesh period of a contact "
                 "made from inside the gap."
