@@ -216,12 +216,12 @@ def _fd_theta_dot(mech, traj, t) -> np.ndarray:
 def test_id_tau_motor_is_the_drive_law_at_finite_difference_rates(tmp_path, name):
     """The CSV's tau_motor against the drive law written out here in power form, with the
     rates and accelerations from finite differences of the IK angles (independent of the screw
-    kinematics): tau_motor N thetadot = tau thetadot + dE_r/dt + c |N thetadot|
-    + d (N thetadot)^2, E_r = I_r (N thetadot)^2 / 2 the rotor's kinetic energy (its rate by
-    finite differences in time). Multiplied by the motor speed this is the law itself, term by
-    term, not an energy balance of a simulated run: it checks the kinematic inputs of the rotor
-    term (thetaddot, the gear ratio's placement, the friction's speed) and the CSV, not the
-    law. The energy balance of a simulated geared run is
+    kinematics): tau_motor N thetadot = tau thetadot + dE_r/dt + c omega tanh(omega / omega_s)
+    + d omega^2, omega = N thetadot, E_r = I_r omega^2 / 2 the rotor's kinetic energy (its rate
+    by finite differences in time). Multiplied by the motor speed this is the law itself, term
+    by term, not an energy balance of a simulated run: it checks the kinematic inputs of the
+    rotor term (thetaddot, the gear ratio's placement, the friction's speed) and the CSV, not
+    the law. The energy balance of a simulated geared run is
     tests/test_simulation_drives.py::test_geared_run_balances_motor_work_against_drakes_energy_and_the_drive_losses."""
     out = tmp_path / "id.csv"
     assert main(["id", "-m", name, "-t", "paper", "-o", str(out)]) == 0
@@ -237,6 +237,7 @@ def test_id_tau_motor_is_the_drive_law_at_finite_difference_rates(tmp_path, name
     traj = preset("paper")
     d = mech.chains[0].drive  # the presets carry one drive on every chain
     N, I_r, c, visc = d.gear_ratio, d.rotor_inertia, d.coulomb, d.viscous
+    w_s = d.stiction_velocity
     E_r = {
         m: 0.5 * I_r * (N * _fd_theta_dot(mech, traj, traj.t + m * FD_OUTER_STEP)) ** 2
         for m in (-2, -1, 1, 2)
@@ -244,12 +245,12 @@ def test_id_tau_motor_is_the_drive_law_at_finite_difference_rates(tmp_path, name
     dE_r = (8 * (E_r[1] - E_r[-1]) - (E_r[2] - E_r[-2])) / (12 * FD_OUTER_STEP)
     omega_m = N * theta_dot  # motor shaft speed
     P_motor = tau_motor * omega_m
-    P_parts = tau * theta_dot + dE_r + c * np.abs(omega_m) + visc * omega_m**2
+    P_parts = tau * theta_dot + dE_r + c * omega_m * np.tanh(omega_m / w_s) + visc * omega_m**2
     scale = np.abs(P_motor).max()
     np.testing.assert_allclose(P_motor, P_parts, rtol=0, atol=POWER_RTOL * scale)
     # The rotor's share is not negligible (else the balance would not test it).
     assert np.abs(dE_r).max() > 1e3 * POWER_RTOL * scale
-    # The move starts at rest: sign(0) = 0, no Coulomb term, and no power, in the first row.
+    # The move starts at rest: tanh(0) = 0, no Coulomb term, and no power, in the first row.
     assert np.all(theta_dot[0] == 0.0)
 
 
