@@ -27,10 +27,11 @@ tau = tau_p(u, x) + mu B (tau_p the min-norm solution, B = 0 for 3 chains) and e
 by Fourier-Motzkin gives the exact feasible set of (u, x) per stage as half-planes
 ``a u + b x + c <= 0`` (:func:`project`), the form TOPP-RA takes.
 
-Friction: the Coulomb term c sign(thetadot_i) is taken with the sign of the motion along the
-path (zero at the two ends, where the motion is at rest); the viscous term d N thetadot_i is
-linear in s' = sqrt(x), not in x, so it enters at a given velocity profile ``sd`` (the solvers
-iterate it to a fixed point, :func:`rrr_drake.retime.solve.retime`).
+Friction: the drive's law (smooth Coulomb c tanh(omega / omega_s) plus viscous d omega at the
+motor rate omega = N thetadot, :func:`rrr_drake.drive.friction_at_motor`) is a function of
+s' = sqrt(x), not affine in x, so it enters at a given velocity profile ``sd`` (zero at the two
+ends, where the motion is at rest); the solvers iterate it to a fixed point
+(:func:`rrr_drake.retime.solve.retime`).
 """
 
 from __future__ import annotations
@@ -165,7 +166,7 @@ def stage_constraints(
     """Assemble the rows of :class:`StageConstraints`.
 
     Args:
-        sd: the velocity profile s' (K + 1,) at which the viscous friction is taken (None: 0).
+        sd: the velocity profile s' (K + 1,) at which the friction is taken (None: at rest, 0).
 
     Raises:
         AllocationError: a preload on a mechanism that has none (not 4 chains), a pattern of
@@ -205,12 +206,9 @@ def stage_constraints(
         ratio = gear_ratios(mech)
         r_a = motor_torques(mech, none, none, dyn.theta_ddot_a)
         r_b = motor_torques(mech, none, none, dyn.theta_ddot_b)
-        f1 = motor_torques(mech, none, dyn.theta_dot_1, none)
-        viscous = motor_torques(mech, none, 2.0 * dyn.theta_dot_1, none) - f1  # d N J x'
-        coulomb = f1 - viscous
-        coulomb[[0, -1]] = 0.0  # at rest at both ends: sign(0) = 0
         v = zeros if sd is None else np.asarray(sd, dtype=float)
-        friction = coulomb + viscous * v[:, None]
+        # The drive's friction law at the motor rates thetadot = J x' s' of the profile.
+        friction = motor_torques(mech, none, dyn.theta_dot_1 * v[:, None], none)
         for i in range(n):
             if not np.isfinite(L[i]):
                 continue

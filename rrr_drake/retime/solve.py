@@ -39,9 +39,10 @@ HOLD_TAU_MIN = PAPER_PRELOAD_MIN
 #: The two algorithms must agree on the time to this fraction (the contract: 0.5 %).
 AGREE_REL = 5.0e-3
 
-#: The viscous friction (linear in s') is iterated to a fixed point: stop when s' moves by less
-#: than this fraction of its peak (far below anything the time can see), or after
-#: VISCOUS_ITERATIONS rounds (the term is 1e-3 of the motor torques here, so 2-3 suffice).
+#: The friction (a function of s', not affine in x) is iterated to a fixed point: stop when s'
+#: moves by less than this fraction of its peak (far below anything the time can see), or
+#: after VISCOUS_ITERATIONS rounds (the law saturates within a few rpm of rest and the viscous
+#: term is 1e-3 of the motor torques here, so a few rounds suffice).
 VISCOUS_REL = 1.0e-9
 VISCOUS_ITERATIONS = 8
 
@@ -176,7 +177,7 @@ def _can_start_and_stop(sc: StageConstraints) -> bool:
 
 
 def _profile(mech, dyn, limits: Limits, s: np.ndarray, first: StageConstraints | None = None):
-    """TOPP-RA with the viscous friction iterated to its fixed point (``first``: the stage
+    """TOPP-RA with the friction iterated to its fixed point (``first``: the stage
     constraints at s' = 0, if already built)."""
     sd, change = None, np.inf
     for _ in range(VISCOUS_ITERATIONS):
@@ -189,17 +190,19 @@ def _profile(mech, dyn, limits: Limits, s: np.ndarray, first: StageConstraints |
         new = np.sqrt(x)
         if sd is not None:
             change = float(np.abs(new - sd).max())
-        if not _has_viscous(mech) or change <= VISCOUS_REL * new.max():
+        if not _has_friction(mech) or change <= VISCOUS_REL * new.max():
             return sc, proj, u, x
         sd = new
     raise ConvergenceError(
-        f"{mech.name}: the viscous friction did not settle in {VISCOUS_ITERATIONS} rounds "
+        f"{mech.name}: the friction did not settle in {VISCOUS_ITERATIONS} rounds "
         f"(s' still moves by {change:.3g} m/s)"
     )
 
 
-def _has_viscous(mech: Mechanism) -> bool:
-    return any(c.drive is not None and c.drive.viscous > 0 for c in mech.chains)
+def _has_friction(mech: Mechanism) -> bool:
+    return any(
+        c.drive is not None and (c.drive.viscous > 0 or c.drive.coulomb > 0) for c in mech.chains
+    )
 
 
 def patterns(n: int) -> list[tuple[int, ...]]:
