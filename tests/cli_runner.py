@@ -12,13 +12,16 @@ from pathlib import Path
 CLI_TIMEOUT_S = 120
 
 
-def run_cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
-    """``python -m rrr_drake ARGV`` in ``cwd``, with this process's environment."""
+def run_cli(
+    *argv: str, cwd: Path, python: str | Path = sys.executable, env: dict | None = None
+) -> subprocess.CompletedProcess:
+    """``python -m rrr_drake ARGV`` in ``cwd``, with this process's environment (or ``env``);
+    ``python``: another interpreter (an installed package's venv)."""
     return subprocess.run(
-        [sys.executable, "-m", "rrr_drake", *argv],
+        [str(python), "-m", "rrr_drake", *argv],
         capture_output=True,
         text=True,
         cwd=cwd,
-        env=dict(os.environ),
+        env=dict(os.environ) if env is None else env,
         timeout=CLI_TIMEOUT_S,
     )

@@ -310,14 +310,14 @@ def test_cli_bad_case_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 def test_cases_missing_from_an_installed_package_say_where_they_are(tmp_path, monkeypatch, capsys):
-    # a non-editable install: the default verify/cases beside the package does not exist
+    # a package built without the suite: the default verify/cases does not exist
     import rrr_drake.verification.cases as cases_module
 
     monkeypatch.setattr(cases_module, "DEFAULT_CASES_DIR", tmp_path / "verify" / "cases")
     assert main(["verify"]) == 2
     (err,) = capsys.readouterr().err.strip().splitlines()
-    assert "ship with the source tree (verify/cases)" in err
-    assert "pip install -e ." in err and "--cases FILE" in err
+    assert "lacks the verification cases (verify/cases)" in err
+    assert "pip install ." in err and "--cases FILE" in err
 
 
 def test_subsampling_keeps_the_ends():

@@ -18,10 +18,17 @@ HELP = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", "-o", required=True, metavar="DIR", help="output directory")
-    p.add_argument(
+    source = p.add_mutually_exclusive_group()
+    source.add_argument(
         "--from-json",
         metavar="FILE",
         help="read a `rrr-drake verify --json` result instead of running the verification cases",
+    )
+    source.add_argument(
+        "--cases",
+        metavar="DIR",
+        action="append",
+        help="a verification case directory or file (repeatable; default the suite's verify/cases)",
     )
     p.add_argument("--quick", action="store_true", help="subsample cases and grids (faster)")
     p.add_argument(
@@ -45,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         verify_json=args.from_json,
         animations=not args.no_html_runs,
         drive_bisection=args.drive_bisection,
+        cases=args.cases,
     )
     for f in res.files:
         wrote(f, indent="")

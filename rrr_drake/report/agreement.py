@@ -32,7 +32,7 @@ _B_LABELS = ("fx (N)", "fy (N)", "mz (N m)")
 _B_AXIS = "b: fx, fy (N); mz (N m)"
 
 
-def load_verification(verify_json: str | Path | None, quick: bool):
+def load_verification(verify_json: str | Path | None, quick: bool, cases=None):
     """A fresh :class:`~rrr_drake.verification.VerificationReport`, or a ``verify --json`` dict.
 
     Raises:
@@ -48,7 +48,7 @@ def load_verification(verify_json: str | Path | None, quick: bool):
         return data
     from rrr_drake.verification import run_verification
 
-    return run_verification(quick=quick, progress=False)
+    return run_verification(cases, quick=quick, progress=False)
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +25,7 @@ from rrr_drake.report.environment import section_environment
 from rrr_drake.report.simulation import section_simulation
 from rrr_drake.report.workspace import section_conditioning
 from rrr_drake.trajectory import preset as trajectory_preset
+from rrr_drake.verification.cases import case_files
 
 TITLE = "rrr_drake: compare-formulations report"
 
@@ -55,6 +58,7 @@ def build_report(
     progress: bool | None = None,
     animations: bool = True,
     drive_bisection: bool = False,
+    cases: Sequence[str | Path] | None = None,
 ) -> ReportOutcome:
     """Run what the report needs and write ``out_dir/index.html``, ``report.md``, the PNGs and
     (with ``animations``) one ``run_<controller>.html`` replay per controller.
@@ -68,16 +72,36 @@ def build_report(
         animations: write the Meshcat replays.
         drive_bisection: add the bisection of the smallest preload that keeps the gears
             loaded (about 50 geared simulations, several minutes).
+        cases: verification case files or directories (default: the suite's ``verify/cases``);
+            not with ``verify_json``.
 
     Raises:
         InputError: ``verify_json`` is unreadable, or ``out_dir`` cannot be created.
     """
     out_dir = Path(out_dir)
+    if cases is not None and verify_json is not None:
+        raise InputError("cases and verify_json exclude each other (the JSON holds the cases run)")
+    if cases is not None:
+        case_files(cases)  # a missing case file fails before anything is written
     verification = load_verification(verify_json, quick) if verify_json is not None else None
+    created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"out_dir {out_dir}: exists and is not a directory") from None
     except OSError as exc:
-        raise InputError(f"--out {out_dir}: cannot create the directory: {exc.strerror}") from None
+        raise InputError(
+            f"out_dir {out_dir}: cannot create the directory: {exc.strerror}"
+        ) from None
+    try:
+        return _build(out_dir, quick, verification, cases, progress, animations, drive_bisection)
+    except BaseException:  # an error or Ctrl-C: no half-written report in a directory of ours
+        if created:
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+
+
+def _build(out_dir, quick, verification, cases, progress, animations, drive_bisection):
     mechs = {k: load_mechanism(k) for k in ("3rrr", "4rrr")}
     trajs = {k: trajectory_preset(k) for k in ("paper", "preload", "circle")}
     sections: list[Section] = []
@@ -87,7 +111,7 @@ def build_report(
     replays: list[Path] = []
 
     def agreement():
-        ver = verification if verification is not None else load_verification(None, quick)
+        ver = verification if verification is not None else load_verification(None, quick, cases)
         sec, failed = section_agreement(ver)
         failures.extend(failed)
         counts.update(check_counts(ver))

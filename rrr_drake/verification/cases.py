@@ -6,8 +6,9 @@ wrench, and expectations. Case file keys::
 
     name = "4rrr-paper"                   # default: the file name
     description = "..."
-    mechanism = "4rrr"                    # preset, or a path (relative to the case file, then
-                                          # to the repository root)
+    mechanism = "4rrr"                    # preset, or a path relative to the case file
+                                          # ("../mechanisms/x.toml"); a path from the suite's
+                                          # root ("verify/mechanisms/x.toml") is also found
     gravity = [0.0, -9.81]                # optional: replaces the mechanism's gravity
     wrench = [2.0, -1.0, 0.1]             # optional: constant external wrench at O', world
     expect_singular = true                # optional, with expect_cond_min = 1000.0
@@ -35,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+import rrr_drake
 from rrr_drake.errors import InputError
 from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
 from rrr_drake.mechanism import Mechanism, load_mechanism
@@ -47,9 +49,20 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-#: Repository root (the suite's files live in ``verify/`` beside the package).
+#: Repository root of a clone (the suite's files live in ``verify/`` beside the package).
 REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_CASES_DIR = REPO_ROOT / "verify" / "cases"
+#: Where an installed (non-editable) package carries a copy of ``verify/``: the wheel's build
+#: step (``setup.py``) copies the suite's cases and mechanisms into the package.
+INSTALLED_SUITE = Path(rrr_drake.__file__).resolve().parent / "verify"
+
+
+def suite_root() -> Path:
+    """The directory that holds the suite's ``verify/``: the installed package's copy when it
+    has one, else the clone's (a source tree or an editable install)."""
+    return INSTALLED_SUITE.parent if INSTALLED_SUITE.is_dir() else REPO_ROOT
+
+
+DEFAULT_CASES_DIR = suite_root() / "verify" / "cases"
 
 
 class CaseError(InputError):
@@ -116,7 +129,9 @@ class Case:
 
 
 def _resolve(spec: str, base: Path) -> Path:
-    for root in (base, REPO_ROOT):
+    """A path of a case file: relative to the file's directory ``base``; failing that, from the
+    suite's root (the older form ``verify/mechanisms/x.toml``), wherever the suite lies."""
+    for root in (base, suite_root()):
         p = (root / spec).resolve()
         if p.exists():
             return p
@@ -270,11 +285,11 @@ def case_files(paths: Iterable[str | Path] | None = None) -> list[Path]:
             out += sorted(p.glob("*.toml"))
         elif p.is_file():
             out.append(p)
-        elif p == DEFAULT_CASES_DIR:  # an installed package: verify/ is not in it
+        elif p == DEFAULT_CASES_DIR:  # a package built without the suite's files
             raise CaseError(
-                f"{p}: no such directory: the verification cases ship with the source tree "
-                "(verify/cases), not with the installed package; run from a clone installed "
-                "with `pip install -e .`, or pass --cases FILE"
+                f"{p}: no such directory: this installation lacks the verification cases "
+                "(verify/cases); reinstall from a clone with `pip install .` (or `-e .`), "
+                "or pass --cases FILE"
             )
         else:
             raise CaseError(f"{p}: no such case file or directory")
