@@ -8,6 +8,8 @@ tau = (J^T)^+ b (Eq. 19; for n = 3 the unique J^-T b).
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,36 +71,106 @@ def torque_profile(
         InputError: an unknown formulation.
     """
     if formulation == "screw":
-        from rrr_drake.screw import inverse_dynamics, min_norm_torques
+        from rrr_drake.screw import inverse_dynamics
 
         dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
-        tau = min_norm_torques(dyn.J, dyn.b)
-        return TorqueProfile(
-            formulation,
-            traj.t,
-            dyn.poses.theta1,
-            dyn.theta_dot,
-            dyn.theta_ddot,
-            dyn.J,
-            dyn.b,
-            tau,
-            dyn.cond,
-        )
+        return _screw_profile(dyn, traj.t)
     if formulation == "drake":
-        from rrr_drake.drake_reference import DrakeReference
-        from rrr_drake.drive import drake_actuated_accelerations, without_drives
-
-        ref = DrakeReference(without_drives(mech))
-        res = ref.solve_trajectory(traj)
-        return TorqueProfile(
-            formulation,
-            traj.t,
-            res.theta1,
-            res.theta_dot,
-            drake_actuated_accelerations(ref, res),
-            res.J,
-            res.b,
-            res.tau,
-            res.cond,
-        )
+        return _drake_profile(_drake_reference(mech), traj)
     raise InputError(f"unknown formulation {formulation!r} (expected one of {FORMULATIONS})")
+
+
+def _screw_profile(dyn, t: np.ndarray) -> TorqueProfile:
+    from rrr_drake.screw import min_norm_torques
+
+    tau = min_norm_torques(dyn.J, dyn.b)
+    return TorqueProfile(
+        "screw",
+        t,
+        dyn.poses.theta1,
+        dyn.theta_dot,
+        dyn.theta_ddot,
+        dyn.J,
+        dyn.b,
+        tau,
+        dyn.cond,
+    )
+
+
+def _drake_reference(mech: Mechanism):
+    from rrr_drake.drake_reference import DrakeReference
+    from rrr_drake.drive import without_drives
+
+    return DrakeReference(without_drives(mech))
+
+
+def _drake_profile(ref, traj: Trajectory) -> TorqueProfile:
+    from rrr_drake.drive import drake_actuated_accelerations
+
+    res = ref.solve_trajectory(traj)
+    return TorqueProfile(
+        "drake",
+        traj.t,
+        res.theta1,
+        res.theta_dot,
+        drake_actuated_accelerations(ref, res),
+        res.J,
+        res.b,
+        res.tau,
+        res.cond,
+    )
+
+
+#: Samples per block of :func:`torque_profile_blocks`: the arrays of a block of the 8-chain
+#: Drake reference stay within tens of MB, and the per-block overhead (one batched solve) is
+#: small against the block's work.
+BLOCK_SAMPLES = 20_000
+
+
+def torque_profile_blocks(
+    mech: Mechanism,
+    traj: Trajectory,
+    *,
+    formulation: str = "screw",
+    block_samples: int | None = None,
+) -> Iterator[TorqueProfile]:
+    """:func:`torque_profile` over consecutive blocks of ``traj``, one TorqueProfile per block:
+    memory bounded by the block, not the trajectory's length.
+
+    theta continues across the blocks as it does along one profile (each block shifted by whole
+    turns onto the previous block's last sample, what unwrapping the whole would do), and an
+    unreachable pose is named by its sample index in the whole trajectory.
+
+    Args:
+        block_samples: samples per block (default :data:`BLOCK_SAMPLES`).
+
+    Raises:
+        as :func:`torque_profile`; InputError: block_samples < 1.
+    """
+    from rrr_drake.kinematics import inverse_kinematics
+    from rrr_drake.screw import inverse_dynamics
+
+    if formulation not in FORMULATIONS:
+        raise InputError(f"unknown formulation {formulation!r} (expected one of {FORMULATIONS})")
+    block_samples = BLOCK_SAMPLES if block_samples is None else block_samples
+    if block_samples < 1:
+        raise InputError(f"block_samples must be >= 1, got {block_samples}")
+    ref = _drake_reference(mech) if formulation == "drake" else None
+    last = None
+    for start in range(0, traj.n_samples, block_samples):
+        part = traj.window(start, start + block_samples)
+        if ref is None:
+            dyn = inverse_dynamics(
+                mech, part.x, part.xi, part.xi_dot, part.wrench, t=traj.t, offset=start
+            )
+            prof = _screw_profile(dyn, part.t)
+        else:
+            # the closed-form IK first, so that an unreachable pose is named in the whole
+            inverse_kinematics(mech, part.x, t=traj.t, offset=start, continuous=False)
+            prof = _drake_profile(ref, part)
+        if last is not None:
+            turns = np.round((last - prof.theta[0]) / (2.0 * np.pi))
+            if np.any(turns):
+                prof = dataclasses.replace(prof, theta=prof.theta + 2.0 * np.pi * turns)
+        last = prof.theta[-1]
+        yield prof

@@ -19,7 +19,6 @@ Every file the package writes goes through :func:`atomic_write_text` or
 from __future__ import annotations
 
 import contextlib
-import io
 import os
 import stat
 import sys
@@ -346,20 +345,32 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def csv_text(header: Sequence[str], columns: Sequence[np.ndarray], fmt: str = "%.12g") -> str:
     """CSV text from numeric columns (each (N,) or (N, k)); string columns allowed."""
-    parts = []
+    return ",".join(header) + "\n" + csv_rows(columns, fmt)
+
+
+def csv_header(header: Sequence[str]) -> str:
+    """The header line of :func:`csv_text`, for a file streamed in blocks."""
+    return ",".join(header) + "\n"
+
+
+def csv_rows(columns: Sequence[np.ndarray], fmt: str = "%.12g") -> str:
+    """The data rows of :func:`csv_text` (no header): one block of a streamed file."""
+    flat: list[list] = []
+    cell: list[str] = []
     for c in columns:
         c = np.asarray(c)
-        parts.append(c[:, None] if c.ndim == 1 else c)
-    n = parts[0].shape[0]
-    buf = io.StringIO()
-    buf.write(",".join(header) + "\n")
-    for k in range(n):
-        row = []
-        for p in parts:
-            for v in p[k]:
-                row.append(v if isinstance(v, str) else fmt % v)
-        buf.write(",".join(row) + "\n")
-    return buf.getvalue()
+        c = c[:, None] if c.ndim == 1 else c
+        for j in range(c.shape[1]):
+            values = c[:, j].tolist()
+            is_text = c.dtype.kind in "US" or (
+                c.dtype.kind == "O" and all(isinstance(v, str) for v in values)
+            )
+            flat.append(values)
+            cell.append("%s" if is_text else fmt)
+    if not flat:
+        return ""
+    row = ",".join(cell) + "\n"
+    return "".join(row % values for values in zip(*flat))
 
 
 def numbered(prefix: str, n: int) -> list[str]:

@@ -255,6 +255,7 @@ def inverse_kinematics(
     *,
     t: np.ndarray | None = None,
     continuous: bool = True,
+    offset: int = 0,
 ) -> ChainPoses:
     """Closed-form inverse kinematics of every chain in its working mode.
 
@@ -264,6 +265,8 @@ def inverse_kinematics(
         t: optional sample times, used only in error messages.
         continuous: unwrap the angles along the batch axis (for a sampled trajectory), so that
             theta_i1 is continuous; otherwise every angle lies in (-pi, pi].
+        offset: the index of the first sample in a longer trajectory ``t`` (a block of it), for
+            the messages.
 
     Raises:
         UnreachablePoseError: naming the chain, the sample and the distance against the reach.
@@ -274,7 +277,7 @@ def inverse_kinematics(
     theta1, theta2 = np.empty((N, n)), np.empty((N, n))
     p_WB, p_WC, s_W = np.empty((N, n, 2)), np.empty((N, n, 2)), np.empty((N, n, 2))
     for sl in _blocks(N):
-        p = _chain_parts(k, *_rows(x[sl]), t, sl.start)
+        p = _chain_parts(k, *_rows(x[sl]), t, offset + sl.start)
         theta1[sl] = np.arctan2(p.ry, p.rx).T
         theta2[sl] = np.arctan2(p.wy, p.wx).T
         _put2(p_WB[sl], k.ox + p.rx, k.oy + p.ry)
@@ -481,15 +484,23 @@ def condition_number(J: np.ndarray) -> np.ndarray:
 
 
 def check_conditioning(
-    cond: np.ndarray, *, t: np.ndarray | None = None, limit: float = DEFAULT_COND_LIMIT
+    cond: np.ndarray,
+    *,
+    t: np.ndarray | None = None,
+    limit: float = DEFAULT_COND_LIMIT,
+    offset: int = 0,
 ) -> None:
-    """Raise :class:`SingularityError` at the first sample whose cond(J) exceeds ``limit``."""
+    """Raise :class:`SingularityError` at the first sample whose cond(J) exceeds ``limit``.
+
+    ``offset``: ``cond`` is a block of a longer trajectory starting at that sample, and ``t``
+    the whole trajectory's times (for the message).
+    """
     bad = ~(cond <= limit)
     if np.any(bad):
         k = int(np.argmax(bad))
         raise SingularityError(
-            f"pose at or near a singularity at {sample_label(k, t)}: cond(J) = {cond[k]:.3g} "
-            f"> limit {limit:.3g}"
+            f"pose at or near a singularity at {sample_label(k + offset, t)}: cond(J) = "
+            f"{cond[k]:.3g} > limit {limit:.3g}"
         )
 
 

@@ -117,7 +117,9 @@ def _dyn_consts(mech: Mechanism) -> _DynConsts:
     return _DynConsts(*(np.asarray(v, dtype=float)[:, None] for v in cols))
 
 
-def _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl: slice, out: _Out, with_cond: bool) -> None:
+def _id_block(
+    mech, k, d, x, xi, xi_dot, wrench, t, sl: slice, out: _Out, with_cond: bool, offset: int = 0
+) -> None:
     """Eq. 4-16 for the samples ``sl``, written into ``out``.
 
     Chain-major component arithmetic: per-chain values are (n, B) arrays (chains x samples),
@@ -126,7 +128,7 @@ def _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl: slice, out: _Out, with_c
     X, Y, PHI = _rows(x[sl])
     VX, VY, W = _rows(xi[sl])
     AX, AY, AL = _rows(xi_dot[sl])
-    p = _chain_parts(k, X, Y, PHI, t, sl.start)
+    p = _chain_parts(k, X, Y, PHI, t, offset + sl.start)
     q = _jacobian_parts(k, X, Y, p)
     ux, uy, rx, ry, sx, sy = q.ux, q.uy, p.rx, p.ry, p.sx, p.sy
     l2, inv_l2 = k.l2, d.inv_l2
@@ -233,6 +235,7 @@ def inverse_dynamics(
     t: np.ndarray | None = None,
     continuous: bool = True,
     with_cond: bool = True,
+    offset: int = 0,
 ) -> InverseDynamics:
     """Gao & Zhang (2014) Eq. 9-16, batched.
 
@@ -246,9 +249,11 @@ def inverse_dynamics(
         xi: platform twists xi_p = (v_x, v_y, omega) of O', (N, 3).
         xi_dot: their time derivatives (a_x, a_y, alpha), (N, 3).
         wrench: external wrench on the platform at O', world frame, (N, 3); default none.
-        t: sample times for error messages.
+        t: sample times for error messages (of the whole trajectory when ``offset`` is given).
         continuous: unwrap angles along the batch (see :func:`inverse_kinematics`).
         with_cond: compute cond(J) (skip it in sweeps that do not need it).
+        offset: the index of the first sample in a longer trajectory ``t`` (a block of it), for
+            the messages.
     """
     x = as_batch(x)
     N = x.shape[0]
@@ -259,7 +264,7 @@ def inverse_dynamics(
     out = _allocate(N, mech.n)
     k, d = _consts(mech), _dyn_consts(mech)
     for sl in _blocks(N):
-        _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl, out, with_cond)
+        _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl, out, with_cond, offset)
     theta1, theta2 = out.theta1.T, out.theta2.T
     if continuous:
         theta1, theta2 = _unwrap(theta1), _unwrap(theta2)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import difflib
 import io
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -127,6 +127,19 @@ class Trajectory:
             xi=self.xi[idx],
             xi_dot=self.xi_dot[idx],
             wrench=None if self.wrench is None else self.wrench[idx],
+            name=self.name,
+            evaluator=self.evaluator,
+        )
+
+    def window(self, start: int, stop: int) -> Trajectory:
+        """Samples ``start`` to ``stop - 1`` (views, no copy): a block of a long trajectory."""
+        sl = slice(start, stop)
+        return Trajectory(
+            t=self.t[sl],
+            x=self.x[sl],
+            xi=self.xi[sl],
+            xi_dot=self.xi_dot[sl],
+            wrench=None if self.wrench is None else self.wrench[sl],
             name=self.name,
             evaluator=self.evaluator,
         )
@@ -257,6 +270,11 @@ def _header_problem(header: list[str]) -> str | None:
     return None
 
 
+#: Rows parsed at a time: numpy's C parser reads a block of lines into one array, so a long
+#: file costs its arrays, not a Python object per value (a 1e6-row file: about 80 MB).
+PARSE_BLOCK_ROWS = 65_536
+
+
 def parse_trajectory_csv(
     text: str, *, source: str = "<csv>", check_columns: bool = True
 ) -> Trajectory:
@@ -273,26 +291,14 @@ def parse_trajectory_csv(
             columns that contradict each other, naming the row (1 = first data row), column
             or sample.
     """
-    text = text.removeprefix("\ufeff")
-    first = text.split("\n", 1)[0]
-    for sep, name in ((";", "';'"), ("\t", "a tab")):
-        if sep in first and "," not in first:
-            raise TrajectoryError(f"{source}: the file uses {name} as separator; expected ','")
-    reader = csv.reader(io.StringIO(text))
-    try:
-        header = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise TrajectoryError(f"{source}: empty file") from None
-    problem = _header_problem(header)
-    if problem:
-        raise TrajectoryError(f"{source}: {problem}")
-    cols = list(CSV_COLUMNS) + (list(WRENCH_COLUMNS) if WRENCH_COLUMNS[0] in header else [])
-    idx = [header.index(c) for c in cols]
+    return _parse_lines(io.StringIO(text), source=source, check_columns=check_columns)
+
+
+def _parse_block_slowly(lines, first_row, header, cols, idx, source):
+    """One block row by row with the csv module: quoted fields, and the message naming the row
+    and column of a bad value (the fast path's fallback)."""
     rows = []
-    row_numbers = []  # the row number of each kept row, as in the other messages
-    for r, row in enumerate(reader, start=1):
-        if not row or all(not c.strip() for c in row):
-            continue
+    for r, row in enumerate(csv.reader(lines), start=first_row):
         if len(row) != len(header):
             raise TrajectoryError(
                 f"{source}: row {r} has {len(row)} fields, the header has {len(header)}"
@@ -309,11 +315,68 @@ def parse_trajectory_csv(
                 raise TrajectoryError(f"{source}: row {r}, column {c}: non-finite value {row[j]!r}")
             vals.append(v)
         rows.append(vals)
-        row_numbers.append(r)
-    if not rows:
+    return np.array(rows, dtype=float).reshape(-1, len(cols))
+
+
+def _parse_block(lines, rows, header, cols, idx, source):
+    """A block of non-blank data lines, their row numbers ``rows``: an (len(lines), len(cols))
+    array."""
+    try:
+        a = np.loadtxt(lines, delimiter=",", comments=None, dtype=float, ndmin=2)
+    except ValueError:
+        a = None
+    if a is None or a.shape[1] != len(header) or not np.isfinite(a[:, idx]).all():
+        # a bad row somewhere (or quoted fields): row by row, naming the first bad one
+        return np.concatenate(
+            [
+                _parse_block_slowly([line], r, header, cols, idx, source)
+                for line, r in zip(lines, rows)
+            ]
+        )
+    return a[:, idx]
+
+
+def _parse_lines(lines, *, source: str, check_columns: bool) -> Trajectory:
+    """Parse a trajectory CSV from an iterable of lines, in blocks of PARSE_BLOCK_ROWS."""
+    lines = iter(lines)
+    first = next(lines, "").removeprefix("\ufeff")
+    if not first:
+        raise TrajectoryError(f"{source}: empty file")
+    for sep, name in ((";", "';'"), ("\t", "a tab")):
+        if sep in first and "," not in first:
+            raise TrajectoryError(f"{source}: the file uses {name} as separator; expected ','")
+    header = [h.strip() for h in next(csv.reader([first]), [])]
+    problem = _header_problem(header)
+    if problem:
+        raise TrajectoryError(f"{source}: {problem}")
+    cols = list(CSV_COLUMNS) + (list(WRENCH_COLUMNS) if WRENCH_COLUMNS[0] in header else [])
+    idx = [header.index(c) for c in cols]
+    blocks: list[np.ndarray] = []
+    row_blocks: list[np.ndarray] = []  # the row number of each kept row, as in the messages
+    block: list[str] = []
+    rows: list[int] = []
+
+    def flush() -> None:
+        if block:
+            blocks.append(_parse_block(block, rows, header, cols, idx, source))
+            row_blocks.append(np.array(rows))
+            block.clear()
+            rows.clear()
+
+    for r, line in enumerate(lines, start=1):
+        if not line.strip() or not line.strip(", \t\r\n"):
+            continue
+        block.append(line)
+        rows.append(r)
+        if len(block) == PARSE_BLOCK_ROWS:
+            flush()
+    flush()
+    if not blocks:
         raise TrajectoryError(f"{source}: no data rows")
-    a = np.array(rows)
-    t = a[:, 0]
+    a = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
+    blocks.clear()
+    row_numbers = np.concatenate(row_blocks)
+    t = np.ascontiguousarray(a[:, 0])
     dt = np.diff(t)
     if np.any(~(dt > 0)):
         j = int(np.argmax(~(dt > 0))) + 1
@@ -324,12 +387,13 @@ def parse_trajectory_csv(
         )
     traj = Trajectory(
         t=t,
-        x=a[:, 1:4],
-        xi=a[:, 4:7],
-        xi_dot=a[:, 7:10],
-        wrench=a[:, 10:13] if a.shape[1] > 10 else None,
+        x=np.ascontiguousarray(a[:, 1:4]),
+        xi=np.ascontiguousarray(a[:, 4:7]),
+        xi_dot=np.ascontiguousarray(a[:, 7:10]),
+        wrench=np.ascontiguousarray(a[:, 10:13]) if a.shape[1] > 10 else None,
         name=Path(source).stem,
     )
+    del a
     if check_columns:
         check_consistency(traj, source=source, rows=row_numbers)
     return traj
@@ -353,7 +417,7 @@ def trapezoid_error_bound(t: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 
 def check_consistency(
-    traj: Trajectory, *, source: str | None = None, rows: list[int] | None = None
+    traj: Trajectory, *, source: str | None = None, rows: Sequence[int] | None = None
 ) -> None:
     """Check that the positions, velocities and accelerations describe one motion.
 
@@ -419,10 +483,10 @@ def load_trajectory(spec: str | Path, *, check_columns: bool = True) -> Trajecto
             f"{spec}: no such trajectory file or preset (presets: {', '.join(PRESETS)})"
         )
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        with open(path, encoding="utf-8-sig") as f:
+            return _parse_lines(f, source=spec, check_columns=check_columns)
     except (OSError, UnicodeDecodeError) as exc:
         raise TrajectoryError(f"{spec}: cannot read: {exc}") from None
-    return parse_trajectory_csv(text, source=spec, check_columns=check_columns)
 
 
 def trajectory_to_csv(traj: Trajectory) -> str:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import json
 
 import numpy as np
@@ -11,8 +13,9 @@ from rrr_drake import allocation
 from rrr_drake.allocation.motor import apply_motor_torque_limits, motor_torques_of
 from rrr_drake.commands import _common
 from rrr_drake.drive import has_drives
-from rrr_drake.io import atomic_write_text, csv_text, numbered
+from rrr_drake.io import atomic_write_text, csv_header, csv_rows, numbered, streamed_write
 from rrr_drake.kinematics import check_conditioning
+from rrr_drake.progress import Progress
 from rrr_drake.text import counted
 
 HELP = (
@@ -46,7 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-#: From this many samples on, the mp backend's run prints how much faster the closed form is.
+#: From this many samples on, the mp backend's run says first how long it will take and how
+#: much faster the closed form is.
 #: The MathematicalProgram costs about 0.6-1.1 ms per sample on a 2-vCPU machine (16 Clarabel
 #: solves; see ``rrr-drake bench``), so 10,000 samples take 6-11 s, a wait worth avoiding; the
 #: presets (401-601 samples, under a second) stay quiet.
@@ -139,53 +143,213 @@ def print_certificate(cert: allocation.Certificate, solver: str, max_listed: int
         print(f"    ... {cert.n_disagreements - max_listed} more (all listed in --json)")
 
 
-def speed_hint(cert: allocation.Certificate, n: int) -> str:
-    """One line: the closed form's time on this very problem against the solver's."""
-    us_mp = 1e6 * cert.mp_seconds / n
-    us_cf = 1e6 * cert.closed_form_seconds / n
+#: Samples per block of a streamed run: the sub-problems of a block (2^n patterns x branches
+#: x n torques per sample) stay within tens of MB for the 4-RRR, and a block is long enough
+#: that its fixed costs (one batched closed form, one progress label) do not show.
+BLOCK_SAMPLES = 20_000
+#: A long MathematicalProgram run first solves this many samples with both backends and says,
+#: before the run, how long it will take and how much faster the closed form is (a probe of
+#: well under a second).
+HINT_SAMPLES = 64
+
+
+def speed_hint(cert: allocation.Certificate, n_measured: int, n_total: int) -> str:
+    """One line before a long MathematicalProgram run: both backends' time on its first
+    ``n_measured`` samples, and the time the solver will take for all ``n_total``."""
+    us_mp = 1e6 * cert.mp_seconds / n_measured
+    us_cf = 1e6 * cert.closed_form_seconds / n_measured
     ratio = cert.mp_seconds / max(cert.closed_form_seconds, 1e-9)
-    same = (
-        "gives the same answer"
-        if cert.agrees
-        else f"gives torques within {cert.max_chosen_tau_gap:.2g} N m"
-    )
+    same = "gives the same answer" if cert.agrees else "gives nearly the same answer"
     return (
-        f"  note: --backend closed-form {same} about {ratio:.0f}x faster (measured in this run: "
-        f"{us_cf:.3g} us/sample vs {us_mp:.3g} us/sample for the MathematicalProgram)"
+        f"  note: the MathematicalProgram takes about {format_seconds(us_mp * 1e-6 * n_total)}"
+        f" for {counted(n_total, 'sample')}; --backend closed-form {same} about {ratio:.0f}x "
+        f"faster (measured on the first {n_measured}: {us_cf:.3g} us/sample vs {us_mp:.3g} "
+        "us/sample)"
     )
+
+
+def format_seconds(s: float) -> str:
+    """A duration for a person: seconds under two minutes, else minutes."""
+    return f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min"
+
+
+def _merge_certificates(certs: list, offsets: list[int]) -> allocation.Certificate | None:
+    """One certificate of the blocks' (their sample indices moved to the whole run's)."""
+    if not certs or certs[0] is None:
+        return None
+    worst = max(range(len(certs)), key=lambda j: certs[j].max_tau_gap_rel)
+    out = {}
+    for f in dataclasses.fields(certs[0]):
+        vals = [getattr(c, f.name) for c in certs]
+        if f.name.startswith("n_") or f.name.endswith("_seconds"):
+            out[f.name] = sum(vals)
+        elif f.name == "disagreements":
+            out[f.name] = tuple(
+                dataclasses.replace(d, sample=d.sample + off)
+                for c, off in zip(certs, offsets)
+                for d in c.disagreements
+            )
+        elif f.name == "max_tau_gap_rel":
+            out[f.name] = vals[worst]
+        elif f.name == "worst_tau_gap":
+            w = vals[worst]
+            out[f.name] = None if w is None else (w[0], w[1] + offsets[worst], *w[2:])
+        elif f.name.startswith("max_"):
+            out[f.name] = max(vals)
+        elif f.name in ("agree_rel", "cost_unit"):
+            out[f.name] = vals[0]
+        else:  # a new figure: say how it combines over blocks before it is reported
+            raise AssertionError(f"Certificate.{f.name}: no rule to merge it over blocks")
+    return allocation.Certificate(**out)
+
+
+class _Blocks:
+    """The allocation of a run done in blocks, put together as one result.
+
+    Each block keeps only its per-sample arrays (views into the solve's work arrays copied
+    out), and the text columns as one object per distinct text; the merge concatenates one
+    field at a time, freeing the blocks' copies as it goes.
+    """
+
+    def __init__(self) -> None:
+        self.first: allocation.AllocationResult | None = None
+        self.columns: list[dict[str, np.ndarray]] = []
+        self.rest: list[
+            tuple
+        ] = []  # (switches, solver_failures, certificate, offset, t, ok, pattern)
+        self.n_samples = 0
+        self._texts: dict[str, str] = {}
+
+    def _compact(self, a: np.ndarray) -> np.ndarray:
+        if a.dtype.kind == "U":  # few distinct texts (pattern, status, binding)
+            return np.array([self._texts.setdefault(v, v) for v in a.tolist()], dtype=object)
+        return np.array(a)
+
+    def add(self, result: allocation.AllocationResult, theta_dot: np.ndarray) -> None:
+        N = result.t.shape[0]
+        cols = {}
+        for f in dataclasses.fields(result):
+            v = getattr(result, f.name)
+            if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == N:
+                cols[f.name] = self._compact(v)
+        cols["theta_dot"] = np.array(theta_dot)
+        self.columns.append(cols)
+        ok = np.flatnonzero(result.ok)
+        ends = (
+            (result.pattern[ok[0]], result.pattern[ok[-1]], float(result.t[ok[0]]))
+            if ok.size
+            else None
+        )
+        self.rest.append(
+            (result.switches, result.solver_failures, result.certificate, self.n_samples, ends)
+        )
+        if self.first is None:
+            self.first = result
+        self.n_samples += N
+
+    def result(self) -> tuple[allocation.AllocationResult, np.ndarray]:
+        """The whole run's result and theta_dot (N, n)."""
+        joined = {}
+        for key in list(self.columns[0]):
+            joined[key] = np.concatenate([c.pop(key) for c in self.columns])
+        theta_dot = joined.pop("theta_dot")
+        switches, last = [], None
+        for block_switches, _, _, _, ends in self.rest:
+            if ends is not None and last is not None and ends[0] != last:
+                switches.append((ends[2], str(last), str(ends[0])))
+            switches += block_switches
+            last = ends[1] if ends is not None else last
+        merged = dataclasses.replace(
+            self.first,
+            **joined,
+            switches=switches,
+            solver_failures=sum(r[1] for r in self.rest),
+            certificate=_merge_certificates([r[2] for r in self.rest], [r[3] for r in self.rest]),
+        )
+        return merged, theta_dot
+
+
+def _block_starts(n_samples: int, *, hold: bool) -> list[int]:
+    """First sample of each block; one block when a pattern is held (its path runs over the
+    whole move)."""
+    return [0] if hold else list(range(0, n_samples, BLOCK_SAMPLES))
+
+
+def _dynamics(mech, traj, start, stop, max_cond):
+    from rrr_drake.screw import inverse_dynamics
+
+    part = traj.window(start, stop)
+    dyn = inverse_dynamics(mech, part.x, part.xi, part.xi_dot, part.wrench, t=traj.t, offset=start)
+    check_conditioning(dyn.cond, t=traj.t, limit=max_cond, offset=start)
+    return part, dyn
+
+
+def _tiebreak(mech, traj, args, weights, starts) -> float | None:
+    """The power tie-break of the whole run (it is relative to the batch), by a first pass."""
+    if args.method not in ("power", "power-unbounded") or len(starts) == 1:
+        return None
+    from rrr_drake.screw import inverse_dynamics
+
+    peak = 0.0
+    for start, stop in zip(starts, starts[1:] + [traj.n_samples]):
+        part = traj.window(start, stop)
+        dyn = inverse_dynamics(
+            mech, part.x, part.xi, part.xi_dot, t=traj.t, offset=start, with_cond=False
+        )
+        peak = max(peak, float(np.max(dyn.theta_dot**2 * (1.0 if weights is None else weights))))
+    # power_tiebreak of one sample whose w thetadot^2 is the whole run's peak: the same eps
+    return allocation.power_tiebreak(np.full((1, 1), np.sqrt(peak)))
 
 
 def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
     _common.check_preload_sign(args, args.method, "--method")
-    from rrr_drake.screw import inverse_dynamics
-
-    dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
-    check_conditioning(dyn.cond, t=traj.t, limit=args.max_cond)
-    result = allocation.allocate(
-        mech,
-        dyn.J,
-        dyn.b,
-        dyn.theta_dot,
+    weights = _common.weights(args.weights, mech.n)
+    N = traj.n_samples
+    starts = _block_starts(N, hold=args.hold_pattern)
+    tiebreak = _tiebreak(mech, traj, args, weights, starts)
+    settings = dict(
         method=args.method,
         tau_min=args.tau_min,
         tau_max=args.tau_max,
         preload_min=args.preload_min,
         preload_sign=args.preload_sign or "positive",
-        weights=_common.weights(args.weights, mech.n),
+        weights=weights,
         hold_pattern=args.hold_pattern,
-        backend=args.backend,
-        t=traj.t,
+        tiebreak=tiebreak,
     )
+    if args.backend == "mp" and N >= LARGE_N:  # before the long run: how long, and the faster way
+        part, dyn = _dynamics(mech, traj, 0, HINT_SAMPLES, args.max_cond)
+        probe = allocation.allocate(
+            mech, dyn.J, dyn.b, dyn.theta_dot, backend="mp", t=part.t, **settings
+        )
+        print(speed_hint(probe.certificate, part.n_samples, N), flush=True)
     drives = has_drives(mech)
-    result = apply_motor_torque_limits(result, mech, dyn.theta_dot, dyn.theta_ddot)
-    if args.out:
-        cols = [result.t, result.tau, result.mu, result.pattern, result.cost, result.status]
-        if drives:
-            cols.append(motor_torques_of(result, mech, dyn.theta_dot, dyn.theta_ddot))
-        atomic_write_text(args.out, csv_text(allocate_columns(mech.n, drives=drives), cols))
-    s = allocation.summarize(result, dyn.theta_dot, traj.t)
+    blocks = _Blocks()
+    with contextlib.ExitStack() as stack:
+        out = stack.enter_context(streamed_write(args.out)) if args.out else None
+        if out is not None:
+            out.write(csv_header(allocate_columns(mech.n, drives=drives)))
+        bar = stack.enter_context(Progress(N, "allocate"))
+        for start, stop in zip(starts, starts[1:] + [N]):
+            part, dyn = _dynamics(mech, traj, start, stop, args.max_cond)
+            res = allocation.allocate(
+                mech, dyn.J, dyn.b, dyn.theta_dot, backend=args.backend, t=part.t, **settings
+            )
+            res = apply_motor_torque_limits(res, mech, dyn.theta_dot, dyn.theta_ddot)
+            if out is not None:
+                cols = [res.t, res.tau, res.mu, res.pattern, res.cost, res.status]
+                if drives:
+                    cols.append(motor_torques_of(res, mech, dyn.theta_dot, dyn.theta_ddot))
+                out.write(csv_rows(cols))
+            blocks.add(res, dyn.theta_dot)
+            del dyn
+            bar.update(stop - start)
+        if out is not None:
+            out.finish()
+    result, theta_dot = blocks.result()
+    s = allocation.summarize(result, theta_dot, traj.t)
     mode = "hold one pattern" if result.hold_pattern else "best pattern per sample"
     print(
         f"mechanism {mech.name} ({mech.n} chains), trajectory {traj.name} "
@@ -207,8 +371,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"  solver failures (counted infeasible): {result.solver_failures}")
     if result.certificate is not None:
         print_certificate(result.certificate, result.solver)
-        if traj.n_samples >= LARGE_N:
-            print(speed_hint(result.certificate, traj.n_samples))
     if args.out:
         _common.wrote(args.out, counted(traj.n_samples, "row"))
     if args.json:
