@@ -14,6 +14,13 @@ from rrr_drake.kinematics import (
 )
 from rrr_drake.mechanism import Mechanism
 
+#: Memory of the capability maps per grid point, bytes: `rrr-drake workspace --resolution
+#: 801` peaked at 1.66 GB on the 4-RRR (641,601 points), about 2.6 KB a point.
+GRID_POINT_BYTES = 2600
+#: Largest grid of ``rrr-drake workspace`` and a sweep's ``[workspace] resolution``, points per
+#: axis: 401 x 401 points stay near 0.4 GB; a finer grid resolves no more of the maps' figures.
+MAX_RESOLUTION = 401
+
 
 @dataclass(frozen=True)
 class ConditioningMap:

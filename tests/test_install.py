@@ -17,7 +17,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from tests.cli_runner import run_cli
+from cli_runner import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 

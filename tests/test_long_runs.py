@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from cli_runner import run_cli
 
 import rrr_drake.commands.allocate as allocate_command
 import rrr_drake.formulations as formulations
@@ -16,7 +17,6 @@ from rrr_drake.cli import main
 from rrr_drake.formulations import torque_profile, torque_profile_blocks
 from rrr_drake.mechanism import load_mechanism
 from rrr_drake.trajectory import preset, trajectory_to_csv
-from tests.cli_runner import run_cli
 
 #: Blocks of 7 and 37 samples: the coarsest splits, with boundaries everywhere along a preset.
 SMALL_BLOCK = 7

@@ -56,6 +56,14 @@ def run(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     out = Path(args.out)
     t0 = time.perf_counter()
+    if args.scheduler is not None:
+        from rrr_drake.sweep.run import SCHEDULER_TIMEOUT
+
+        print(
+            f"connecting to the Dask scheduler at {args.scheduler} (waiting up to "
+            f"{SCHEDULER_TIMEOUT:g} s for it to answer)",
+            flush=True,
+        )
     try:
         res = run_sweep(
             spec, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,

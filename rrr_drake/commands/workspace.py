@@ -13,6 +13,7 @@ import numpy as np
 from rrr_drake.commands._common import add_mechanism, finite_float, wrote
 from rrr_drake.errors import InputError
 from rrr_drake.text import counted
+from rrr_drake.workspace import GRID_POINT_BYTES, MAX_RESOLUTION
 
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
@@ -69,6 +70,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--half-width {args.half_width:g}: must be positive")
     if args.resolution < 2:
         raise InputError(f"--resolution {args.resolution}: need at least 2 points per axis")
+    if args.resolution > MAX_RESOLUTION:
+        raise InputError(
+            f"--resolution {args.resolution}: at most {MAX_RESOLUTION} points per axis (a "
+            f"{args.resolution} x {args.resolution} grid needs about "
+            f"{args.resolution**2 * GRID_POINT_BYTES / 2**30:.1f} GB)"
+        )
     if args.mu_min < 0:
         raise InputError(f"--mu-min {args.mu_min:g}: must be >= 0")
     if args.lp_check < 0:

@@ -13,6 +13,7 @@ import math
 import os
 import signal
 import threading
+import traceback
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -21,14 +22,21 @@ from dataclasses import dataclass
 import pyarrow as pa
 
 from rrr_drake.errors import SweepError
+from rrr_drake.io import atomic_write_text
 from rrr_drake.progress import Progress
 from rrr_drake.sweep.metrics import Study, evaluate_designs
 from rrr_drake.sweep.spec import Design, SweepSpec, designs
 from rrr_drake.sweep.store import ResultStore
 from rrr_drake.text import counted
 
-#: Seconds to wait for a scheduler to answer, and for a local cluster to start.
+#: Seconds to wait for a local cluster to start (its worker processes import Drake).
 CONNECT_TIMEOUT = 15.0
+#: Seconds to wait for a running scheduler to answer: one on the network answers within a
+#: second; a wrong address or a scheduler not yet started should not hold the command longer.
+SCHEDULER_TIMEOUT = 5.0
+#: The file in the output directory that holds the tracebacks of failed tasks (their workers'
+#: own log lines are kept off the terminal).
+ERROR_LOG = "sweep-errors.log"
 #: Tasks per worker the designs are cut into (enough for balance, few for small overhead).
 TASKS_PER_WORKER = 4
 #: Largest chunk, designs per task (keeps a lost task cheap and the progress bar moving).
@@ -64,9 +72,12 @@ def dask_client(*, scheduler: str | None = None, workers: int | None = None) -> 
     quiet_dask()
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
         except (OSError, TimeoutError, ValueError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+            raise SweepError(
+                f"scheduler {scheduler}: no Dask scheduler answered within "
+                f"{SCHEDULER_TIMEOUT:g} s: {exc}"
+            ) from None
         try:
             yield client
         finally:
@@ -85,7 +96,9 @@ def dask_client(*, scheduler: str | None = None, workers: int | None = None) -> 
             dashboard_address="127.0.0.1:0",  # loopback only; and no dashboard pages on it
             scheduler_kwargs={"dashboard": False},
             worker_dashboard_address=None,
-            silence_logs=logging.ERROR,
+            # a failed task's "Compute Failed" and its traceback (ERROR) stay off the
+            # terminal too: run_sweep writes the tracebacks to ERROR_LOG instead
+            silence_logs=logging.CRITICAL,
         )
     try:
         client = Client(cluster, timeout=CONNECT_TIMEOUT)
@@ -129,7 +142,8 @@ def run_tasks(
     """Evaluate ``todo`` on the client's cluster, one part per batch of finished tasks.
 
     Returns:
-        One line per failed task (its designs are not written; the others are).
+        One entry per failed task (its designs are not written; the others are): its line, then
+        the worker's traceback.
     """
     from distributed import as_completed
 
@@ -152,9 +166,10 @@ def run_tasks(
                     ch = chunk_of[f.key]
                     if f.status == "error":
                         exc = f.exception()
+                        tb = "".join(traceback.format_tb(f.traceback()))
                         failures.append(
                             f"designs {ch[0].index}-{ch[-1].index} ({ch[0].key}...): "
-                            f"{type(exc).__name__}: {exc}"
+                            f"{type(exc).__name__}: {exc}\n{tb}"
                         )
                         continue
                     rows.extend(f.result())
@@ -199,6 +214,12 @@ def run_sweep(
             unreachable; some tasks failed (every other row is kept: fix and resume).
     """
     store = ResultStore(out, spec)
+    with store.lock():
+        return _run_locked(spec, store, scheduler, workers, resume, chunk)
+
+
+def _run_locked(spec, store, scheduler, workers, resume, chunk) -> SweepOutcome:
+    out = store.out
     store.check(resume=resume)
     all_designs = designs(spec)
     todo = pending(spec, store if resume else None, all_designs)
@@ -210,10 +231,15 @@ def run_sweep(
     else:
         store.create()
     table = store.merge(all_designs)
-    if failures:
+    log = store.out / ERROR_LOG
+    if not failures:
+        log.unlink(missing_ok=True)  # an earlier run's, whose tasks have now all run
+    else:
+        atomic_write_text(log, "\n".join(failures))
         raise SweepError(
             f"{counted(len(failures), 'task')} failed, their designs have no rows (the others "
-            f"are kept in {out}; --resume retries them): {failures[0]}"
+            f"are kept in {out}; --resume retries them): {failures[0].splitlines()[0]} "
+            f"(every traceback in {log})"
         )
     return SweepOutcome(
         table=table, n_designs=len(all_designs), computed=len(todo),

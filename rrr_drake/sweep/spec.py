@@ -34,6 +34,7 @@ from rrr_drake.mechanism import (
 )
 from rrr_drake.trajectory import PRESETS as TRAJECTORY_PRESETS
 from rrr_drake.trajectory import Trajectory, load_trajectory
+from rrr_drake.workspace import MAX_RESOLUTION
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -131,8 +132,12 @@ class SweepSpec:
         return tuple(p.name for p in self.parameters)
 
     def fingerprint(self) -> str:
-        """A hash of everything the results depend on (spec, base mechanisms, trajectories)."""
+        """A hash of everything the results depend on (spec, base mechanisms, trajectories, and
+        the version of rrr_drake that computes them)."""
+        import rrr_drake
+
         h = hashlib.sha256()
+        h.update(f"rrr_drake {rrr_drake.__version__}\n".encode())
         h.update(json.dumps(self.canonical(), sort_keys=True).encode())
         for tr in self.trajectory_data:
             for a in (tr.t, tr.x, tr.xi, tr.xi_dot, tr.wrench):
@@ -292,8 +297,11 @@ def _workspace(raw: Any, source: str) -> WorkspaceGrid:
     kw = {k: _num(v, f"{where}.{k}") for k, v in raw.items()}
     if "resolution" in kw:
         r = raw["resolution"]
-        if isinstance(r, bool) or not isinstance(r, int) or r < 2:
-            raise SweepError(f"{where}.resolution: expected an integer >= 2, got {r!r}")
+        if isinstance(r, bool) or not isinstance(r, int) or not 2 <= r <= MAX_RESOLUTION:
+            raise SweepError(
+                f"{where}.resolution: expected an integer from 2 to {MAX_RESOLUTION} (points "
+                f"per axis), got {r!r}"
+            )
         kw["resolution"] = int(r)
     ws = WorkspaceGrid(**{**ws.__dict__, **kw})
     if not ws.half_width > 0:

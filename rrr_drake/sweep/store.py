@@ -2,28 +2,36 @@
 
 Layout of ``DIR``::
 
-    spec.json          the spec's fingerprint and canonical form (a resume must match it)
+    spec.json          the spec's fingerprint (of the spec, its data and the package version)
+                       and canonical form, and the version (a resume must match them)
     parts/*.parquet    one part per batch of finished tasks, each written atomically
     results.parquet    the merged rows (and results.csv), one per design x trajectory
+    .lock              held (flock) by the run using DIR, with its pid
 
 A part is written to a temporary name and renamed, so a killed run leaves only whole parts.
 Merging reads every part (and an earlier ``results.parquet``), keeps the first row of each
 (design, trajectory), orders the rows as the spec orders its designs and trajectories, writes
-both tables atomically and only then deletes the parts.
+both tables atomically and only then deletes the parts it read. One run at a time uses DIR:
+a second is refused while the first holds the lock (:meth:`ResultStore.lock`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import io
 import json
 import os
+import shutil
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+import rrr_drake
 from rrr_drake.errors import SweepError
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
 from rrr_drake.sweep.metrics import SIM_METRICS, TRAJECTORY_METRICS, WORKSPACE_METRICS
@@ -54,6 +62,7 @@ RESULTS = "results.parquet"
 RESULTS_CSV = "results.csv"
 SPEC_JSON = "spec.json"
 PARTS = "parts"
+LOCK = ".lock"
 
 
 def schema(spec: SweepSpec) -> pa.Schema:
@@ -106,9 +115,16 @@ class ResultStore:
         fp = self.spec.fingerprint()
         if held and meta.exists():
             try:
-                old = json.loads(meta.read_text()).get("fingerprint")
+                doc = json.loads(meta.read_text())
+                old, old_version = doc.get("fingerprint"), doc.get("version")
             except (OSError, ValueError, AttributeError):
-                old = None
+                old = old_version = None
+            if old != fp and old_version != rrr_drake.__version__:
+                was = old_version or "(version not recorded)"
+                raise SweepError(
+                    f"--out {self.out}: holds results computed by rrr_drake {was}, this is "
+                    f"{rrr_drake.__version__}; they cannot be resumed: choose another directory"
+                )
             if old != fp:
                 raise SweepError(
                     f"--out {self.out}: holds a sweep of another spec (fingerprint {old}, "
@@ -122,7 +138,11 @@ class ResultStore:
         except OSError as exc:
             raise SweepError(f"--out {self.out}: cannot create: {exc.strerror}") from None
         meta = self.out / SPEC_JSON
-        doc = {"fingerprint": self.spec.fingerprint(), "spec": self.spec.canonical()}
+        doc = {
+            "fingerprint": self.spec.fingerprint(),
+            "version": rrr_drake.__version__,
+            "spec": self.spec.canonical(),
+        }
         atomic_write_text(meta, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
     def _parts(self) -> list[Path]:
@@ -141,10 +161,11 @@ class ResultStore:
         atomic_write_bytes(path, buf.getvalue().to_pybytes())
         return path
 
-    def read_all(self) -> pa.Table:
-        """Every row written so far (results.parquet first, then the parts in write order)."""
+    def read_all(self, parts: list[Path] | None = None) -> pa.Table:
+        """Every row written so far (results.parquet first, then the parts in write order;
+        ``parts``: those parts only)."""
         tables = []
-        for p in [self.out / RESULTS] + self._parts():
+        for p in [self.out / RESULTS] + (self._parts() if parts is None else parts):
             if p.exists():
                 t = pq.read_table(p)
                 if t.schema.names != self.schema.names:
@@ -158,8 +179,10 @@ class ResultStore:
         return set(zip(t.column("design").to_pylist(), t.column("trajectory").to_pylist()))
 
     def merge(self, designs: list[Design]) -> pa.Table:
-        """Merge everything into results.parquet / results.csv, in spec order, no duplicates."""
-        t = self.read_all()
+        """Merge everything into results.parquet / results.csv, in spec order, no duplicates;
+        then delete the parts it read (and no part written meanwhile)."""
+        read = self._parts()
+        t = self.read_all(read)
         order = {d.key: d.index for d in designs}
         traj_order = {name: k for k, name in enumerate(self.spec.trajectories)}
         keys = list(zip(t.column("design").to_pylist(), t.column("trajectory").to_pylist()))
@@ -173,9 +196,46 @@ class ResultStore:
         pq.write_table(merged, buf)
         atomic_write_bytes(self.out / RESULTS, buf.getvalue().to_pybytes())
         atomic_write_bytes(self.out / RESULTS_CSV, table_csv(merged))
-        for p in self._parts():
+        for p in read:
             p.unlink(missing_ok=True)
         return merged
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold DIR for this run (an flock on ``DIR/.lock``, released when the process ends).
+
+        A DIR created here and left holding only the lock (a run that failed before its first
+        write) is removed again.
+
+        Raises:
+            SweepError: another live run holds DIR (naming its pid), or DIR cannot be created.
+        """
+        if self.out.exists() and not self.out.is_dir():
+            raise SweepError(f"--out {self.out}: exists and is not a directory")
+        created = not self.out.exists()
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise SweepError(f"--out {self.out}: cannot create: {exc.strerror}") from None
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+                raise SweepError(
+                    f"--out {self.out}: another sweep (pid {holder}) is running on this "
+                    "directory; wait for it to end, or choose another directory"
+                ) from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            try:
+                yield
+            finally:
+                if created and [p.name for p in self.out.iterdir()] == [LOCK]:
+                    shutil.rmtree(self.out, ignore_errors=True)
+        finally:
+            os.close(fd)
 
 
 def table_csv(t: pa.Table) -> bytes:
