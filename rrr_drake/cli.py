@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import importlib
 import os
 import re
@@ -55,6 +56,9 @@ class _Parser(argparse.ArgumentParser):
         self._negative_number_matcher = NEGATIVE_NUMBER  # no option of ours looks like one
 
     def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+        if message.startswith("the following arguments are required: command"):
+            names = ", ".join(name for name, _ in _available())
+            message = f"give a command: {names} (`{self.prog} COMMAND --help` for its options)"
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
@@ -70,7 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
     for name, mod in _available():
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run, _output_dirs=getattr(mod, "OUTPUT_DIRS", ()))
+        p.set_defaults(
+            _run=mod.run,
+            _output_dirs=getattr(mod, "OUTPUT_DIRS", ()),
+            _options_of=_aliases(p, getattr(mod, "OPTION_OF_PARAMETER", {})),
+        )
     return parser
 
 
@@ -114,8 +122,56 @@ def _quiet_stdout() -> None:
         os.close(devnull)
 
 
+#: How alike a mistyped option and a real one must be to be offered (difflib's ratio): a typo
+#: or a dropped hyphen scores 0.9 and more (--mechanizm, --timestep), unrelated words of the
+#: same length 0.6 (--duration against --allocation).
+NEAR_OPTION = 0.7
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    """Parse; an unrecognized argument is named with its sub-command and the nearest option."""
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[
+            args.command
+        ]
+        options = [o for a in sub._actions for o in a.option_strings]
+        bad = next((e for e in extra if e.startswith("-")), extra[0])
+        near = difflib.get_close_matches(bad.split("=", 1)[0], options, n=1, cutoff=NEAR_OPTION)
+        hint = (
+            f" (did you mean {near[0]}?)" if near else f" (`{sub.prog} --help` lists its options)"
+        )
+        what = "argument" if len(extra) == 1 else "arguments"
+        sub.error(f"unrecognized {what}: {' '.join(extra)}{hint}")
+    return args
+
+
+def _aliases(p: argparse.ArgumentParser, option_of: dict[str, str]) -> dict[str, tuple]:
+    """parameter -> every spelling of the option that sets it (``--time-step``, ``-H``)."""
+    spellings = {o: tuple(a.option_strings) for a in p._actions for o in a.option_strings}
+    return {param: spellings.get(opt, (opt,)) for param, opt in option_of.items()}
+
+
+def _message(exc: RRRError, args: argparse.Namespace, argv: list[str]) -> str:
+    """The error's line, naming the option as the user typed it (and its value) where the
+    library named the parameter it sets."""
+    spellings = getattr(args, "_options_of", {}).get(exc.param)
+    if spellings is None:
+        return str(exc)
+    option, typed = spellings[0], None
+    for k, a in enumerate(argv):
+        for o in spellings:
+            if a == o and k + 1 < len(argv):
+                option, typed = o, argv[k + 1]
+            elif a.startswith(o + "=") and o.startswith("--"):
+                option, typed = o, a.split("=", 1)[1]
+    return exc.for_option(option, typed)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = _parse(argv)
     try:
         if not _check_outputs(args):
             status = int(args._run(args) or 0)
@@ -131,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         _quiet_stdout()
         return EXIT_BROKEN_PIPE
     except RRRError as exc:
-        print(f"rrr-drake {args.command}: error: {exc}", file=sys.stderr)
+        print(f"rrr-drake {args.command}: error: {_message(exc, args, argv)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"rrr-drake {args.command}: interrupted", file=sys.stderr)

@@ -7,7 +7,29 @@ from __future__ import annotations
 
 
 class RRRError(Exception):
-    """Base class of every error rrr_drake raises on purpose."""
+    """Base class of every error rrr_drake raises on purpose.
+
+    ``param``: the message begins with this parameter's name (``time_step -1: ...``); the
+    command line writes the option that sets it instead (``--time-step -1: ...``), so each
+    error names what its caller typed.
+    """
+
+    def __init__(self, *args, param: str | None = None) -> None:
+        super().__init__(*args)
+        self.param = param
+
+    def for_option(self, option: str, typed: str | None = None) -> str:
+        """The message with ``option`` (and the value as ``typed``) in place of the
+        parameter's name (and value) at its start."""
+        text = str(self)
+        if self.param is None or not text.startswith(self.param):
+            return text
+        rest = text[len(self.param) :]
+        if typed is not None and rest.startswith(" "):  # the value: the next word
+            value, space, tail = rest[1:].partition(" ")
+            colon = ":" if value.endswith(":") else ""
+            rest = f" {typed}{colon}{space}{tail}"
+        return option + rest
 
 
 class MechanismError(RRRError):

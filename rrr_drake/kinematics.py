@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rrr_drake.errors import ConvergenceError, SingularityError, UnreachablePoseError
+from rrr_drake.errors import ConvergenceError, InputError, SingularityError, UnreachablePoseError
 from rrr_drake.mechanism import Mechanism
 
 #: Default limit on cond(J) above which a pose counts as singular. J mixes 1/m (translation)
@@ -213,8 +213,11 @@ def _chain_parts(
         j = int(np.argmax(bad.any(axis=0)))  # the first sample, then its first chain
         i = int(np.argmax(bad[:, j]))
         far = L[i, j] >= outer[i, 0]
+        # one pose without times (a simulation step's): there is no sample to name
+        single = t is None and offset == 0 and bad.shape[1] == 1
+        where = "" if single else f" at {sample_label(j + offset, t)}"
         raise UnreachablePoseError(
-            f"chain {i + 1} cannot reach the pose at {sample_label(j + offset, t)}: "
+            f"chain {i + 1} cannot reach the pose{where}: "
             f"|O_i C_i| = {L[i, j]:.6g} m, {'reach' if far else 'inner reach'} "
             f"{(outer if far else inner)[i, 0]:.6g} m"
         )
@@ -347,7 +350,23 @@ def screw_jacobian(mech: Mechanism, poses: ChainPoses) -> ScrewJacobian:
     (Eq. 4) with it leaves only the actuated rate (Eq. 5). Every screw is referenced at O'.
     :func:`rrr_drake.screw.inverse_dynamics` evaluates the same quantities in a fused, blocked
     kernel; the tests hold the two to rounding.
+
+    Args:
+        poses: the chains' poses (:func:`inverse_kinematics`), or platform poses x, (N, 3) or
+            (3,), whose inverse kinematics is taken here.
+
+    Raises:
+        InputError: ``poses`` is neither.
     """
+    if not isinstance(poses, ChainPoses):
+        try:
+            x = as_batch(np.asarray(poses, dtype=float))
+        except (ValueError, TypeError) as exc:
+            raise InputError(
+                f"screw_jacobian: poses must be ChainPoses (from inverse_kinematics) or platform "
+                f"poses x of shape (N, 3) or (3,): {exc}"
+            ) from None
+        poses = inverse_kinematics(mech, x, continuous=False)
     p_WO = poses.x[:, None, :2]
     u = (poses.p_WC - poses.p_WB) / mech.l2[:, None]
     zeta_a = line_wrench(poses.p_WC, u, p_WO)  # zeta_ia, reciprocal to the joints at B_i, C_i

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rrr_drake.errors import SingularityError, UnreachablePoseError
+from rrr_drake.errors import InputError, SingularityError, UnreachablePoseError
 from rrr_drake.kinematics import (
     ChainPoses,
     ScrewJacobian,
@@ -408,13 +408,24 @@ def min_norm_torques(J: np.ndarray, b: np.ndarray, weights: np.ndarray | None = 
     The 3x3 systems are solved in closed form (cofactors), batched.
 
     Args:
-        J: (N, n, 3); b: (N, 3); weights: (n,) positive.
+        J: (N, n, 3), or (n, 3) for one sample; b: (N, 3), or (3,); weights: (n,) positive.
+
+    Returns:
+        tau (N, n), or (n,) for one sample.
 
     Raises:
         SingularityError: J^T W1^-1 J (or J for n = 3) is singular at some sample.
+        InputError: J and b of other shapes, naming the shapes expected.
     """
     J = np.asarray(J, dtype=float)
     b = np.asarray(b, dtype=float)
+    if J.ndim == 2 and b.ndim == 1:  # one sample
+        return min_norm_torques(J[None], b[None], weights)[0]
+    if J.ndim != 3 or J.shape[2] != 3 or b.shape != (J.shape[0], 3) or J.shape[1] < 3:
+        raise InputError(
+            f"min_norm_torques: J of shape {J.shape} and b of shape {b.shape}; expected J "
+            "(N, n, 3) with b (N, 3) for N samples, or J (n, 3) with b (3,) for one (n >= 3)"
+        )
     n = J.shape[1]
     # Chain-major columns (n, N) of J (free when J comes from inverse_dynamics) and rows of b.
     col = [np.ascontiguousarray(J[..., k].T) for k in range(3)]

@@ -12,3 +12,9 @@ def counted(n: int, noun: str, plural: str | None = None) -> str:
         plural: the plural where it is not ``noun + "s"`` (``"samples"`` is the default).
     """
     return f"{n} {noun if n == 1 else (plural or noun + 's')}"
+
+
+def format_pose(x) -> str:
+    """A pose or any short vector as people write it: ``(0.5, 0, -0.1)`` (6 significant
+    digits, no numpy type names)."""
+    return "(" + ", ".join(f"{float(v):.6g}" for v in x) + ")"

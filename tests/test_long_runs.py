@@ -117,4 +117,4 @@ def test_a_long_mathematical_program_run_says_first_how_long_it_takes(capsys, mo
     (k,) = [i for i, ln in enumerate(lines) if "--backend closed-form" in ln]
     first_summary = next(i for i, ln in enumerate(lines) if ln.startswith("mechanism "))
     assert k < first_summary  # before the run's results, not after them
-    assert "for 401 samples" in lines[k] and "measured on the first 64" in lines[k]
+    assert "for 401 samples" in lines[k] and "measured on the first 256" in lines[k]

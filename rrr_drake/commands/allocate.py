@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -147,25 +148,32 @@ def print_certificate(cert: allocation.Certificate, solver: str, max_listed: int
 #: x n torques per sample) stay within tens of MB for the 4-RRR, and a block is long enough
 #: that its fixed costs (one batched closed form, one progress label) do not show.
 BLOCK_SAMPLES = 20_000
-#: A long MathematicalProgram run first solves this many samples with both backends and says,
-#: before the run, how long it will take and how much faster the closed form is (a probe of
-#: well under a second).
-HINT_SAMPLES = 64
+#: A long MathematicalProgram run first solves the first 64 and 256 samples with both backends
+#: (after one sample that loads the solver): the difference of the two times is the cost of
+#: 192 samples without a call's fixed cost. It says, before the run, how long the run will
+#: take and how much faster the closed form is (a probe of about a second).
+HINT_SAMPLES = (64, 256)
 
 
-def speed_hint(cert: allocation.Certificate, n_measured: int, n_total: int) -> str:
-    """One line before a long MathematicalProgram run: both backends' time on its first
-    ``n_measured`` samples, and the time the solver will take for all ``n_total``."""
-    us_mp = 1e6 * cert.mp_seconds / n_measured
-    us_cf = 1e6 * cert.closed_form_seconds / n_measured
-    ratio = cert.mp_seconds / max(cert.closed_form_seconds, 1e-9)
-    same = "gives the same answer" if cert.agrees else "gives nearly the same answer"
+def speed_hint(small: allocation.Certificate, large: allocation.Certificate, n_total: int) -> str:
+    """One line before a long MathematicalProgram run: both backends' time per sample,
+    measured as the difference between two probes of the first samples (HINT_SAMPLES), so a
+    call's fixed cost does not count, and the time the solver will take for all ``n_total``."""
+    extra = HINT_SAMPLES[1] - HINT_SAMPLES[0]
+    s_mp = max(large.mp_seconds - small.mp_seconds, 0.0) / extra
+    s_cf = max(large.closed_form_seconds - small.closed_form_seconds, 1e-12) / extra
+    same = "gives the same answer" if large.agrees else "gives nearly the same answer"
     return (
-        f"  note: the MathematicalProgram takes about {format_seconds(us_mp * 1e-6 * n_total)}"
-        f" for {counted(n_total, 'sample')}; --backend closed-form {same} about {ratio:.0f}x "
-        f"faster (measured on the first {n_measured}: {us_cf:.3g} us/sample vs {us_mp:.3g} "
-        "us/sample)"
+        f"  note: the MathematicalProgram takes about {format_seconds(s_mp * n_total)} for "
+        f"{counted(n_total, 'sample')}; --backend closed-form {same} about {s_mp / s_cf:.0f}x "
+        f"faster (measured on the first {HINT_SAMPLES[1]}: {per_sample(s_cf)} vs "
+        f"{per_sample(s_mp)})"
     )
+
+
+def per_sample(s: float) -> str:
+    """Seconds per sample in the unit that reads best: ``122 us/sample``, ``1.4 ms/sample``."""
+    return f"{s * 1e6:.3g} us/sample" if s < 1e-3 else f"{s * 1e3:.3g} ms/sample"
 
 
 def format_seconds(s: float) -> str:
@@ -320,11 +328,15 @@ def run(args: argparse.Namespace) -> int:
         tiebreak=tiebreak,
     )
     if args.backend == "mp" and N >= LARGE_N:  # before the long run: how long, and the faster way
-        part, dyn = _dynamics(mech, traj, 0, HINT_SAMPLES, args.max_cond)
-        probe = allocation.allocate(
-            mech, dyn.J, dyn.b, dyn.theta_dot, backend="mp", t=part.t, **settings
-        )
-        print(speed_hint(probe.certificate, part.n_samples, N), flush=True)
+        part, dyn = _dynamics(mech, traj, 0, HINT_SAMPLES[1], args.max_cond)
+        probes = [
+            allocation.allocate(
+                mech, dyn.J[:k], dyn.b[:k], dyn.theta_dot[:k], backend="mp", t=part.t[:k],
+                **settings,
+            ).certificate
+            for k in (1, *HINT_SAMPLES)  # the first call loads the solver: not timed
+        ]  # fmt: skip
+        print(speed_hint(probes[1], probes[2], N), flush=True)
     drives = has_drives(mech)
     blocks = _Blocks()
     with contextlib.ExitStack() as stack:
@@ -348,6 +360,9 @@ def run(args: argparse.Namespace) -> int:
             bar.update(stop - start)
         if out is not None:
             out.finish()
+    # only the times are needed from here on: the poses, twists and accelerations (a quarter
+    # of the peak memory of a long run) go before the blocks are put together
+    traj = SimpleNamespace(t=traj.t, name=traj.name, n_samples=traj.n_samples)
     result, theta_dot = blocks.result()
     s = allocation.summarize(result, theta_dot, traj.t)
     mode = "hold one pattern" if result.hold_pattern else "best pattern per sample"

@@ -9,6 +9,8 @@ from rrr_drake.text import counted
 
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
+#: The library's parameters that options of this command set: its errors name the option.
+OPTION_OF_PARAMETER = {"out_dir": "--out", "cases": "--cases"}
 
 HELP = (
     "run the suite and write the compare-formulations report (index.html, report.md, PNGs, "

@@ -57,6 +57,16 @@ def _offset(text: str) -> tuple[float, float, float]:
     return tuple(_common.finite_float(p) for p in parts)
 
 
+#: The library's parameters that options of this command set: its errors name the option.
+OPTION_OF_PARAMETER = {
+    "time_step": "--time-step",
+    "bandwidth_hz": "--bandwidth",
+    "damping_ratio": "--damping",
+    "t_end": "--until",
+    "disturbance": "--pulse",
+}
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from rrr_drake.simulation import (
         CONTROLLERS,
@@ -230,8 +240,8 @@ def summary_lines(res, *, gains=None) -> list[str]:
     dT = s.kinetic_last - s.kinetic_first
     lines += [
         f"  energy balance     supplied {res.energy_supplied:.6g} J (motors {s.motor_work:.6g}"
-        f" J, external wrench {s.external_work:.6g} J) against stored {res.energy_stored:.6g} J"
-        f" (kinetic {dT:.6g} J, potential {dV:.6g} J); difference "
+        f" J, external wrench {s.external_work:.6g} J) against a change of stored energy"
+        f" {res.energy_stored:.6g} J (kinetic {dT:.6g} J, potential {dV:.6g} J); difference "
         f"{res.energy_supplied - res.energy_stored:.3g} J (SAP's time stepping dissipates O(h)"
         + (
             "; with drives also friction, mesh damping and the mesh springs' energy)"

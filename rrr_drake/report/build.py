@@ -88,10 +88,12 @@ def build_report(
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
-        raise InputError(f"out_dir {out_dir}: exists and is not a directory") from None
+        raise InputError(
+            f"out_dir {out_dir}: exists and is not a directory", param="out_dir"
+        ) from None
     except OSError as exc:
         raise InputError(
-            f"out_dir {out_dir}: cannot create the directory: {exc.strerror}"
+            f"out_dir {out_dir}: cannot create the directory: {exc.strerror}", param="out_dir"
         ) from None
     try:
         return _build(out_dir, quick, verification, cases, progress, animations, drive_bisection)

@@ -141,6 +141,15 @@ def build_simulation(
         )
     if controller == "feedforward-pd" and plan.Lam is None:
         raise SimulationError("feedforward-pd needs the plan's task-space inertia (with_inertia)")
+    t_last = float(plan.t[-1])
+    if disturbance is not None and disturbance.start >= t_last:
+        d = disturbance
+        raise SimulationError(
+            f"disturbance {d.start:g},{d.duration:g},{','.join(f'{v:g}' for v in d.wrench)}: "
+            f"starts at t = {d.start:.6g} s, when the run has ended (t = {t_last:.6g} s): it "
+            "would never act",
+            param="disturbance",
+        )
     gains = gains or Gains()
     offset = initial_offset(offset)
     hold = SampleHold(plan.h, hold_steps(control_period, plan.h))

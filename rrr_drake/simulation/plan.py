@@ -13,7 +13,7 @@ import numpy as np
 
 from rrr_drake import allocation as _allocation
 from rrr_drake.allocation.motor import apply_motor_torque_limits
-from rrr_drake.errors import TrajectoryError
+from rrr_drake.errors import SimulationError, TrajectoryError
 from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.screw import inverse_dynamics
@@ -278,7 +278,13 @@ def make_plan(
     allocation = allocation or AllocationSettings()
     t0, t1 = float(traj.t[0]), float(traj.t[-1])
     if t_end is not None:
-        t1 = min(t1, float(t_end))
+        if float(t_end) > t1:  # simulating on would need a motion the trajectory does not give
+            raise SimulationError(
+                f"t_end {float(t_end):g}: after the end of the trajectory (t = {t1:.6g} s); "
+                "the run cannot go on past it",
+                param="t_end",
+            )
+        t1 = float(t_end)
     h = float(time_step)
     K = step_count(t1 - t0, h, max_steps=max_steps)
     t = t0 + h * np.arange(K + 1)

@@ -48,8 +48,9 @@ def step_count(duration: float, h: float, *, max_steps: int = DEFAULT_MAX_STEPS)
     h = float(h)
     if not (math.isfinite(h) and h > 0):
         raise SimulationError(
-            f"--time-step {h!r}: the time step of the discrete plant must be a positive "
-            "number of seconds"
+            f"time_step {h:g}: the time step of the discrete plant must be a positive "
+            "number of seconds",
+            param="time_step",
         )
     D = float(duration)
     ratio = D / h
@@ -57,16 +58,18 @@ def step_count(duration: float, h: float, *, max_steps: int = DEFAULT_MAX_STEPS)
         raise SimulationError(f"duration {D:.6g} s is shorter than one time step h = {h:g} s")
     if ratio > max_steps * (1.0 + STEP_DIVIDE_RTOL):
         raise SimulationError(
-            f"--time-step {h:g} s: {ratio:.4g} steps for {D:.6g} s exceed the limit of "
-            f"{max_steps} steps (raise it with --max-steps)"
+            f"time_step {h:g} s: {ratio:.4g} steps for {D:.6g} s exceed the limit of "
+            f"{max_steps} steps (raise the limit, max_steps / --max-steps)",
+            param="time_step",
         )
     K = int(round(ratio))
     if abs(ratio - K) > STEP_DIVIDE_RTOL * ratio:
         lo, hi = D / math.ceil(ratio), D / math.floor(ratio)
         raise SimulationError(
-            f"--time-step {h:g} s does not divide the {D:.6g} s to simulate ({ratio:.6g} "
+            f"time_step {h:g} s does not divide the {D:.6g} s to simulate ({ratio:.6g} "
             f"steps) and a fixed-step plant cannot take a shorter last step: nearest steps "
-            f"that do are {lo:.12g} s and {hi:.12g} s"
+            f"that do are {lo:.12g} s and {hi:.12g} s",
+            param="time_step",
         )
     return K
 
@@ -122,9 +125,15 @@ class Gains:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.bandwidth_hz) and self.bandwidth_hz > 0):
-            raise SimulationError(f"gains: bandwidth must be > 0 Hz, got {self.bandwidth_hz!r}")
+            raise SimulationError(
+                f"bandwidth_hz {self.bandwidth_hz:g}: the gains' bandwidth must be > 0 Hz",
+                param="bandwidth_hz",
+            )
         if not (math.isfinite(self.damping_ratio) and self.damping_ratio >= 0):
-            raise SimulationError(f"gains: damping ratio must be >= 0, got {self.damping_ratio!r}")
+            raise SimulationError(
+                f"damping_ratio {self.damping_ratio:g}: the gains' damping ratio must be >= 0",
+                param="damping_ratio",
+            )
 
     @property
     def w(self) -> float:

@@ -17,6 +17,7 @@ from rrr_drake.errors import SimulationError, UnreachablePoseError
 from rrr_drake.kinematics import ChainPoses
 from rrr_drake.mechanism import Mechanism
 from rrr_drake.screw import inverse_dynamics
+from rrr_drake.text import format_pose
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,7 @@ class StateMap:
         try:
             dyn = inverse_dynamics(mech, x, xi, np.zeros((1, 3)), continuous=False)
         except UnreachablePoseError as exc:
-            raise SimulationError(f"start pose {tuple(x[0])}: {exc}") from None
+            raise SimulationError(f"start pose {format_pose(x[0])}: {exc}") from None
         th1, th2 = dyn.poses.theta1[0], dyn.poses.theta2[0]
         q = np.zeros(self.nq)
         v = np.zeros(self.nv)
