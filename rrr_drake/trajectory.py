@@ -376,7 +376,7 @@ def _parse_lines(lines, *, source: str, check_columns: bool) -> Trajectory:
     a = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
     blocks.clear()
     row_numbers = np.concatenate(row_blocks)
-    t = np.ascontiguousarray(a[:, 0])
+    t = a[:, 0]
     dt = np.diff(t)
     if np.any(~(dt > 0)):
         j = int(np.argmax(~(dt > 0))) + 1
@@ -385,15 +385,15 @@ def _parse_lines(lines, *, source: str, check_columns: bool) -> Trajectory:
             f"{source}: row {row_numbers[j]}: time {t[j]:.9g} s is {what} (times must be "
             "strictly increasing)"
         )
+    # the columns are views of the one parsed array (no second copy of a long file)
     traj = Trajectory(
         t=t,
-        x=np.ascontiguousarray(a[:, 1:4]),
-        xi=np.ascontiguousarray(a[:, 4:7]),
-        xi_dot=np.ascontiguousarray(a[:, 7:10]),
-        wrench=np.ascontiguousarray(a[:, 10:13]) if a.shape[1] > 10 else None,
+        x=a[:, 1:4],
+        xi=a[:, 4:7],
+        xi_dot=a[:, 7:10],
+        wrench=a[:, 10:13] if a.shape[1] > 10 else None,
         name=Path(source).stem,
     )
-    del a
     if check_columns:
         check_consistency(traj, source=source, rows=row_numbers)
     return traj

@@ -238,6 +238,8 @@ class _Blocks:
         cols = {}
         for f in dataclasses.fields(result):
             v = getattr(result, f.name)
+            if f.name == "B":  # the null directions: in the CSV's mu, not needed for the summary
+                continue
             if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == N:
                 cols[f.name] = self._compact(v)
         cols["theta_dot"] = np.array(theta_dot)
@@ -270,6 +272,7 @@ class _Blocks:
         merged = dataclasses.replace(
             self.first,
             **joined,
+            B=None,  # not kept over the blocks (see add)
             switches=switches,
             solver_failures=sum(r[1] for r in self.rest),
             certificate=_merge_certificates([r[2] for r in self.rest], [r[3] for r in self.rest]),
@@ -362,7 +365,7 @@ def run(args: argparse.Namespace) -> int:
             out.finish()
     # only the times are needed from here on: the poses, twists and accelerations (a quarter
     # of the peak memory of a long run) go before the blocks are put together
-    traj = SimpleNamespace(t=traj.t, name=traj.name, n_samples=traj.n_samples)
+    traj = SimpleNamespace(t=np.array(traj.t), name=traj.name, n_samples=traj.n_samples)
     result, theta_dot = blocks.result()
     s = allocation.summarize(result, theta_dot, traj.t)
     mode = "hold one pattern" if result.hold_pattern else "best pattern per sample"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 import numpy as np
@@ -14,7 +15,10 @@ DESCRIPTION_DECIMALS = 9
 
 
 def fmt(v: float, digits: int = 4) -> str:
-    """``v`` to ``digits`` significant digits."""
+    """``v`` to ``digits`` significant digits; ``n/a`` for a value that does not apply (NaN,
+    as ``rrr-drake verify`` prints it) or is missing (None, from a JSON result)."""
+    if v is None or math.isnan(float(v)):
+        return "n/a"
     return f"{float(v):.{digits}g}"
 
 

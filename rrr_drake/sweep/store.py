@@ -6,7 +6,7 @@ Layout of ``DIR``::
                        and canonical form, and the version (a resume must match them)
     parts/*.parquet    one part per batch of finished tasks, each written atomically
     results.parquet    the merged rows (and results.csv), one per design x trajectory
-    .lock              held (flock) by the run using DIR, with its pid
+    .lock              held (flock) by the run using DIR, with its pid; gone when it ends
 
 A part is written to a temporary name and renamed, so a killed run leaves only whole parts.
 Merging reads every part (and an earlier ``results.parquet``), keeps the first row of each
@@ -22,7 +22,6 @@ import fcntl
 import io
 import json
 import os
-import shutil
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -232,8 +231,11 @@ class ResultStore:
             try:
                 yield
             finally:
-                if created and [p.name for p in self.out.iterdir()] == [LOCK]:
-                    shutil.rmtree(self.out, ignore_errors=True)
+                # the run's work is over: the lock file goes (a run that opens the name now
+                # gets a new file; one that opened this one finds it locked and refuses)
+                (self.out / LOCK).unlink(missing_ok=True)
+                if created and not any(self.out.iterdir()):
+                    self.out.rmdir()
         finally:
             os.close(fd)
 
