@@ -39,15 +39,19 @@ def installed(tmp_path_factory):
         check=True,
         capture_output=True,
         timeout=BUILD_TIMEOUT_S,
+        env=_env(),
     )
     (wheel,) = (root / "dist").glob("rrr_drake-*.whl")
     venv.create(root / "venv", system_site_packages=True, with_pip=False)
     python = root / "venv" / "bin" / "python"
     subprocess.run(
-        [*pip, "--python", str(python), "install", "--no-deps", str(wheel)],
+        # --ignore-installed: into the venv even where the interpreter's own site-packages
+        # (which the venv sees) hold an (editable) rrr_drake already
+        [*pip, "--python", str(python), "install", "--no-deps", "--ignore-installed", str(wheel)],
         check=True,
         capture_output=True,
         timeout=BUILD_TIMEOUT_S,
+        env=_env(),
     )
     return python
 
