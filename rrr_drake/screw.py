@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rrr_drake.errors import SingularityError, UnreachablePoseError
+from rrr_drake.errors import InputError, SingularityError, UnreachablePoseError
 from rrr_drake.kinematics import (
     ChainPoses,
     ScrewJacobian,
@@ -117,7 +117,9 @@ def _dyn_consts(mech: Mechanism) -> _DynConsts:
     return _DynConsts(*(np.asarray(v, dtype=float)[:, None] for v in cols))
 
 
-def _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl: slice, out: _Out, with_cond: bool) -> None:
+def _id_block(
+    mech, k, d, x, xi, xi_dot, wrench, t, sl: slice, out: _Out, with_cond: bool, offset: int = 0
+) -> None:
     """Eq. 4-16 for the samples ``sl``, written into ``out``.
 
     Chain-major component arithmetic: per-chain values are (n, B) arrays (chains x samples),
@@ -126,7 +128,7 @@ def _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl: slice, out: _Out, with_c
     X, Y, PHI = _rows(x[sl])
     VX, VY, W = _rows(xi[sl])
     AX, AY, AL = _rows(xi_dot[sl])
-    p = _chain_parts(k, X, Y, PHI, t, sl.start)
+    p = _chain_parts(k, X, Y, PHI, t, offset + sl.start)
     q = _jacobian_parts(k, X, Y, p)
     ux, uy, rx, ry, sx, sy = q.ux, q.uy, p.rx, p.ry, p.sx, p.sy
     l2, inv_l2 = k.l2, d.inv_l2
@@ -233,6 +235,7 @@ def inverse_dynamics(
     t: np.ndarray | None = None,
     continuous: bool = True,
     with_cond: bool = True,
+    offset: int = 0,
 ) -> InverseDynamics:
     """Gao & Zhang (2014) Eq. 9-16, batched.
 
@@ -246,9 +249,11 @@ def inverse_dynamics(
         xi: platform twists xi_p = (v_x, v_y, omega) of O', (N, 3).
         xi_dot: their time derivatives (a_x, a_y, alpha), (N, 3).
         wrench: external wrench on the platform at O', world frame, (N, 3); default none.
-        t: sample times for error messages.
+        t: sample times for error messages (of the whole trajectory when ``offset`` is given).
         continuous: unwrap angles along the batch (see :func:`inverse_kinematics`).
         with_cond: compute cond(J) (skip it in sweeps that do not need it).
+        offset: the index of the first sample in a longer trajectory ``t`` (a block of it), for
+            the messages.
     """
     x = as_batch(x)
     N = x.shape[0]
@@ -259,7 +264,7 @@ def inverse_dynamics(
     out = _allocate(N, mech.n)
     k, d = _consts(mech), _dyn_consts(mech)
     for sl in _blocks(N):
-        _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl, out, with_cond)
+        _id_block(mech, k, d, x, xi, xi_dot, wrench, t, sl, out, with_cond, offset)
     theta1, theta2 = out.theta1.T, out.theta2.T
     if continuous:
         theta1, theta2 = _unwrap(theta1), _unwrap(theta2)
@@ -403,13 +408,24 @@ def min_norm_torques(J: np.ndarray, b: np.ndarray, weights: np.ndarray | None = 
     The 3x3 systems are solved in closed form (cofactors), batched.
 
     Args:
-        J: (N, n, 3); b: (N, 3); weights: (n,) positive.
+        J: (N, n, 3), or (n, 3) for one sample; b: (N, 3), or (3,); weights: (n,) positive.
+
+    Returns:
+        tau (N, n), or (n,) for one sample.
 
     Raises:
         SingularityError: J^T W1^-1 J (or J for n = 3) is singular at some sample.
+        InputError: J and b of other shapes, naming the shapes expected.
     """
     J = np.asarray(J, dtype=float)
     b = np.asarray(b, dtype=float)
+    if J.ndim == 2 and b.ndim == 1:  # one sample
+        return min_norm_torques(J[None], b[None], weights)[0]
+    if J.ndim != 3 or J.shape[2] != 3 or b.shape != (J.shape[0], 3) or J.shape[1] < 3:
+        raise InputError(
+            f"min_norm_torques: J of shape {J.shape} and b of shape {b.shape}; expected J "
+            "(N, n, 3) with b (N, 3) for N samples, or J (n, 3) with b (3,) for one (n >= 3)"
+        )
     n = J.shape[1]
     # Chain-major columns (n, N) of J (free when J comes from inverse_dynamics) and rows of b.
     col = [np.ascontiguousarray(J[..., k].T) for k in range(3)]
