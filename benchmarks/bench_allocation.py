@@ -28,9 +28,9 @@ import numpy as np
 
 from rrr_drake.allocation import SOLVER_NAME, allocate
 from rrr_drake.bench import machine_info
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import load_trajectory
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics
 
 #: The target for the 16-pattern MathematicalProgram allocation, us per sample.
 MP_TARGET_US = 1000.0

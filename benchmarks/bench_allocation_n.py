@@ -22,9 +22,9 @@ import os
 from pathlib import Path
 
 from rrr_drake.allocation import allocate
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import load_trajectory
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,9 +12,9 @@ import os
 import time
 
 from rrr_drake.bench import machine_info
-from rrr_drake.drake_reference import DrakeReference
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.trajectory import preset
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset
+from rrr_drake.reference.drake_reference import DrakeReference
 
 
 def best(fn, repeats: int) -> float:

@@ -24,9 +24,9 @@ import time
 import numpy as np
 
 from rrr_drake.bench import machine_info
-from rrr_drake.kinematics import BLOCK
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.dynamics.kinematics import BLOCK
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 
 TARGET = 1.0e6  # samples/s, the project target for the batched kernel
 

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from rrr_drake.bench import machine_info, versions
-from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.description.trajectory import preset, trajectory_to_csv
 
 #: Samples of the trajectory CSV per second of motion (the run interpolates between them).
 SAMPLES_PER_SECOND = 100

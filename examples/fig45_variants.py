@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 import rrr_drake as rd
-from rrr_drake.findings import extrema
-from rrr_drake.trajectory import Trajectory, sinusoid
+from rrr_drake.description.trajectory import Trajectory, sinusoid
+from rrr_drake.studies.findings import extrema
 
 FLOOR, DEAD_BAND, PERIOD, AMPLITUDE = 0.2, 0.3, 6.0, 0.06
 #: An asymmetric design nobody tuned this on (irregular bases, mixed working modes).

@@ -15,10 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from rrr_drake import load_mechanism  # noqa: E402
+from rrr_drake.description.trajectory import preset  # noqa: E402
 from rrr_drake.retime import RetimeSettings, certify, retime  # noqa: E402
 from rrr_drake.retime.convex import solve_convex  # noqa: E402
 from rrr_drake.retime.plots import phase_plane, torques_against_limits  # noqa: E402
-from rrr_drake.trajectory import preset  # noqa: E402
 
 FREE = RetimeSettings()
 PRELOAD = RetimeSettings(allocation="power")  # mu >= 0.2 N m

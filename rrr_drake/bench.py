@@ -18,9 +18,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import Trajectory
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics
 
 #: The project's speed targets.
 TARGETS = {
@@ -109,7 +109,7 @@ def bench_screw(sizes=(1_000, 10_000, 100_000)) -> dict:
 
 
 def bench_drake_reference(n: int = 200) -> float:
-    from rrr_drake.drake_reference import DrakeReference
+    from rrr_drake.reference.drake_reference import DrakeReference
 
     mech = load_mechanism("4rrr")
     ref = DrakeReference(mech)
@@ -124,7 +124,7 @@ def bench_allocation(n_mp: int = 601, n_cf: int = 100_000) -> dict:
     ``n_mp`` samples, the closed form on the trajectory tiled to ``n_cf`` samples. Also the
     closed-form certificate of the timed MathematicalProgram run (``certificate``)."""
     from rrr_drake.allocation import allocate
-    from rrr_drake.trajectory import preset
+    from rrr_drake.description.trajectory import preset
 
     mech = load_mechanism("4rrr")
     tr = preset("preload")
@@ -156,7 +156,7 @@ CERTIFICATE_CASES = (
 def allocation_certificates() -> dict:
     """The closed form's certificate of the MathematicalProgram on the full preset cases."""
     from rrr_drake.allocation import allocate
-    from rrr_drake.trajectory import preset
+    from rrr_drake.description.trajectory import preset
 
     mech = load_mechanism("4rrr")
     out = {}

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rrr_drake.kinematics import inverse_kinematics, rotation
-from rrr_drake.mechanism import Mechanism
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.kinematics import inverse_kinematics, rotation
 
 #: Step of the 5-point stencil in pose space (m and rad). The truncation error scales as h^4
 #: (measured: halving h from 1e-3 cut the b error 16-fold, to ~2e-9 relative on awkward random

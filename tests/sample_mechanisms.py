@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from rrr_drake.mechanism import Chain, Link, Mechanism, Platform
+from rrr_drake.description.mechanism import Chain, Link, Mechanism, Platform
 
 
 def _link(length, mass, com):

@@ -6,8 +6,13 @@ import numpy as np
 from hypothesis import assume
 from hypothesis import strategies as st
 
-from rrr_drake.kinematics import condition_number, inverse_kinematics, reachable, screw_jacobian
-from rrr_drake.mechanism import Chain, Link, Mechanism, Platform
+from rrr_drake.description.mechanism import Chain, Link, Mechanism, Platform
+from rrr_drake.dynamics.kinematics import (
+    condition_number,
+    inverse_kinematics,
+    reachable,
+    screw_jacobian,
+)
 
 #: Poses whose cond(J) exceeds this are rejected: the comparisons below are relative, and their
 #: error grows with cond(J); 1e3 keeps them meaningful while covering awkward geometry.

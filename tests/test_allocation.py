@@ -24,10 +24,10 @@ from scipy.optimize import linprog
 
 from rrr_drake import allocation as al
 from rrr_drake.cli import main
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.errors import AllocationError
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import load_trajectory
 
 #: The closed form's contract: J^T tau = b and every bound hold to al.FEAS_TOL = 1e-9 (N, N m);
 #: it meets it to rounding (~1e-14).
@@ -683,9 +683,9 @@ def test_cli_allocate_bad_input_one_line_exit_2(tmp_path, capsys, args, match):
 #: At rest mu* = 0, so with preload sign 'either' both branches tie exactly; the tie must be
 #: broken toward the neighbouring sample's branch, so mu keeps its sign across the first step.
 def test_either_keeps_the_branch_across_a_rest_tie():
-    from rrr_drake.mechanism import load_mechanism
-    from rrr_drake.screw import inverse_dynamics
-    from rrr_drake.trajectory import load_trajectory
+    from rrr_drake.description.mechanism import load_mechanism
+    from rrr_drake.description.trajectory import load_trajectory
+    from rrr_drake.dynamics.screw import inverse_dynamics
 
     mech, traj = load_mechanism("4rrr"), load_trajectory("paper")
     dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)

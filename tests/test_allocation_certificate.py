@@ -18,9 +18,9 @@ import pytest
 from rrr_drake import allocation as al
 from rrr_drake.cli import main
 from rrr_drake.commands import allocate as allocate_cmd
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import load_trajectory
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics
 
 #: A torque moved by DELTA N m must come out of the certificate as DELTA: adding 1e-3 to a float
 #: of size <= 20 N m and subtracting it back loses at most one ulp of 20 (3.6e-15 N m), i.e.

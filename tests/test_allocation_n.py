@@ -19,11 +19,11 @@ import pytest
 from cli_runner import run_cli
 
 from rrr_drake import allocation as al
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 from rrr_drake.errors import AllocationError
-from rrr_drake.formulations import torque_profile
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
-from rrr_drake.trajectory import load_trajectory
+from rrr_drake.reference.formulations import torque_profile
 from rrr_drake.verification.tolerances import B_TOL
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rrr_drake as rd
-from rrr_drake.trajectory import preset
+from rrr_drake.description.trajectory import preset
 
 #: One sample through the batched kernels is the same arithmetic on a batch of one: equal to
 #: round-off (an exact identity up to the BLAS kernel's summation order).

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from rrr_drake.drive_studies import scaled_masses
-from rrr_drake.mechanism import load_mechanism
+from rrr_drake.description.mechanism import load_mechanism
 from rrr_drake.simulation import BacklashSummary
+from rrr_drake.studies.drive_studies import scaled_masses
 
 
 def _run(flanks, torques, *, window=2, h=0.1, geared=(True, False)):

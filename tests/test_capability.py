@@ -2,7 +2,7 @@
 HiGHS (the radial certificate).
 
 Independent checks: the LPs maximise the acceleration along a direction over the torque boxes
-with J^T tau = b(a) and the motor torques of :func:`rrr_drake.drive.motor_torques` at the
+with J^T tau = b(a) and the motor torques of :func:`rrr_drake.dynamics.drives.motor_torques` at the
 accelerations of the screw inverse dynamics directly; the half-spaces never enter them.
 """
 
@@ -18,7 +18,10 @@ from pydrake.solvers import MathematicalProgram, Solve
 from sample_mechanisms import asymmetric
 
 from rrr_drake.allocation import null_direction
-from rrr_drake.capability import (
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.dynamics.drives import motor_torques
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.studies.capability import (
     acceleration_capability,
     acceleration_halfspaces,
     capability_at,
@@ -29,14 +32,11 @@ from rrr_drake.capability import (
     rotor_terms,
     worst_direction,
 )
-from rrr_drake.capability_certificate import (
+from rrr_drake.studies.capability_certificate import (
     LP_RTOL,
     certificate_c,
     radial_certificate,
 )
-from rrr_drake.drive import motor_torques
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
 #: The agreement required of the capability against an LP. The LP that MathematicalProgram
 #: picks ends on a vertex here and agrees with the closed form to ~1e-15 (an interior-point
@@ -346,7 +346,7 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
 
 def test_workspace_command_uses_the_motor_limits(tmp_path, capsys):
     from rrr_drake.cli import main
-    from rrr_drake.mechanism import mechanism_to_toml
+    from rrr_drake.description.mechanism import mechanism_to_toml
 
     path = tmp_path / "geared.toml"
     path.write_text(mechanism_to_toml(geared_preset(0.5)))
@@ -396,7 +396,7 @@ def _jb(dyn):
 
 
 def test_comparison_figure_shares_one_scale_and_labels_units():
-    from rrr_drake.capability_plots import capability_comparison
+    from rrr_drake.studies.capability_plots import capability_comparison
 
     fig, maps = capability_comparison(
         [load_mechanism("3rrr"), load_mechanism("4rrr")], resolution=7

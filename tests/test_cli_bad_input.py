@@ -9,7 +9,7 @@ import pytest
 from cli_runner import run_cli
 
 from rrr_drake.cli import main
-from rrr_drake.mechanism import preset_path
+from rrr_drake.description.mechanism import preset_path
 
 PRESET = preset_path("4rrr").read_text()
 HEADER = "t,x,y,phi,vx,vy,omega,ax,ay,alpha\n"
@@ -120,7 +120,7 @@ def test_infeasible_allocation_is_a_result(tmp_path, capsys):
 import re  # noqa: E402
 import subprocess  # noqa: E402
 
-from rrr_drake.trajectory import preset, trajectory_to_csv  # noqa: E402
+from rrr_drake.description.trajectory import preset, trajectory_to_csv  # noqa: E402
 
 _CHAIN = PRESET[PRESET.index("[[chains]]") :].split("[[chains]]")[1]
 MESSY = {

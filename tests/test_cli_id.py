@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import EXIT_BROKEN_PIPE, main
-from rrr_drake.mechanism import load_mechanism, mechanism_to_toml
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
-from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.description.mechanism import load_mechanism, mechanism_to_toml
+from rrr_drake.description.trajectory import preset, trajectory_to_csv
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 
 #: The CSV holds 12 significant digits (%.12g): values agree with a direct library call to
 #: 5e-12 relative of each column's largest magnitude.

@@ -6,8 +6,8 @@ import pytest
 from cli_runner import run_cli
 
 from rrr_drake.errors import SweepError
+from rrr_drake.studies.workspace import MAX_RESOLUTION
 from rrr_drake.sweep import parse_spec
-from rrr_drake.workspace import MAX_RESOLUTION
 
 SPEC = 'base = ["4rrr"]\ntrajectories = ["paper"]\nsamples = 1\n[workspace]\nresolution = {r}\n'
 

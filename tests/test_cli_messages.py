@@ -65,7 +65,7 @@ def test_cli_errors_name_the_option_and_value_as_typed(tmp_path, argv, needle):
 
 def test_api_errors_name_the_parameter(tmp_path):
     import rrr_drake as rd
-    from rrr_drake.trajectory import preset
+    from rrr_drake.description.trajectory import preset
 
     with pytest.raises(rd.RRRError, match=r"^time_step -1: "):
         rd.simulate(rd.load_mechanism("4rrr"), preset("paper"), time_step=-1)

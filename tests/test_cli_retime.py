@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from cli_runner import run_cli
 
-from rrr_drake.trajectory import CSV_COLUMNS
+from rrr_drake.description.trajectory import CSV_COLUMNS
 
 #: The done-when: some motor within 2 % of its limit at >= 90 % of the interior samples.
 NEAR_LIMIT = 0.98

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from cli_runner import run_cli
 
-from rrr_drake.formulations import torque_profile
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.trajectory import ALLOWED_COLUMNS, PRESETS, load_trajectory, preset
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import ALLOWED_COLUMNS, PRESETS, load_trajectory, preset
+from rrr_drake.reference.formulations import torque_profile
 
 #: The file holds every value to 17 significant digits, so the trajectory read back is the
 #: preset's bit for bit and id on it agrees to rounding: 1e-12 of each quantity's scale.

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
-from rrr_drake.drake_model import ModelNames, committed_sdf_path, make_plant, make_sdf
+from rrr_drake.description.mechanism import PRESETS, load_mechanism
+from rrr_drake.dynamics.kinematics import inverse_kinematics
 from rrr_drake.errors import DrakeModelError, RRRError
-from rrr_drake.kinematics import inverse_kinematics
-from rrr_drake.mechanism import PRESETS, load_mechanism
+from rrr_drake.reference.drake_model import ModelNames, committed_sdf_path, make_plant, make_sdf
 from rrr_drake.verification import REPO_ROOT
 
 #: Mass properties parsed back from the SDF against the mechanism: the generator writes

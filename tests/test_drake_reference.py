@@ -20,13 +20,17 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
-from rrr_drake.drake_model import ModelNames, make_sdf
-from rrr_drake.drake_reference import LOOP_CLOSURE_TOLERANCE, DrakeIDResult, DrakeReference
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import circle, preset
+from rrr_drake.dynamics.kinematics import cross2, perp, rotation
+from rrr_drake.dynamics.screw import inverse_dynamics, kinetic_energy, min_norm_torques
 from rrr_drake.errors import DrakeModelError, UnreachablePoseError
-from rrr_drake.kinematics import cross2, perp, rotation
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, kinetic_energy, min_norm_torques
-from rrr_drake.trajectory import circle, preset
+from rrr_drake.reference.drake_model import ModelNames, make_sdf
+from rrr_drake.reference.drake_reference import (
+    LOOP_CLOSURE_TOLERANCE,
+    DrakeIDResult,
+    DrakeReference,
+)
 from rrr_drake.verification import REPO_ROOT
 
 #: Step (m, rad) of the 5-point central differences of q(x): truncation h^4 q^(5) / 30 with
@@ -258,7 +262,7 @@ def test_gravity_power_against_the_rate_of_drake_potential_energy():
 def test_chain_points_against_the_closed_form_ik():
     """Drake's frame positions of O_i, B_i and both sides of C_i against the IK's own points,
     and their velocities at the solved v against the platform twist (C_i on the platform)."""
-    from rrr_drake.kinematics import inverse_kinematics
+    from rrr_drake.dynamics.kinematics import inverse_kinematics
 
     mech = _mech("verify/mechanisms/asym4.toml")
     ref = DrakeReference(mech)
@@ -307,7 +311,7 @@ def test_a_model_that_does_not_match_fails_the_loop_check():
 
 
 def test_the_committed_sdf_gives_the_same_reference(tmp_path):
-    from rrr_drake.drake_model import committed_sdf_path
+    from rrr_drake.reference.drake_model import committed_sdf_path
 
     traj = preset("circle", n_samples=7)
     a = DrakeReference(load_mechanism("4rrr"), sdf_path=committed_sdf_path("4rrr"))
@@ -347,7 +351,9 @@ def test_bad_shapes_are_rejected(ref4):
 
 
 def test_the_module_does_not_use_the_screw_code():
-    path = Path(__import__("rrr_drake.drake_reference").drake_reference.__file__)
+    path = Path(
+        __import__("rrr_drake.reference.drake_reference").reference.drake_reference.__file__
+    )
     tree = ast.parse(path.read_text())
     imported = {
         node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module
@@ -355,11 +361,11 @@ def test_the_module_does_not_use_the_screw_code():
     assert not any("screw" in m for m in imported)
     code = (
         "import sys\n"
-        "from rrr_drake.drake_reference import DrakeReference\n"
-        "from rrr_drake.mechanism import load_mechanism\n"
-        "from rrr_drake.trajectory import preset\n"
+        "from rrr_drake.reference.drake_reference import DrakeReference\n"
+        "from rrr_drake.description.mechanism import load_mechanism\n"
+        "from rrr_drake.description.trajectory import preset\n"
         "DrakeReference(load_mechanism('3rrr')).solve_trajectory(preset('paper', n_samples=3))\n"
-        "print('rrr_drake.screw' in sys.modules)\n"
+        "print('rrr_drake.dynamics.screw' in sys.modules)\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120

@@ -16,25 +16,24 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-from rrr_drake.drive import (
-    Drive,
-    drive_from_dict,
-    has_drives,
-    motor_torque_violations,
-    motor_torques,
-    output_torque_bounds,
-    without_drives,
-)
-from rrr_drake.errors import MechanismError
-from rrr_drake.kinematics import inverse_kinematics
-from rrr_drake.mechanism import (
+from rrr_drake.description.drive import Drive, drive_from_dict
+from rrr_drake.description.mechanism import (
     PRESETS,
     load_mechanism,
     mechanism_to_toml,
     parse_mechanism_toml,
     preset_path,
 )
-from rrr_drake.trajectory import preset
+from rrr_drake.description.trajectory import preset
+from rrr_drake.dynamics.drives import (
+    has_drives,
+    motor_torque_violations,
+    motor_torques,
+    output_torque_bounds,
+    without_drives,
+)
+from rrr_drake.dynamics.kinematics import inverse_kinematics
+from rrr_drake.errors import MechanismError
 
 #: Steps of the central differences of the IK angles, s: theta -> thetadot (5 points, FD_STEP)
 #: and the rotor's kinetic energy E_r(t) -> dE_r/dt (5 points, FD_OUTER_STEP, each E_r from

@@ -15,19 +15,19 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint, SpatialInertia, UnitInertia
 
-from rrr_drake.drake_model import ModelNames, make_plant
-from rrr_drake.drake_reference import DrakeReference
-from rrr_drake.drive import (
-    Drive,
+from rrr_drake.description.drive import Drive
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset
+from rrr_drake.dynamics.drives import (
     drake_actuated_accelerations,
     joint_torques,
     reflected_inertias,
     rotor_wrench,
     without_drives,
 )
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
-from rrr_drake.trajectory import preset
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.reference.drake_model import ModelNames, make_plant
+from rrr_drake.reference.drake_reference import DrakeReference
 from rrr_drake.verification import B_TOL, DEFAULT_CASES_DIR, run_verification
 
 #: Drake's mass matrix with and without rotors: the difference is exactly rho^2 I_r on the

@@ -1,8 +1,8 @@
 """The gear mesh with backlash and the rotor friction, on a standalone MultibodyPlant.
 
 A rotor body on its own revolute joint and a link on another, both about the world z axis,
-coupled by :class:`rrr_drake.gear_mesh.GearDrives` only; the plant is discrete (the step the
-closed-chain simulation uses), the rotor is actuated by a constant torque.
+coupled by :class:`rrr_drake.simulation.gear_mesh.GearDrives` only; the plant is discrete (the step
+the closed-chain simulation uses), the rotor is actuated by a constant torque.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from rrr_drake.drive import Drive
+from rrr_drake.description.drive import Drive
 from rrr_drake.errors import SimulationError
-from rrr_drake.gear_mesh import (
+from rrr_drake.simulation.gear_mesh import (
     MESH_STEP_SAFETY,
     add_rotor,
     check_time_step,

@@ -14,12 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from strategies import mechanisms, sine_paths  # noqa: E402
 
-from rrr_drake import figures as F  # noqa: E402, N812
 from rrr_drake.allocation import allocate  # noqa: E402
 from rrr_drake.cli import main  # noqa: E402
-from rrr_drake.mechanism import load_mechanism  # noqa: E402
-from rrr_drake.screw import inverse_dynamics  # noqa: E402
-from rrr_drake.trajectory import load_trajectory, preset  # noqa: E402
+from rrr_drake.description.mechanism import load_mechanism  # noqa: E402
+from rrr_drake.description.trajectory import load_trajectory, preset  # noqa: E402
+from rrr_drake.dynamics.screw import inverse_dynamics  # noqa: E402
+from rrr_drake.studies import figures as F  # noqa: E402, N812
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from cli_runner import run_cli
 
+from rrr_drake.description.trajectory import preset
 from rrr_drake.errors import InputError
 from rrr_drake.io import atomic_write_bytes, atomic_write_text, check_output_file, streamed_write
-from rrr_drake.trajectory import preset
 
 #: Rows of ``id`` on its default trajectory (the paper's move).
 N_ROWS = preset("paper").n_samples

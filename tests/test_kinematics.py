@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from sample_mechanisms import asymmetric
 
-from rrr_drake.errors import ConvergenceError, SingularityError, UnreachablePoseError
-from rrr_drake.kinematics import (
+from rrr_drake.description.mechanism import Mechanism, load_mechanism
+from rrr_drake.dynamics.kinematics import (
     check_conditioning,
     condition_number,
     forward_kinematics,
     inverse_kinematics,
     screw_jacobian,
 )
-from rrr_drake.mechanism import Mechanism, load_mechanism
+from rrr_drake.errors import ConvergenceError, SingularityError, UnreachablePoseError
 
 #: IK identities |B - O| = l1, |C - B| = l2 hold to rounding: a few ulps of 0.2-0.5 m numbers.
 IK_LENGTH_TOL = 1e-15

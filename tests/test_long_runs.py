@@ -12,11 +12,11 @@ import pytest
 from cli_runner import run_cli
 
 import rrr_drake.commands.allocate as allocate_command
-import rrr_drake.formulations as formulations
+import rrr_drake.reference.formulations as formulations
 from rrr_drake.cli import main
-from rrr_drake.formulations import torque_profile, torque_profile_blocks
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset, trajectory_to_csv
+from rrr_drake.reference.formulations import torque_profile, torque_profile_blocks
 
 #: Blocks of 7 and 37 samples: the coarsest splits, with boundaries everywhere along a preset.
 SMALL_BLOCK = 7

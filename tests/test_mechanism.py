@@ -7,8 +7,7 @@ from dataclasses import replace
 
 import pytest
 
-from rrr_drake.errors import MechanismError, RRRError
-from rrr_drake.mechanism import (
+from rrr_drake.description.mechanism import (
     PRESETS,
     Chain,
     Link,
@@ -19,6 +18,7 @@ from rrr_drake.mechanism import (
     parse_mechanism_toml,
     preset_path,
 )
+from rrr_drake.errors import MechanismError, RRRError
 
 #: The presets store base/attach points as 17-digit decimals of r (cos a, sin a); reading them
 #: back, the radius agrees with the nominal value to a few ulps of 0.25 m (m) ...
@@ -365,7 +365,7 @@ def test_a_common_attach_point_makes_J_rank_2():
     points moved onto one another in steps, cond(J) grows without bound."""
     import numpy as np
 
-    from rrr_drake.kinematics import condition_number, inverse_kinematics, screw_jacobian
+    from rrr_drake.dynamics.kinematics import condition_number, inverse_kinematics, screw_jacobian
 
     mech = parse_mechanism_toml(GOOD)
     conds = []

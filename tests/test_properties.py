@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from lagrange_reference import lagrange_b, power_balance_b_dot_xi
 from strategies import mechanisms, states
 
-from rrr_drake.kinematics import forward_kinematics, inverse_kinematics, screw_jacobian
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.dynamics.kinematics import forward_kinematics, inverse_kinematics, screw_jacobian
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 
 SETTINGS = settings(
     max_examples=15,
@@ -123,8 +123,8 @@ DRAKE_TOL = 1.0e-11
 @settings(SETTINGS, max_examples=8)
 @given(data=st.data(), mech=mechanisms())
 def test_b_matches_drake(data, mech):
-    from rrr_drake.drake_reference import DrakeReference
-    from rrr_drake.trajectory import Trajectory
+    from rrr_drake.description.trajectory import Trajectory
+    from rrr_drake.reference.drake_reference import DrakeReference
 
     x, xi, xi_dot, wrench = data.draw(states(mech, n_samples=3))
     dyn = inverse_dynamics(mech, x, xi, xi_dot, wrench, continuous=False)

@@ -21,8 +21,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from rrr_drake.checks import CheckResult  # noqa: E402
 from rrr_drake.cli import main  # noqa: E402
+from rrr_drake.description.mechanism import load_mechanism  # noqa: E402
+from rrr_drake.description.trajectory import preset as trajectory_preset  # noqa: E402
 from rrr_drake.document import Figure, Para, Table, render_html  # noqa: E402
-from rrr_drake.mechanism import load_mechanism  # noqa: E402
 from rrr_drake.report import check_counts, describe_counts, section_agreement  # noqa: E402
 from rrr_drake.report.agreement import plot_b  # noqa: E402
 from rrr_drake.report.allocation import (  # noqa: E402
@@ -40,8 +41,7 @@ from rrr_drake.report.simulation import (  # noqa: E402
     plot_preload_deviation,
 )
 from rrr_drake.report.workspace import section_conditioning  # noqa: E402
-from rrr_drake.sim_studies import critically_damped_decay  # noqa: E402
-from rrr_drake.trajectory import preset as trajectory_preset  # noqa: E402
+from rrr_drake.studies.sim_studies import critically_damped_decay  # noqa: E402
 
 SECTIONS = (
     "conventions",

@@ -4,7 +4,7 @@ Independent checks:
 
 * the closed form T = 2 sqrt(L / a_max) of a straight line under one binding limit, and the
   exact bang-bang time under a varying limit whose accelerations come from the capability's
-  zonotope half-spaces (:mod:`rrr_drake.capability`), which share nothing with the stage
+  zonotope half-spaces (:mod:`rrr_drake.studies.capability`), which share nothing with the stage
   projection or TOPP-RA;
 * the convex programme (torques as variables, Clarabel) against TOPP-RA (projected rows,
   toppra's Seidel LPs) on the same discretised problem;
@@ -22,15 +22,25 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from rrr_drake.capability import acceleration_halfspaces, ray_length, rest_dynamics
-from rrr_drake.drive import gear_ratios, motor_speed_limits, motor_torque_limits, motor_torques
+from rrr_drake.description.mechanism import Link, load_mechanism
+from rrr_drake.description.trajectory import (
+    Trajectory,
+    parse_trajectory_csv,
+    preset,
+    trajectory_to_csv,
+)
+from rrr_drake.dynamics.drives import (
+    gear_ratios,
+    motor_speed_limits,
+    motor_torque_limits,
+    motor_torques,
+)
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.errors import AllocationError, TrajectoryError
-from rrr_drake.mechanism import Link, load_mechanism
 from rrr_drake.retime import GRID_MIN, RetimeSettings, certify, retime, retime_path
 from rrr_drake.retime.path import straight_line
 from rrr_drake.retime.solve import AGREE_REL, travel_time
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import Trajectory, parse_trajectory_csv, preset, trajectory_to_csv
+from rrr_drake.studies.capability import acceleration_halfspaces, ray_length, rest_dynamics
 
 ASYM = Path(__file__).parent / "mechanisms" / "asym4-geared-limits.toml"
 

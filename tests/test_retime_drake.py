@@ -12,7 +12,7 @@ import re
 import numpy as np
 from cli_runner import run_cli
 
-from rrr_drake.trajectory import point_to_point, trajectory_to_csv
+from rrr_drake.description.trajectory import point_to_point, trajectory_to_csv
 
 #: The contract: tracking within 0.5 mm.
 TRACKING_MM = 0.5

@@ -1,7 +1,7 @@
 """Inverse dynamics (Eq. 9-16) and min-norm torques (Eq. 17-19) against independent derivations.
 
-The reference for ``b`` here does not use :mod:`rrr_drake.screw`: it is d'Alembert's principle
-in generalised coordinates x = (x, y, phi),
+The reference for ``b`` here does not use :mod:`rrr_drake.dynamics.screw`: it is d'Alembert's
+principle in generalised coordinates x = (x, y, phi),
 
 .. math:: b = \\sum_{bodies} J_{body}^T (m (a_c - g), I \\alpha) - F_{ext},
 
@@ -21,16 +21,16 @@ import pytest
 import scipy.optimize
 from sample_mechanisms import asymmetric
 
-from rrr_drake.errors import SingularityError, UnreachablePoseError
-from rrr_drake.kinematics import condition_number, inverse_kinematics
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import (
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import constant_acceleration
+from rrr_drake.dynamics.kinematics import condition_number, inverse_kinematics
+from rrr_drake.dynamics.screw import (
     SampleInverseDynamics,
     inverse_dynamics,
     kinetic_energy,
     min_norm_torques,
 )
-from rrr_drake.trajectory import constant_acceleration
+from rrr_drake.errors import SingularityError, UnreachablePoseError
 
 #: Time step of the central differences along the trajectory, s. The test trajectory has
 #: frequencies <= 25 rad/s, so omega h <= 0.025 and the 8th-order truncation (omega h)^8 / 3150
@@ -433,7 +433,7 @@ KERNEL_TOL = 1.0e-13
 
 @pytest.mark.parametrize("n", [3, 4, 5])
 def test_fused_kernel_matches_the_paper_form_jacobian(n):
-    from rrr_drake.kinematics import inverse_kinematics, screw_jacobian
+    from rrr_drake.dynamics.kinematics import inverse_kinematics, screw_jacobian
 
     mech = asymmetric(n)
     rng = np.random.default_rng(77 + n)

@@ -9,8 +9,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from rrr_drake.checks import KINDS, CheckResult
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import (
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset
+from rrr_drake.simulation import Gains, make_plan, task_space_inertia
+from rrr_drake.studies.sim_checks import study_data, verification_checks
+from rrr_drake.studies.sim_studies import (
     CONVERGENCE_STEPS,
     DEFAULT_PULSE,
     LEADING_TERM_TOL,
@@ -21,11 +24,7 @@ from rrr_drake.sim_studies import (
     linear_error_response,
     observed_orders,
     relative_tip_acceleration,
-    study_data,
-    verification_checks,
 )
-from rrr_drake.simulation import Gains, make_plan, task_space_inertia
-from rrr_drake.trajectory import preset
 
 #: Orders of an exact power law come back to rounding.
 ORDER_ATOL = 1e-12

@@ -11,21 +11,11 @@ import pytest
 from sample_mechanisms import asymmetric
 
 from rrr_drake.allocation import null_direction
-from rrr_drake.drake_model import ModelNames, make_plant
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset, trajectory_to_csv
+from rrr_drake.dynamics.kinematics import inverse_kinematics, screw_jacobian
 from rrr_drake.errors import SimulationError
-from rrr_drake.kinematics import inverse_kinematics, screw_jacobian
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import (
-    DECAY_GAINS,
-    DECAY_OFFSET,
-    DECAY_STEP,
-    DECAY_TOL,
-    LEADING_TERM_TOL,
-    TORQUE_CHECK_RTOL,
-    applied_torque_check,
-    decay_deviation,
-    relative_tip_acceleration,
-)
+from rrr_drake.reference.drake_model import ModelNames, make_plant
 from rrr_drake.simulation import (
     ActualKinematics,
     AllocationSettings,
@@ -39,7 +29,17 @@ from rrr_drake.simulation import (
     step_count,
 )
 from rrr_drake.simulation.controllers import step_index
-from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.studies.sim_studies import (
+    DECAY_GAINS,
+    DECAY_OFFSET,
+    DECAY_STEP,
+    DECAY_TOL,
+    LEADING_TERM_TOL,
+    TORQUE_CHECK_RTOL,
+    applied_torque_check,
+    decay_deviation,
+    relative_tip_acceleration,
+)
 
 #: Drake's joint coordinates mapped back to chain poses against the closed-form IK of the same
 #: pose: the same angles to rounding, so J agrees to 1e-12 relative of |J| (~10 1/m).
@@ -423,7 +423,7 @@ def test_sampled_trajectory_gives_the_analytic_plan(mech, tmp_path):
     circle = preset("circle")
     path = tmp_path / "circle.csv"
     path.write_text(trajectory_to_csv(circle))
-    from rrr_drake.trajectory import load_trajectory
+    from rrr_drake.description.trajectory import load_trajectory
 
     sampled = load_trajectory(str(path))
     a = make_plan(mech, circle, time_step=1e-3, t_end=0.5)
@@ -450,7 +450,7 @@ def test_planned_wrench_is_applied_and_compensated(mech):
 def test_long_plan_is_allocated_in_blocks_with_the_one_call_answer(mech):
     """A plan longer than PLAN_BLOCK is allocated block by block (bounded temporaries) with
     the batch's power tie-break: the torques are the one-call allocation's to rounding."""
-    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.dynamics.screw import inverse_dynamics
     from rrr_drake.simulation.plan import PLAN_BLOCK, allocate_plan, allocate_torques
 
     traj = preset("preload")

@@ -13,10 +13,15 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import DECAY_GAINS, DECAY_OFFSET, DECAY_TOL, critically_damped_decay
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset, trajectory_to_csv
 from rrr_drake.simulation import AllocationSettings, external_urls, simulate
-from rrr_drake.trajectory import preset, trajectory_to_csv
+from rrr_drake.studies.sim_studies import (
+    DECAY_GAINS,
+    DECAY_OFFSET,
+    DECAY_TOL,
+    critically_damped_decay,
+)
 
 #: The printed max position error has 4 significant digits (:.4g): <= 5e-4 relative.
 PRINTED_RTOL = 1e-3

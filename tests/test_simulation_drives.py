@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
-from rrr_drake.drive import motor_torques
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import ENERGY_TOL
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset
+from rrr_drake.dynamics.drives import motor_torques
 from rrr_drake.simulation import csv_columns, make_plan
-from rrr_drake.trajectory import preset
+from rrr_drake.studies.sim_studies import ENERGY_TOL
 
 HERE = Path(__file__).resolve().parent
 ASYM = str(HERE / "mechanisms" / "asym4-geared-all.toml")
@@ -153,7 +153,7 @@ def test_plan_over_a_motor_torque_limit_is_refused(tmp_path, capsys):
 #: The energy balance's residual (motor work minus the kinetic energy change, the friction and
 #: mesh-damping dissipation and the mesh springs' stored energy) is held to ENERGY_TOL of the
 #: motor work: SAP's implicit step dissipates O(h), the bound of the direct-drive row sim-energy
-#: (rrr_drake.sim_studies.ENERGY_TOL, 1 %; measured 0.28 % here at h = 1e-4 s).
+#: (rrr_drake.studies.sim_studies.ENERGY_TOL, 1 %; measured 0.28 % here at h = 1e-4 s).
 #: Halving h must halve that residual (first order): R(h / 2) / R(h) within 0.5 +- 0.05, i.e. a
 #: second-order part at most 10 % of the first at h, so the balance extrapolated to h -> 0,
 #: 2 R(h / 2) - R(h), is at most 10 % of R(h). Measured 0.5008 (h = 1e-4 s -> 5e-5 s).

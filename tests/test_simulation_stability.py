@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from rrr_drake.cli import main
-from rrr_drake.mechanism import load_mechanism
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset
 from rrr_drake.simulation import Disturbance, Gains, build_simulation, make_plan, run, simulate
 from rrr_drake.simulation.drives import (
     MotorSaturation,
@@ -25,7 +26,6 @@ from rrr_drake.simulation.drives import (
     largest_accurate_step,
 )
 from rrr_drake.simulation.stability import LoopModel, period_map
-from rrr_drake.trajectory import preset
 
 HERE = Path(__file__).resolve().parent
 #: The asymmetric 4-RRR with every drive at N = 40 (no default was tuned on it).
@@ -153,7 +153,7 @@ def test_motor_saturation_is_counted_where_feedback_asks_beyond_the_limit():
     circle's first 0.1 s (held preload): the calm run saturates no step; a 5 ms platform
     kick makes the feedback ask for more, the amplifiers clip it and count the steps, and the
     run goes on."""
-    from rrr_drake.drive import motor_torques
+    from rrr_drake.dynamics.drives import motor_torques
     from rrr_drake.simulation import AllocationSettings
 
     base = load_mechanism("4rrr-geared")
@@ -185,7 +185,7 @@ def test_accuracy_step_warns_above_and_not_below():
 def test_held_pattern_crosses_nothing_at_the_largest_unwarned_step_and_at_half():
     """4rrr-geared, the 1 s preload move, held pattern: 0 crossings at the largest step that
     divides 1 s and draws no accuracy warning, and at half of it (the figure is converged)."""
-    from rrr_drake.drive_studies import backlash_run
+    from rrr_drake.studies.drive_studies import backlash_run
 
     mech = load_mechanism("4rrr-geared")
     h = 1.0 / math.ceil(1.0 / largest_accurate_step(mech))

@@ -18,14 +18,14 @@ import pytest
 from sweep_rows import assert_same_rows
 
 from rrr_drake.allocation import allocate
-from rrr_drake.capability import acceleration_capability
 from rrr_drake.cli import main
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 from rrr_drake.errors import SweepError
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
+from rrr_drake.studies.capability import acceleration_capability
+from rrr_drake.studies.workspace import conditioning_map
 from rrr_drake.sweep import designs, parse_spec, read_results, run_sweep
-from rrr_drake.trajectory import load_trajectory
-from rrr_drake.workspace import conditioning_map
 
 #: Closed-form against MathematicalProgram allocation: the interior-point torques agree with
 #: the exact ones to sqrt(solver tolerance) = 1e-5 of the sample's torque scale at worst (a
@@ -258,7 +258,7 @@ range = [0.4, 0.6]
 def test_a_five_chain_base_is_refused_before_any_work(tmp_path):
     from sample_mechanisms import asymmetric
 
-    from rrr_drake.mechanism import mechanism_to_toml
+    from rrr_drake.description.mechanism import mechanism_to_toml
 
     (tmp_path / "five.toml").write_text(mechanism_to_toml(asymmetric(5)))
     text = "base = 'five.toml'\ntrajectories = ['paper']\nsamples = 2\n"
@@ -270,8 +270,8 @@ def test_capability_column_uses_the_motor_limits(tmp_path):
     # The geared preset with a motor limit that binds (0.5 N m) and its own (1.11 N m, where
     # the output limit binds): the column against the radial LP (HiGHS, no half-spaces) at every
     # usable grid point; its minimum over the grid lies in [column, column (1 + c / K^2)].
-    from rrr_drake.capability import rest_dynamics
-    from rrr_drake.capability_certificate import LP_RTOL, radial_certificate
+    from rrr_drake.studies.capability import rest_dynamics
+    from rrr_drake.studies.capability_certificate import LP_RTOL, radial_certificate
 
     spec = parse_spec(
         """

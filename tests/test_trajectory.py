@@ -7,8 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rrr_drake.errors import RRRError, TrajectoryError
-from rrr_drake.trajectory import (
+from rrr_drake.description.trajectory import (
     CSV_COLUMNS,
     PAPER_ACCELERATION,
     PAPER_DURATION,
@@ -25,6 +24,7 @@ from rrr_drake.trajectory import (
     trajectory_to_csv,
     trapezoid_error_bound,
 )
+from rrr_drake.errors import RRRError, TrajectoryError
 
 #: Closed-form values (positions of 0.01-0.1 m, products of a few exact binary fractions):
 #: equal to a few ulps.

@@ -15,10 +15,10 @@ import pytest
 from rrr_drake import verification
 from rrr_drake.checks import KINDS, CheckResult
 from rrr_drake.cli import main
-from rrr_drake.drake_reference import DrakeReference
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import Trajectory, preset, trajectory_to_csv
 from rrr_drake.errors import RRRError
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.trajectory import Trajectory, preset, trajectory_to_csv
+from rrr_drake.reference.drake_reference import DrakeReference
 from rrr_drake.verification import (
     B_TOL,
     DEFAULT_CASES_DIR,
@@ -84,12 +84,13 @@ REQUIRED = {
 
 @pytest.fixture(autouse=True)
 def no_sim_studies(monkeypatch):
-    """Keep these tests to this suite: hide rrr_drake.sim_studies unless a test installs one."""
-    monkeypatch.delitem(sys.modules, "rrr_drake.sim_studies", raising=False)
+    """Keep these tests to this suite: hide rrr_drake.studies.sim_checks unless a test installs
+    one."""
+    monkeypatch.delitem(sys.modules, "rrr_drake.studies.sim_checks", raising=False)
     real = importlib.util.find_spec
 
     def find_spec(name, *args):
-        if name == "rrr_drake.sim_studies" and name not in sys.modules:
+        if name == "rrr_drake.studies.sim_checks" and name not in sys.modules:
             return None
         return real(name, *args)
 
@@ -240,10 +241,10 @@ def test_cli_verify_exits_1_on_a_failed_check(tmp_path, capsys):
 
 
 def _fake_sim_studies(monkeypatch, fn):
-    mod = types.ModuleType("rrr_drake.sim_studies")
-    mod.__spec__ = importlib.machinery.ModuleSpec("rrr_drake.sim_studies", None)
+    mod = types.ModuleType("rrr_drake.studies.sim_checks")
+    mod.__spec__ = importlib.machinery.ModuleSpec("rrr_drake.studies.sim_checks", None)
     mod.verification_checks = fn
-    monkeypatch.setitem(sys.modules, "rrr_drake.sim_studies", mod)
+    monkeypatch.setitem(sys.modules, "rrr_drake.studies.sim_checks", mod)
 
 
 def test_sim_studies_rows_are_grouped_by_case(monkeypatch):

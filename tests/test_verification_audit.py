@@ -1,8 +1,9 @@
 """The model audit sees what the two formulations cannot: a fault in the loader both read.
 
-Each test injects a fault into :func:`rrr_drake.mechanism.mechanism_from_dict` (the loader every
-command goes through), runs the suite's cases, and checks that the audit rows fail while the
-screw-vs-Drake cross-checks, which read the same faulty mechanism, still agree with each other.
+Each test injects a fault into :func:`rrr_drake.description.mechanism.mechanism_from_dict` (the
+loader every command goes through), runs the suite's cases, and checks that the audit rows fail
+while the screw-vs-Drake cross-checks, which read the same faulty mechanism, still agree with each
+other.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import collections
 import dataclasses
 import json
 
-import rrr_drake.mechanism as mechanism_module
+import rrr_drake.description.mechanism as mechanism_module
 import rrr_drake.verification.suite as suite
 from rrr_drake.cli import main
 from rrr_drake.errors import RRRError

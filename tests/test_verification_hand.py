@@ -21,7 +21,7 @@ import sys
 import numpy as np
 import pytest
 
-import rrr_drake.mechanism as mechanism_module
+import rrr_drake.description.mechanism as mechanism_module
 from rrr_drake.verification import DEFAULT_CASES_DIR, HAND_TAU_TOL, REPO_ROOT, load_case, run_case
 
 if sys.version_info >= (3, 11):

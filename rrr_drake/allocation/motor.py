@@ -1,13 +1,14 @@
 """The motor-shaft torque limit on an allocation (mechanisms with drives).
 
 The allocation distributes the output-side torques tau_i; with a drive, the motor must supply
-tau_motor_i = tau_i / N + I_r N thetaddot_i + friction (:func:`rrr_drake.drive.motor_torques`).
-A sample whose allocated torques need |tau_motor_i| above ``motor_torque_limit`` is made
-infeasible, with the binding reason ``motor torque limit`` naming the motor, its torque and
-the limit: the allocation's answer cannot be delivered by that motor, and the other samples
-keep theirs. (The limit is a box on tau_i, :func:`rrr_drake.drive.output_torque_bounds`; it is
-checked after the allocation, not imposed in it, so the result says where the motors fall
-short instead of quietly reshaping the preload.)
+tau_motor_i = tau_i / N + I_r N thetaddot_i + friction
+(:func:`rrr_drake.dynamics.drives.motor_torques`). A sample whose allocated torques need
+|tau_motor_i| above ``motor_torque_limit`` is made infeasible, with the binding reason ``motor
+torque limit`` naming the motor, its torque and the limit: the allocation's answer cannot be
+delivered by that motor, and the other samples keep theirs. (The limit is a box on tau_i,
+:func:`rrr_drake.dynamics.drives.output_torque_bounds`; it is checked after the allocation, not
+imposed in it, so the result says where the motors fall short instead of quietly reshaping the
+preload.)
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import dataclasses
 import numpy as np
 
 from rrr_drake.allocation.result import AllocationResult
-from rrr_drake.drive import has_drives, motor_torque_violations
+from rrr_drake.dynamics.drives import has_drives, motor_torque_violations
 
 #: The binding reason of a sample that the motor torque limit makes infeasible.
 MOTOR_LIMIT_REASON = "motor torque limit"

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.screw import min_norm_torques
 from rrr_drake.errors import AllocationError
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.screw import min_norm_torques
 
 METHODS = ("min-norm", "weighted", "min-max", "power", "power-unbounded")
 BACKENDS = ("mp", "closed-form")

@@ -33,8 +33,8 @@ from rrr_drake.allocation.strategies import (
     mp_tie_tol,
     select,
 )
+from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.errors import AllocationError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.progress import Progress
 
 

@@ -6,11 +6,11 @@ import argparse
 import math
 import sys
 
+from rrr_drake.description.mechanism import PRESETS as MECHANISM_PRESETS
+from rrr_drake.description.mechanism import Mechanism, load_mechanism
+from rrr_drake.description.trajectory import PRESETS as TRAJECTORY_PRESETS
+from rrr_drake.description.trajectory import Trajectory, load_trajectory
 from rrr_drake.errors import InputError
-from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
-from rrr_drake.mechanism import Mechanism, load_mechanism
-from rrr_drake.trajectory import PRESETS as TRAJECTORY_PRESETS
-from rrr_drake.trajectory import Trajectory, load_trajectory
 
 
 def add_mechanism(p: argparse.ArgumentParser, default: str = "4rrr") -> None:
@@ -165,7 +165,7 @@ def cond_limit(text: str) -> float:
 
 def add_max_cond(p: argparse.ArgumentParser, what: str = "stop at a pose") -> None:
     """``--max-cond C``: the cond(J) above which a pose counts as singular."""
-    from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+    from rrr_drake.dynamics.kinematics import DEFAULT_COND_LIMIT
 
     p.add_argument(
         "--max-cond",

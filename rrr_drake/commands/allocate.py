@@ -13,9 +13,9 @@ import numpy as np
 from rrr_drake import allocation
 from rrr_drake.allocation.motor import apply_motor_torque_limits, motor_torques_of
 from rrr_drake.commands import _common
-from rrr_drake.drive import has_drives
+from rrr_drake.dynamics.drives import has_drives
+from rrr_drake.dynamics.kinematics import check_conditioning
 from rrr_drake.io import atomic_write_text, csv_header, csv_rows, numbered, streamed_write
-from rrr_drake.kinematics import check_conditioning
 from rrr_drake.progress import Progress
 from rrr_drake.text import counted
 
@@ -306,7 +306,7 @@ def _block_starts(n_samples: int, *, hold: bool) -> list[int]:
 
 
 def _dynamics(mech, traj, start, stop, max_cond):
-    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.dynamics.screw import inverse_dynamics
 
     part = traj.window(start, stop)
     dyn = inverse_dynamics(mech, part.x, part.xi, part.xi_dot, part.wrench, t=traj.t, offset=start)
@@ -318,7 +318,7 @@ def _tiebreak(mech, traj, args, weights, starts) -> float | None:
     """The power tie-break of the whole run (it is relative to the batch), by a first pass."""
     if args.method not in ("power", "power-unbounded") or len(starts) == 1:
         return None
-    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.dynamics.screw import inverse_dynamics
 
     peak = 0.0
     for start, stop in zip(starts, starts[1:] + [traj.n_samples]):

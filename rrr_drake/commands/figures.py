@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rrr_drake.figures import write_figures
+    from rrr_drake.studies.figures import write_figures
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -7,13 +7,13 @@ import contextlib
 
 import numpy as np
 
-from rrr_drake import formulations
 from rrr_drake.commands import _common
-from rrr_drake.drive import has_drives, motor_torques
-from rrr_drake.formulations import torque_profile_blocks
+from rrr_drake.dynamics.drives import has_drives, motor_torques
+from rrr_drake.dynamics.kinematics import check_conditioning
 from rrr_drake.io import csv_header, csv_rows, numbered, streamed_write
-from rrr_drake.kinematics import check_conditioning
 from rrr_drake.progress import Progress
+from rrr_drake.reference import formulations
+from rrr_drake.reference.formulations import torque_profile_blocks
 from rrr_drake.text import counted
 
 HELP = "inverse dynamics (paper's screw formulation or the Drake reference), min-norm torques"

@@ -92,8 +92,8 @@ def _mm(v: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rrr_drake.description.trajectory import trajectory_to_csv
     from rrr_drake.retime.solve import AGREE_REL, RetimeSettings, active_runs, certify, retime
-    from rrr_drake.trajectory import trajectory_to_csv
 
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)

@@ -6,8 +6,8 @@ import argparse
 import sys
 
 from rrr_drake.commands import _common
-from rrr_drake.drake_model import make_sdf
 from rrr_drake.io import atomic_write_text
+from rrr_drake.reference.drake_model import make_sdf
 
 HELP = "SDFormat model of a mechanism with drake:ball_constraint loop closures"
 
@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     text = make_sdf(mech, spec=args.mechanism)
     if args.check:
-        from rrr_drake.drake_model import make_plant
+        from rrr_drake.reference.drake_model import make_plant
 
         plant, _ = make_plant(mech, sdf_text=text)
         print(

@@ -297,7 +297,7 @@ def saturation_lines(bl, limits) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rrr_drake.drive import motor_torque_limits
+    from rrr_drake.dynamics.drives import motor_torque_limits
     from rrr_drake.progress import Progress
     from rrr_drake.simulation import (
         AllocationSettings,

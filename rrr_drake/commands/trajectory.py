@@ -8,10 +8,10 @@ import argparse
 import numpy as np
 
 from rrr_drake.commands import _common
+from rrr_drake.description.trajectory import PRESETS, load_trajectory, resample, trajectory_to_csv
 from rrr_drake.errors import InputError
 from rrr_drake.io import atomic_write_text
 from rrr_drake.text import counted
-from rrr_drake.trajectory import PRESETS, load_trajectory, resample, trajectory_to_csv
 
 HELP = "write a trajectory preset (or a resampled CSV) as a trajectory CSV with every column"
 

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr_drake.capability_certificate import DIRECTIONS, LP_RTOL
 from rrr_drake.commands._common import add_mechanism, finite_float, wrote
 from rrr_drake.errors import InputError
+from rrr_drake.studies.capability_certificate import DIRECTIONS, LP_RTOL
+from rrr_drake.studies.workspace import GRID_POINT_BYTES, MAX_RESOLUTION
 from rrr_drake.text import counted
-from rrr_drake.workspace import GRID_POINT_BYTES, MAX_RESOLUTION
 
 #: ``--out`` names a directory.
 OUTPUT_DIRS = ("out",)
@@ -71,11 +71,11 @@ def _slug(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rrr_drake.capability import capability_map
-    from rrr_drake.capability_certificate import lp_check
-    from rrr_drake.capability_plots import write_workspace_figures
+    from rrr_drake.description.mechanism import load_mechanism
     from rrr_drake.io import atomic_write_text, csv_text
-    from rrr_drake.mechanism import load_mechanism
+    from rrr_drake.studies.capability import capability_map
+    from rrr_drake.studies.capability_certificate import lp_check
+    from rrr_drake.studies.capability_plots import write_workspace_figures
 
     if not args.half_width > 0:
         raise InputError(f"--half-width {args.half_width:g}: must be positive")
@@ -201,7 +201,7 @@ def _summary(m) -> dict:
 
 def _fractions(binds) -> dict:
     """Fraction of the mapped grid points where each kind of limit binds."""
-    from rrr_drake.capability import BINDS
+    from rrr_drake.studies.capability import BINDS
 
     mapped = binds != ""
     total = int(mapped.sum())

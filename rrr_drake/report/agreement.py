@@ -19,8 +19,8 @@ import numpy as np
 from rrr_drake.checks import KINDS, CheckResult
 from rrr_drake.document import Figure, Para, Section, Table, figure_png
 from rrr_drake.errors import InputError
-from rrr_drake.figures import legend_outside, pyplot
 from rrr_drake.report.common import fmt
+from rrr_drake.studies.figures import legend_outside, pyplot
 from rrr_drake.text import counted
 
 #: The kind shown for a row of a verify JSON written before rows had a kind.

@@ -6,12 +6,12 @@ import dataclasses
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.document import Figure, Para, Section, Table, figure_png
-from rrr_drake.figures import legend_outside, pyplot
-from rrr_drake.mechanism import Mechanism
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.report.common import fmt
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import Trajectory
+from rrr_drake.studies.figures import legend_outside, pyplot
 
 #: Weights of the 'weighted' strategy in the report: motors 2 and 4 count double, to show
 #: how W1 moves load between motors (any positive diagonal is allowed).
@@ -132,7 +132,7 @@ def _loaded_preload_figure(mech: Mechanism, traj: Trajectory) -> Figure:
 def section_allocation(mech: Mechanism, trajs: dict[str, Trajectory]) -> tuple[Section, str]:
     """Allocation strategies side by side and the paper's Fig. 2-5; returns the solver name."""
     from rrr_drake.allocation import allocate, summarize
-    from rrr_drake.figures import (
+    from rrr_drake.studies.figures import (
         COUNTERPART_TRAJECTORY,
         FIG45_TAU_MIN,
         FIG45_TRAJECTORY,

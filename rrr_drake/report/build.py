@@ -7,9 +7,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset as trajectory_preset
 from rrr_drake.document import Para, Section, write_document
 from rrr_drake.errors import InputError
-from rrr_drake.mechanism import load_mechanism
 from rrr_drake.progress import Progress
 from rrr_drake.report.agreement import (
     check_counts,
@@ -24,7 +25,6 @@ from rrr_drake.report.drives import section_drives
 from rrr_drake.report.environment import section_environment
 from rrr_drake.report.simulation import section_simulation
 from rrr_drake.report.workspace import section_conditioning
-from rrr_drake.trajectory import preset as trajectory_preset
 from rrr_drake.verification.cases import case_files
 
 TITLE = "rrr_drake: compare-formulations report"

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.document import Figure, Para, Section, Table, figure_png
-from rrr_drake.figures import legend_outside, pyplot
-from rrr_drake.mechanism import Mechanism
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 from rrr_drake.report.common import fmt
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
-from rrr_drake.trajectory import Trajectory
+from rrr_drake.studies.figures import legend_outside, pyplot
 
 
 def section_3v4(mechs: dict[str, Mechanism], traj: Trajectory) -> Section:

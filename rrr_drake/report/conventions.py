@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.document import Para, Section, Table
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.report.common import fmt, fmt_desc
-from rrr_drake.trajectory import Trajectory
 
 
 def _pair(v) -> str:

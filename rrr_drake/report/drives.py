@@ -8,14 +8,14 @@ from rrr_drake.document import Para, Section, Table
 
 
 def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
-    """The study of :mod:`rrr_drake.drive_studies` with its reading.
+    """The study of :mod:`rrr_drake.studies.drive_studies` with its reading.
 
     Args:
         quick: only the circle's min-norm and held-pattern runs (those of the verification rows).
         bisection: add the bisection of the smallest preload with zero crossings (about 50
             geared runs, minutes); without it the section says how to get it.
     """
-    from rrr_drake.drive_studies import (
+    from rrr_drake.studies.drive_studies import (
         MOVES,
         SCENARIOS,
         STUDY_HEADER,
@@ -83,7 +83,7 @@ def section_drives(*, quick: bool = False, bisection: bool = False) -> Section:
 
 
 def _bisection_table(moves, scenarios, bisect) -> Table:
-    from rrr_drake.drive_studies import STUDY_TIME_STEPS
+    from rrr_drake.studies.drive_studies import STUDY_TIME_STEPS
 
     rows = []
     for move in moves:

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.document import Figure, Link, Para, Section, Table, figure_png
-from rrr_drake.figures import legend_outside, pyplot
 from rrr_drake.report.common import fmt, plain
+from rrr_drake.studies.figures import legend_outside, pyplot
 
 #: Scale of the preload plot's axis: mu - mu_min is shown in nN m (1e-9 N m). On the preload
 #: move the plan holds mu on its floor and the simulated preload stays within ~1 nN m of it.
@@ -69,8 +69,8 @@ def decay_figure(runs: Sequence[DecayRun], *, w: float, e0):
     """The matplotlib Figure of :func:`decay_blocks`: each run's error / e0 against the closed
     form (top), their difference in % of e0 with the check's band (bottom), one column per
     axis x, y, phi the run starts off."""
-    from rrr_drake.sim_studies import DECAY_TOL
-    from rrr_drake.sim_studies import critically_damped_decay as decay
+    from rrr_drake.studies.sim_studies import DECAY_TOL
+    from rrr_drake.studies.sim_studies import critically_damped_decay as decay
 
     axes_e0 = _offset_axes(e0)
     plt = pyplot()
@@ -113,16 +113,16 @@ def decay_figure(runs: Sequence[DecayRun], *, w: float, e0):
 def decay_blocks(runs: Sequence[DecayRun], *, w: float, e0) -> list:
     """Each run's error against the closed-form decay: a figure and a table of deviations.
 
-    The closed form is :func:`rrr_drake.sim_studies.critically_damped_decay`, the band the
-    simulation's check allows :data:`rrr_drake.sim_studies.DECAY_TOL` (of e0).
+    The closed form is :func:`rrr_drake.studies.sim_studies.critically_damped_decay`, the band the
+    simulation's check allows :data:`rrr_drake.studies.sim_studies.DECAY_TOL` (of e0).
 
     Args:
         runs: one per controller (e.g. computed-torque and feedforward-pd).
         w: the closed loop's natural frequency, rad/s.
         e0: the initial offset in x (m), y (m) and phi (rad); an axis with e0 = 0 is left out.
     """
-    from rrr_drake.sim_studies import DECAY_TOL
-    from rrr_drake.sim_studies import critically_damped_decay as decay
+    from rrr_drake.studies.sim_studies import DECAY_TOL
+    from rrr_drake.studies.sim_studies import critically_damped_decay as decay
 
     axes_e0 = _offset_axes(e0)
     fig = decay_figure(runs, w=w, e0=e0)
@@ -161,8 +161,8 @@ def plot_preload_deviation(ax, pl: dict) -> float:
     """Planned, commanded and reaction-rebuilt preload as mu - mu_min, in nN m; returns mu_min.
 
     Args:
-        pl: the ``preload`` entry of :func:`rrr_drake.sim_studies.study_data` (t, mu_plan, mu,
-            mu_reaction).
+        pl: the ``preload`` entry of :func:`rrr_drake.studies.sim_checks.study_data` (t, mu_plan,
+            mu, mu_reaction).
     """
     mu_min = float(np.nanmin(pl["mu_plan"]))
     k = PRELOAD_AXIS_SCALE
@@ -194,10 +194,10 @@ def _preload_figure(pl: dict) -> Figure:
 
 def _replays(out_dir: Path) -> tuple[list, list[Path]]:
     """One offline Meshcat replay per controller on the paper move: links and the files."""
+    from rrr_drake.description.mechanism import load_mechanism
+    from rrr_drake.description.trajectory import preset as trajectory_preset
     from rrr_drake.io import atomic_write_text
-    from rrr_drake.mechanism import load_mechanism
     from rrr_drake.simulation import CONTROLLERS, export_html, simulate
-    from rrr_drake.trajectory import preset as trajectory_preset
 
     mech = load_mechanism("4rrr")
     traj = trajectory_preset("paper")
@@ -217,11 +217,12 @@ def section_simulation(
 ) -> tuple[Section, list[Path]]:
     """Simulated runs; returns the section and the replay files it wrote.
 
-    The studies come from :func:`rrr_drake.sim_studies.study_data`; where it has a ``decay``
+    The studies come from :func:`rrr_drake.studies.sim_checks.study_data`; where it has a ``decay``
     entry (t, e0 (m, m, rad), w (rad/s) and per controller ``error``, see :func:`decay_runs`),
     the decay of that offset start is drawn against the closed form after the disturbance.
     """
-    from rrr_drake.sim_studies import LOOP_GAP_MAX, LOOP_PREDICTION_TOL, study_data
+    from rrr_drake.studies.sim_checks import study_data
+    from rrr_drake.studies.sim_studies import LOOP_GAP_MAX, LOOP_PREDICTION_TOL
 
     plt = pyplot()
     s = Section("simulation", "Simulated runs in Drake")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.document import Figure, Section, Table, figure_png
-from rrr_drake.figures import pyplot
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.report.common import fmt
+from rrr_drake.studies.figures import pyplot
 
 #: Half width of the conditioning map, m: the presets reach about 0.2 m from the centre.
 CONDITIONING_HALF_WIDTH = 0.2
@@ -16,11 +16,11 @@ CONDITIONING_HALF_WIDTH = 0.2
 def capability_figures(mechs: dict[str, Mechanism], *, resolution: int) -> list[Figure]:
     """Acceleration-capability maps of the 3-RRR and the 4-RRR on one colour scale.
 
-    From :func:`rrr_drake.capability.capability_map` over the conditioning map's grid, drawn by
-    :func:`rrr_drake.capability_plots.compare_figure`.
+    From :func:`rrr_drake.studies.capability.capability_map` over the conditioning map's grid, drawn
+    by :func:`rrr_drake.studies.capability_plots.compare_figure`.
     """
-    from rrr_drake.capability import capability_map
-    from rrr_drake.capability_plots import compare_figure
+    from rrr_drake.studies.capability import capability_map
+    from rrr_drake.studies.capability_plots import compare_figure
 
     maps = [
         capability_map(mechs[k], half_width=CONDITIONING_HALF_WIDTH, resolution=resolution)
@@ -44,7 +44,7 @@ def capability_figures(mechs: dict[str, Mechanism], *, resolution: int) -> list[
 def section_conditioning(mechs: dict[str, Mechanism], *, resolution: int) -> Section:
     """log10 cond(J) maps of both presets, with the 3-RRR's singular curve, a table, and the
     capability maps (:func:`capability_figures`)."""
-    from rrr_drake.workspace import conditioning_map
+    from rrr_drake.studies.workspace import conditioning_map
 
     plt = pyplot()
     s = Section("conditioning", "Workspace conditioning")

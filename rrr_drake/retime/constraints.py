@@ -16,7 +16,7 @@ At each stage the motors may supply any output torques tau with J^T tau = b(u, x
 
 * |tau_i| <= (1 - F) torque_limit_i (output side);
 * |tau_motor_i| <= (1 - F) motor_torque_limit_i with tau_motor = tau/N + I_r N thetaddot +
-  friction (:func:`rrr_drake.drive.motor_torques`), affine in (tau, u, x);
+  friction (:func:`rrr_drake.dynamics.drives.motor_torques`), affine in (tau, u, x);
 * N |thetadot_i| <= (1 - F) motor_speed_limit_i, that is x <= x_max(s);
 * with a preload (4 chains): mu = B^T tau >= mu_min (B of
   :func:`rrr_drake.allocation.null_direction`);
@@ -28,7 +28,7 @@ by Fourier-Motzkin gives the exact feasible set of (u, x) per stage as half-plan
 ``a u + b x + c <= 0`` (:func:`project`), the form TOPP-RA takes.
 
 Friction: the drive's law (smooth Coulomb c tanh(omega / omega_s) plus viscous d omega at the
-motor rate omega = N thetadot, :func:`rrr_drake.drive.friction_at_motor`) is a function of
+motor rate omega = N thetadot, :func:`rrr_drake.dynamics.drives.friction_at_motor`) is a function of
 s' = sqrt(x), not affine in x, so it enters at a given velocity profile ``sd`` (zero at the two
 ends, where the motion is at rest); the solvers iterate it to a fixed point
 (:func:`rrr_drake.retime.solve.retime`).
@@ -41,11 +41,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake.allocation import null_direction
-from rrr_drake.drive import gear_ratios, motor_speed_limits, motor_torque_limits, motor_torques
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.drives import (
+    gear_ratios,
+    motor_speed_limits,
+    motor_torque_limits,
+    motor_torques,
+)
+from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 from rrr_drake.errors import AllocationError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.retime.path import Path
-from rrr_drake.screw import inverse_dynamics, min_norm_torques
 
 #: A row whose coefficient on mu is below this (|B| = 1, rows have coefficients of order 1)
 #: does not involve mu; the same threshold as the allocation's (ZERO_SLOPE there).

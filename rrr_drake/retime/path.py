@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.errors import TrajectoryError
-from rrr_drake.trajectory import Trajectory
 
 #: rho, m per rad: a rotation of the platform counts as the arc of a point this far from O'
 #: (the platform radius of the presets, 50 mm). Any positive value gives the same optimum.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rrr_drake.drive import has_drives, motor_torque_limits, motor_torques
+from rrr_drake.dynamics.drives import has_drives, motor_torque_limits, motor_torques
 from rrr_drake.retime.solve import RetimeResult
 
 
@@ -55,7 +55,7 @@ def torques_against_limits(ax_out, ax_motor, mech, result: RetimeResult, tau: np
     if ax_motor is None or not has_drives(mech):
         return
     tr = result.trajectory
-    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.dynamics.screw import inverse_dynamics
 
     dyn = inverse_dynamics(mech, tr.x, tr.xi, tr.xi_dot, tr.wrench)
     K = tau.shape[0]

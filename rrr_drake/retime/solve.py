@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake.allocation import PAPER_PRELOAD_MIN
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.errors import AllocationError, ConvergenceError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.progress import Progress
 from rrr_drake.retime.constraints import (
     Limits,
@@ -28,7 +29,6 @@ from rrr_drake.retime.constraints import (
 )
 from rrr_drake.retime.path import GRID_DEFAULT, Path, path_from_trajectory
 from rrr_drake.retime.topp_ra import solve_toppra
-from rrr_drake.trajectory import Trajectory
 
 ALLOCATIONS = ("feasible", "power")
 

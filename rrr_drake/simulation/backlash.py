@@ -6,8 +6,8 @@ Per motor, from the per-step flank (+1, -1, 0 inside the gap) and mesh torque:
   between do not count; leaving the gap onto the flank it left is not a crossing);
 * the **time in the gap** is h times the number of steps with flank 0;
 * the **impact torque** is the largest |tau_mesh| within one period 2 pi / omega of the mesh
-  mode (omega = sqrt(k / J_eff), :func:`rrr_drake.gear_mesh.mesh_frequency`) after a contact
-  that starts from inside the gap: the undamped collision's spring peaks a quarter period
+  mode (omega = sqrt(k / J_eff), :func:`rrr_drake.simulation.gear_mesh.mesh_frequency`) after a
+  contact that starts from inside the gap: the undamped collision's spring peaks a quarter period
   after contact, so a period holds the impact and its first rebound, and the steady load of a
   contact that never opened is not counted. 0 when the gap never closes onto a flank.
 

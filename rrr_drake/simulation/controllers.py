@@ -3,9 +3,9 @@
 Every port is named; a controller reads the plan through the :class:`PlanSource` ports and the
 measured state through ``plant_state``, and writes ``tau`` (the n output-side torques tau_i,
 N m, at joints i1) and ``actuation`` (the n motor torques, N m). Without drives the two are the
-same. With drives (:mod:`rrr_drake.drive`) the actuation is the motor-shaft torque of the
-controller's model, ``u_m = tau / N + I_r N thetaddot + c tanh(N thetadot / omega_s) + d N
-thetadot`` (:func:`rrr_drake.drive.motor_torques`): the reflected inertia and the friction
+same. With drives (:mod:`rrr_drake.description.drive`) the actuation is the motor-shaft torque of
+the controller's model, ``u_m = tau / N + I_r N thetaddot + c tanh(N thetadot / omega_s) + d N
+thetadot`` (:func:`rrr_drake.dynamics.drives.motor_torques`): the reflected inertia and the friction
 included, the friction with the plant's smooth law and the model's parameters.
 
 * ``feedforward``: ``u = tau_plan(t_k)`` (the plan source's ``tau_plan`` drives the plant).
@@ -29,9 +29,9 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from rrr_drake.drive import gear_ratios, has_drives, motor_torques
+from rrr_drake.dynamics.drives import gear_ratios, has_drives, motor_torques
+from rrr_drake.dynamics.screw import SampleInverseDynamics
 from rrr_drake.errors import SimulationError
-from rrr_drake.screw import SampleInverseDynamics
 from rrr_drake.simulation.plan import Plan
 from rrr_drake.simulation.settings import Disturbance, Gains
 from rrr_drake.simulation.state import ActualKinematics
@@ -244,16 +244,16 @@ class FeedforwardPDController(_TorqueController):
 class ComputedTorqueController(_TorqueController):
     """Inverse dynamics at the measured state: u = (J(x)^T)^+ b(x, xi, a_cmd) + mu_plan B(x).
 
-    b is :func:`rrr_drake.screw.inverse_dynamics` at the measured platform pose and twist with
-    the commanded acceleration (in its one-sample form,
-    :class:`rrr_drake.screw.SampleInverseDynamics`); J and B are those of the configuration
+    b is :func:`rrr_drake.dynamics.screw.inverse_dynamics` at the measured platform pose and twist
+    with the commanded acceleration (in its one-sample form,
+    :class:`rrr_drake.dynamics.screw.SampleInverseDynamics`); J and B are those of the configuration
     Drake simulates (:class:`ActualKinematics`: the screw Jacobian at Drake's joint angles and
     its :func:`rrr_drake.allocation.null_direction`). The internal-force term keeps the plan's
     preload at the simulated pose: B(x)^T u = mu_plan exactly, whatever the tracking error,
     since range(J(x)) is orthogonal to B(x); the range part realises the commanded wrench.
     The planned external wrench is part of b (it is known); a disturbance is not.
-    With drives the actuation is :func:`rrr_drake.drive.motor_torques` of tau at the motors'
-    measured rates (the friction is that of the rotor's speed, as the plant's) and the
+    With drives the actuation is :func:`rrr_drake.dynamics.drives.motor_torques` of tau at the
+    motors' measured rates (the friction is that of the rotor's speed, as the plant's) and the
     commanded accelerations thetaddot_i (those of a_cmd).
 
     Input ports: ``plant_state``, ``x_ref``, ``xi_ref`` (connected to the plan's

@@ -9,8 +9,9 @@
 
 plus a Simulator whose :class:`RunMonitor` logs every step and stops a run that goes singular.
 The plant is built by :func:`add_plant`, apart from the controller wiring. With drives
-(:mod:`.drives`) it also holds a rotor per drive, and a :class:`~rrr_drake.gear_mesh.GearDrives`
-couples each rotor to its link i1 (plant state in, generalized forces out)::
+(:mod:`.drives`) it also holds a rotor per drive, and a
+:class:`~rrr_drake.simulation.gear_mesh.GearDrives` couples each rotor to its link i1 (plant state
+in, generalized forces out)::
 
     MultibodyPlant --state--> GearDrives --generalized_force--> applied generalized force
 """
@@ -21,10 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rrr_drake.drive import has_drives, motor_torque_limits, motor_torques
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.drives import has_drives, motor_torque_limits, motor_torques
+from rrr_drake.dynamics.kinematics import DEFAULT_COND_LIMIT
 from rrr_drake.errors import SimulationError
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.backlash import BacklashSummary
 from rrr_drake.simulation.controllers import (
     ComputedTorqueController,
@@ -98,7 +99,7 @@ def add_plant(builder, mech: Mechanism, *, time_step: float, reactions: bool):
     """
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 
-    from rrr_drake.drake_model import add_mechanism_to_plant
+    from rrr_drake.reference.drake_model import add_mechanism_to_plant
 
     config = MultibodyPlantConfig(
         time_step=time_step,
@@ -157,7 +158,7 @@ def build_simulation(
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
-    from rrr_drake.drake_model import ModelNames
+    from rrr_drake.reference.drake_model import ModelNames
 
     if controller not in CONTROLLERS:
         raise SimulationError(
@@ -324,7 +325,7 @@ def hold_steps(control_period: float | None, h: float) -> int:
 
 def impact_window_steps(mech: Mechanism, h: float) -> np.ndarray:
     """Per chain, one period 2 pi / omega of its mesh mode in steps (0 for a direct drive)."""
-    from rrr_drake.gear_mesh import mesh_frequency
+    from rrr_drake.simulation.gear_mesh import mesh_frequency
 
     out = np.zeros(mech.n, dtype=int)
     for i, c in enumerate(mech.chains):

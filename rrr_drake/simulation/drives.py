@@ -2,8 +2,8 @@
 
 With drives, each geared chain i gets a rotor body on its own revolute joint at O_i (angle
 theta_r, the motor angle); the motor's actuator acts on it, and joint i1 is passive. The rotor
-drives link i1 through :class:`rrr_drake.gear_mesh.GearDrives` (play, flank spring-damper that
-never pulls, rotor friction). A direct-drive chain in a mixed mechanism keeps an actuator on
+drives link i1 through :class:`rrr_drake.simulation.gear_mesh.GearDrives` (play, flank spring-damper
+that never pulls, rotor friction). A direct-drive chain in a mixed mechanism keeps an actuator on
 joint i1. Every actuator is added in chain order, so the plant's actuation input is the n
 motor torques u_m,i (N m at the motor shaft; tau_i at joint i1 for a direct chain).
 
@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from rrr_drake.drive import Drive
-from rrr_drake.mechanism import Mechanism
+from rrr_drake.description.drive import Drive
+from rrr_drake.description.mechanism import Mechanism
 
 
 class MotorSaturation(LeafSystem):
@@ -31,7 +31,7 @@ class MotorSaturation(LeafSystem):
     ``actuation`` (n): clip(command, -L, L) (L = inf where a motor has no limit).
 
     Args:
-        limits: (n,) per-motor limits, N m (:func:`rrr_drake.drive.motor_torque_limits`).
+        limits: (n,) per-motor limits, N m (:func:`rrr_drake.dynamics.drives.motor_torque_limits`).
     """
 
     def __init__(self, limits: np.ndarray) -> None:
@@ -53,7 +53,7 @@ class DriveBodies:
 
     Attributes:
         geared: 0-based chain indices that carry a drive, (g,).
-        drives: their :class:`~rrr_drake.drive.Drive`, in that order.
+        drives: their :class:`~rrr_drake.description.drive.Drive`, in that order.
         rotor_joints, link_joints: the rotors' joints and the joints i1 they drive, (g,).
         motor_joints: per chain, the joint its actuator turns (rotor or joint i1), (n,).
     """
@@ -86,8 +86,8 @@ def add_drive_bodies(plant, mech: Mechanism) -> DriveBodies:
 
     The plant must not be finalized yet.
     """
-    from rrr_drake.drake_model import ModelNames, add_mechanism_to_plant
-    from rrr_drake.gear_mesh import add_rotor
+    from rrr_drake.reference.drake_model import ModelNames, add_mechanism_to_plant
+    from rrr_drake.simulation.gear_mesh import add_rotor
 
     names = ModelNames(mech.n)
     model = add_mechanism_to_plant(plant, mech, explicit_rotors=True)
@@ -122,9 +122,9 @@ def check_drive_step(mech: Mechanism, time_step: float) -> None:
 
     Raises:
         SimulationError: one line naming the drive (see
-            :func:`rrr_drake.gear_mesh.check_time_step`).
+            :func:`rrr_drake.simulation.gear_mesh.check_time_step`).
     """
-    from rrr_drake.gear_mesh import check_time_step
+    from rrr_drake.simulation.gear_mesh import check_time_step
 
     geared = [i for i, c in enumerate(mech.chains) if c.drive is not None]
     if geared:
@@ -137,8 +137,8 @@ def check_drive_step(mech: Mechanism, time_step: float) -> None:
 
 def drive_step_warning(mech: Mechanism, time_step: float) -> str | None:
     """One line when ``time_step`` is stable but above a mesh's accuracy step
-    (:func:`rrr_drake.gear_mesh.accurate_time_step`), else None."""
-    from rrr_drake.gear_mesh import ACCURACY_H_OMEGA, accurate_time_step
+    (:func:`rrr_drake.simulation.gear_mesh.accurate_time_step`), else None."""
+    from rrr_drake.simulation.gear_mesh import ACCURACY_H_OMEGA, accurate_time_step
 
     for i, c in enumerate(mech.chains, start=1):
         if c.drive is None:
@@ -156,7 +156,7 @@ def drive_step_warning(mech: Mechanism, time_step: float) -> str | None:
 
 def largest_accurate_step(mech: Mechanism) -> float:
     """The smallest accuracy step over the drives, s (inf without drives)."""
-    from rrr_drake.gear_mesh import accurate_time_step
+    from rrr_drake.simulation.gear_mesh import accurate_time_step
 
     steps = [
         accurate_time_step(c.drive, float(mech.I1_proximal[i]))
@@ -167,9 +167,9 @@ def largest_accurate_step(mech: Mechanism) -> float:
 
 
 def make_gear_drives(plant, mech: Mechanism, bodies: DriveBodies):
-    """The :class:`~rrr_drake.gear_mesh.GearDrives` of a finalized plant (its stability check
-    runs here: a time step above a mesh's limit raises SimulationError before any run)."""
-    from rrr_drake.gear_mesh import gear_drives_for
+    """The :class:`~rrr_drake.simulation.gear_mesh.GearDrives` of a finalized plant (its stability
+    check runs here: a time step above a mesh's limit raises SimulationError before any run)."""
+    from rrr_drake.simulation.gear_mesh import gear_drives_for
 
     return gear_drives_for(
         plant,

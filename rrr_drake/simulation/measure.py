@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.errors import SimulationError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.state import ActualKinematics
 
 
@@ -65,7 +65,7 @@ class StepMeasurements:
     """Evaluate :class:`StepMeasurement` from the plant's context and the applied torques."""
 
     def __init__(self, plant, mech: Mechanism, kinematics: ActualKinematics, *, reactions: bool):
-        from rrr_drake.drake_model import ModelNames
+        from rrr_drake.reference.drake_model import ModelNames
 
         names = ModelNames(mech.n)
         self.plant, self.mech, self.kinematics = plant, mech, kinematics

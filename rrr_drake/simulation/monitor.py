@@ -64,7 +64,7 @@ class RunMonitor:
         tau_port: the output port of the commanded output-side torques tau_i (the controller's
             ``tau``), or None when the actuation is tau itself.
         drives, gear: with drives, the :class:`~rrr_drake.simulation.drives.DriveBodies` and
-            the :class:`~rrr_drake.gear_mesh.GearDrives` system whose outputs are logged.
+            the :class:`~rrr_drake.simulation.gear_mesh.GearDrives` system whose outputs are logged.
         divergence: stop a run whose tracking error passes the divergence bounds (feedback).
         command_port: the output port of the unsaturated motor commands (motor limits), or
             None; limits: the per-motor limits, (n,), N m.

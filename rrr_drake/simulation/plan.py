@@ -13,10 +13,11 @@ import numpy as np
 
 from rrr_drake import allocation as _allocation
 from rrr_drake.allocation.motor import apply_motor_torque_limits
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.dynamics.kinematics import DEFAULT_COND_LIMIT, check_conditioning
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.errors import SimulationError, TrajectoryError
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT, check_conditioning
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.screw import inverse_dynamics
 from rrr_drake.simulation.settings import (
     DEFAULT_MAX_STEPS,
     DEFAULT_TIME_STEP,
@@ -24,7 +25,6 @@ from rrr_drake.simulation.settings import (
     InfeasiblePlanError,
     step_count,
 )
-from rrr_drake.trajectory import Trajectory
 
 #: Samples per block when the plan's inverse dynamics is evaluated: bounds the temporaries of a
 #: long plan (the kernel's outputs are ~90 floats per sample) to a few MB.

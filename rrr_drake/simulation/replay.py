@@ -10,8 +10,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.errors import SimulationError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.log import SimulationResult
 
 #: Playback of the HTML animation: at least this long (s), at this frame rate; a run shorter
@@ -80,8 +80,8 @@ def export_html(mech: Mechanism, result: SimulationResult) -> tuple[str, float]:
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
     from pydrake.systems.framework import DiagramBuilder
 
-    from rrr_drake.drake_model import add_mechanism_to_plant
-    from rrr_drake.drive import has_drives
+    from rrr_drake.dynamics.drives import has_drives
+    from rrr_drake.reference.drake_model import add_mechanism_to_plant
     from rrr_drake.simulation.drives import add_drive_bodies
 
     rp = result.replay

@@ -7,14 +7,15 @@ import time
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.dynamics.kinematics import DEFAULT_COND_LIMIT
 from rrr_drake.errors import (
     AllocationError,
     SimulationError,
     SingularityError,
     UnreachablePoseError,
 )
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.simulation.diagram import SimulationSetup, build_simulation
 from rrr_drake.simulation.drives import check_drive_step
 from rrr_drake.simulation.log import SimulationResult
@@ -27,7 +28,6 @@ from rrr_drake.simulation.settings import (
     Disturbance,
     Gains,
 )
-from rrr_drake.trajectory import Trajectory
 
 #: What a failing step raises: Drake's solver errors, and the controllers' own physics at a
 #: state the model cannot handle (unreachable pose, singular J).
@@ -146,7 +146,7 @@ def realtime_factor(
     Only the stepping is timed (the plan and the build are not); every per-step measurement
     and the CSV row (written to the null device) are included, as in ``rrr-drake simulate``.
     """
-    from rrr_drake.trajectory import preset
+    from rrr_drake.description.trajectory import preset
 
     traj = preset(trajectory)
     with open(os.devnull, "w") as sink:

@@ -73,7 +73,7 @@ def loop_model(mech, model, J: np.ndarray, Lam: np.ndarray, *, controller: str) 
         J: (n, 3) the screw Jacobian there (thetadot = J xi); Lam: (3, 3) the model's task-space
             inertia of links and platform there.
     """
-    from rrr_drake.drive import gear_ratios, reflected_inertias
+    from rrr_drake.dynamics.drives import gear_ratios, reflected_inertias
 
     n = mech.n
     geared = np.array([c.drive is not None for c in mech.chains])
@@ -285,7 +285,7 @@ def gains_for(
         SimulationError: the requested bandwidth is unstable (one line, see
             :meth:`LoopStability.check`).
     """
-    from rrr_drake.drive import has_drives
+    from rrr_drake.dynamics.drives import has_drives
     from rrr_drake.simulation.settings import FEEDBACK_CONTROLLERS, Gains
 
     if controller not in FEEDBACK_CONTROLLERS or not has_drives(mech):

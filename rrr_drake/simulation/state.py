@@ -13,10 +13,10 @@ import numpy as np
 
 from rrr_drake.allocation import null_basis, null_direction
 from rrr_drake.allocation.problem import RANK_TOL
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.kinematics import ChainPoses
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.errors import SimulationError, UnreachablePoseError
-from rrr_drake.kinematics import ChainPoses
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.screw import inverse_dynamics
 from rrr_drake.text import format_pose
 
 
@@ -35,7 +35,7 @@ class StateMap:
 
     @staticmethod
     def of(plant, n: int) -> StateMap:
-        from rrr_drake.drake_model import ModelNames
+        from rrr_drake.reference.drake_model import ModelNames
 
         names = ModelNames(n)
         pj = plant.GetJointByName(names.planar_joint)
@@ -93,7 +93,7 @@ class ActualKinematics:
 
     Row i of J is the actuation wrench of chain i along link i2 as Drake has it (the line
     through B_i and the tip of link i2, at Drake's joint angles), over J_theta_i, from
-    :func:`rrr_drake.kinematics.screw_jacobian`; for 4 chains B is
+    :func:`rrr_drake.dynamics.kinematics.screw_jacobian`; for 4 chains B is
     :func:`rrr_drake.allocation.null_direction` of that J (det [J B] > 0), for more the null
     basis (n, n - 3) of :func:`rrr_drake.allocation.null_basis` against ``reference``.
     """
@@ -133,8 +133,8 @@ class ActualKinematics:
     def __call__(self, q: np.ndarray):
         """(J (n, 3), J_theta (n,), B (n,) or None) at positions ``q``.
 
-        The operations of :func:`rrr_drake.kinematics.screw_jacobian` on :meth:`poses` and of
-        :func:`rrr_drake.allocation.null_direction`, in scalar arithmetic for the one sample
+        The operations of :func:`rrr_drake.dynamics.kinematics.screw_jacobian` on :meth:`poses` and
+        of :func:`rrr_drake.allocation.null_direction`, in scalar arithmetic for the one sample
         (equal to rounding; the per-step path of the controllers and the monitor).
         """
         key = q.tobytes()

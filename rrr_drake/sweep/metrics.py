@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.errors import RRRError, SingularityError, UnreachablePoseError
-from rrr_drake.mechanism import Mechanism
 from rrr_drake.sweep.spec import Design, SweepSpec, WorkspaceGrid
-from rrr_drake.trajectory import Trajectory
 
 #: Status of a row: every metric computed; a chain cannot reach a pose of the trajectory; the
 #: trajectory passes a singular pose (cond(J) above the inverse-dynamics limit); the Drake run
@@ -63,7 +63,7 @@ def workspace_metrics(mech: Mechanism, ws: WorkspaceGrid) -> dict:
     with cond(J) <= cond_limit over all grid points; the capabilities: their minimum over the
     usable points (the acceleration every usable pose guarantees), m/s^2, NaN if none.
     """
-    from rrr_drake.capability import capability_map
+    from rrr_drake.studies.capability import capability_map
 
     m = capability_map(
         mech, half_width=ws.half_width, resolution=ws.resolution, phi=ws.phi,
@@ -93,8 +93,8 @@ def trajectory_metrics(mech: Mechanism, traj: Trajectory) -> dict:
         UnreachablePoseError, SingularityError: the design cannot move this trajectory.
     """
     from rrr_drake.allocation import allocate, summarize
-    from rrr_drake.kinematics import check_conditioning
-    from rrr_drake.screw import inverse_dynamics, min_norm_torques
+    from rrr_drake.dynamics.kinematics import check_conditioning
+    from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
 
     dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
     check_conditioning(dyn.cond, t=traj.t)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.errors import SimulationError
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.trajectory import Trajectory
 
 #: The closed-loop controller of a sweep's Drake run.
 CONTROLLER = "computed-torque"

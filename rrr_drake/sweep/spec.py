@@ -21,20 +21,20 @@ from typing import Any
 
 import numpy as np
 
-from rrr_drake.errors import MechanismError, RRRError, SweepError
-from rrr_drake.mechanism import (
+from rrr_drake.description.mechanism import (
     PRESETS as MECHANISM_PRESETS,
 )
-from rrr_drake.mechanism import (
+from rrr_drake.description.mechanism import (
     Mechanism,
     load_mechanism,
     mechanism_from_dict,
     mechanism_to_toml,
     parse_mechanism_toml,
 )
-from rrr_drake.trajectory import PRESETS as TRAJECTORY_PRESETS
-from rrr_drake.trajectory import Trajectory, load_trajectory
-from rrr_drake.workspace import MAX_RESOLUTION
+from rrr_drake.description.trajectory import PRESETS as TRAJECTORY_PRESETS
+from rrr_drake.description.trajectory import Trajectory, load_trajectory
+from rrr_drake.errors import MechanismError, RRRError, SweepError
+from rrr_drake.studies.workspace import MAX_RESOLUTION
 
 if sys.version_info >= (3, 11):
     import tomllib

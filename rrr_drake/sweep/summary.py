@@ -189,6 +189,6 @@ def pareto_title(bases, trajectories) -> str:
 
 def write_pareto(table: pa.Table, path: str | Path, *, title: str = "") -> Path:
     """``pareto.png`` (atomically)."""
-    from rrr_drake.capability_plots import save_png
+    from rrr_drake.studies.capability_plots import save_png
 
     return save_png(pareto_figure(table, title=title), path)

@@ -1,10 +1,11 @@
 """The model audit: the Drake plant as built against the mechanism file as written.
 
-Both formulations read the mechanism through the same loader (:mod:`rrr_drake.mechanism`), so
-a wrong number there (a flipped gravity, a rotated attachment, two masses swapped) makes both
-wrong alike and every cross-check passes. The audit closes that gap: it reads the mechanism
-file itself with ``tomllib`` (never through the loader, only the format's documented defaults
-are applied) and compares it with what Drake's ``MultibodyPlant`` holds:
+Both formulations read the mechanism through the same loader
+(:mod:`rrr_drake.description.mechanism`), so a wrong number there (a flipped gravity, a rotated
+attachment, two masses swapped) makes both wrong alike and every cross-check passes. The audit
+closes that gap: it reads the mechanism file itself with ``tomllib`` (never through the loader, only
+the format's documented defaults are applied) and compares it with what Drake's ``MultibodyPlant``
+holds:
 
 * ``audit-gravity``: the plant's gravity vector against the file's ``gravity`` (or the case
   file's override, read from the case file itself);
@@ -134,11 +135,11 @@ def audit_rows(
     the case's external wrench.
 
     Args:
-        ref: the case's :class:`~rrr_drake.drake_reference.DrakeReference`.
+        ref: the case's :class:`~rrr_drake.reference.drake_reference.DrakeReference`.
         case: the :class:`~rrr_drake.verification.cases.Case` (its ``mechanism_file`` and its
             case file, ``source``, read again here for the gravity override and the wrench).
         q: the tree positions of the case's samples (N, nq); points: Drake's
-            :class:`~rrr_drake.drake_reference.ChainPoints` at them.
+            :class:`~rrr_drake.reference.drake_reference.ChainPoints` at them.
         wrench: the external wrench the Drake reference was given at those samples (N, 3), or
             None.
         seen: keys of rows already reported by an earlier case (updated); a row whose key is

@@ -35,9 +35,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rrr_drake.checks import CheckResult, compare, scaled_error
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT, perp, platform_points
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.trajectory import Trajectory
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.dynamics.kinematics import DEFAULT_COND_LIMIT, perp, platform_points
 from rrr_drake.verification.audit import audit_rows, described_elbow
 from rrr_drake.verification.cases import Case
 from rrr_drake.verification.frame_checks import fd_rows, working_mode_row
@@ -132,9 +132,9 @@ def run_case(
     Raises:
         RRRError: the case cannot be evaluated (unreachable pose, model error, ...).
     """
-    from rrr_drake.drake_reference import DrakeReference
-    from rrr_drake.drive import has_drives, rotor_wrench
-    from rrr_drake.screw import inverse_dynamics, min_norm_torques
+    from rrr_drake.dynamics.drives import has_drives, rotor_wrench
+    from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
+    from rrr_drake.reference.drake_reference import DrakeReference
 
     t0 = time.perf_counter()
     mech, traj, name = case.mechanism, case.sampled(max_samples), case.name

@@ -38,11 +38,11 @@ from typing import Any
 import numpy as np
 
 import rrr_drake
+from rrr_drake.description.mechanism import PRESETS as MECHANISM_PRESETS
+from rrr_drake.description.mechanism import Mechanism, load_mechanism, preset_path
+from rrr_drake.description.trajectory import Trajectory, load_trajectory
+from rrr_drake.description.trajectory import preset as trajectory_preset
 from rrr_drake.errors import InputError
-from rrr_drake.mechanism import PRESETS as MECHANISM_PRESETS
-from rrr_drake.mechanism import Mechanism, load_mechanism, preset_path
-from rrr_drake.trajectory import Trajectory, load_trajectory
-from rrr_drake.trajectory import preset as trajectory_preset
 from rrr_drake.verification.tolerances import DEFAULT_EXPECT_COND_MIN, QUICK_MAX_SAMPLES
 
 if sys.version_info >= (3, 11):

@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from rrr_drake.checks import CheckResult, scaled_error
-from rrr_drake.kinematics import cross2
-from rrr_drake.trajectory import Trajectory
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.dynamics.kinematics import cross2
 from rrr_drake.verification.tolerances import (
     FD_ACCELERATION_TOL,
     FD_SCALE_FLOOR,
@@ -79,7 +79,7 @@ def fd_rows(
     loop at every t, so they differ from zero only by the gap that ``loop-pos`` bounds.)
 
     Args:
-        ref: the :class:`~rrr_drake.drake_reference.DrakeReference` of the case.
+        ref: the :class:`~rrr_drake.reference.drake_reference.DrakeReference` of the case.
         dr: its solve along ``traj`` (for the Drake velocities and accelerations of the points
             at the solved v, vdot).
         time_scale: s; the step is FD_STEP times this.
@@ -143,8 +143,8 @@ def working_mode_row(name: str, elbow, points) -> CheckResult:
 
     The side of B_i with respect to the directed line O_i -> C_i is the sign of
     (C_i - O_i) x (B_i - O_i) with O_i, B_i the joint axes and C_i the tip of link i2 in
-    Drake's model (``points``: :class:`~rrr_drake.drake_reference.ChainPoints` at the samples);
-    ``elbow`` (n,) says +1 (left) or -1 (right): the suite passes the mechanism file's own
+    Drake's model (``points``: :class:`~rrr_drake.reference.drake_reference.ChainPoints` at the
+    samples); ``elbow`` (n,) says +1 (left) or -1 (right): the suite passes the mechanism file's own
     values, read without the loader (:func:`~rrr_drake.verification.audit.described_elbow`).
     """
     elbow = np.asarray(elbow, dtype=float)

@@ -69,15 +69,16 @@ def environment() -> dict:
 
 
 def sim_study_results(quick: bool) -> list[CaseResult]:
-    """Rows of ``rrr_drake.sim_studies.verification_checks``, grouped by case (if it exists)."""
+    """Rows of ``rrr_drake.studies.sim_checks.verification_checks``, grouped by case (if it
+    exists)."""
     try:
-        spec = importlib.util.find_spec("rrr_drake.sim_studies")
+        spec = importlib.util.find_spec("rrr_drake.studies.sim_checks")
     except (ImportError, ValueError):
         spec = None
     if spec is None:
         return []
     try:
-        module = importlib.import_module("rrr_drake.sim_studies")
+        module = importlib.import_module("rrr_drake.studies.sim_checks")
         rows = list(module.verification_checks(quick=quick))
     except Exception as exc:  # report a broken study as a failed row, do not hide it
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
@@ -101,7 +102,7 @@ def sim_study_results(quick: bool) -> list[CaseResult]:
             mechanism=None,
             trajectory=None,
             n_samples=None,
-            description="simulation study (rrr_drake.sim_studies)",
+            description="simulation study (rrr_drake.studies.sim_studies)",
             checks=tuple(group),
             kind="sim_studies",
         )
@@ -143,7 +144,7 @@ def run_verification(
         progress: show a progress bar (on a terminal only).
         max_samples: subsample every case to at most this many samples (overrides ``quick``'s
             per-case count).
-        sim_studies: include ``rrr_drake.sim_studies.verification_checks``.
+        sim_studies: include ``rrr_drake.studies.sim_checks.verification_checks``.
 
     Raises:
         RRRError: a case file is malformed or a case cannot be evaluated.

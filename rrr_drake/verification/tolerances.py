@@ -9,7 +9,7 @@ quantity they compare.
 
 from __future__ import annotations
 
-from rrr_drake.kinematics import DEFAULT_COND_LIMIT
+from rrr_drake.dynamics.kinematics import DEFAULT_COND_LIMIT
 
 #: Floor of the per-sample scale, as a fraction of the case's peak magnitude.
 REL_FLOOR = 1.0e-6

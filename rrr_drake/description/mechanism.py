@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from rrr_drake.drive import Drive, drive_from_dict
+from rrr_drake.description.drive import Drive, drive_from_dict
 from rrr_drake.errors import MechanismError
 
 if sys.version_info >= (3, 11):
@@ -127,8 +127,8 @@ class Chain:
     """One RRR chain: base point, platform attachment, working mode and links.
 
     ``torque_limit`` is the output (joint-side) limit, N m; ``drive`` the optional gearmotor
-    (:class:`~rrr_drake.drive.Drive`, none: direct drive); ``motor_torque_limit`` the optional
-    limit at the motor shaft, N m.
+    (:class:`~rrr_drake.description.drive.Drive`, none: direct drive); ``motor_torque_limit`` the
+    optional limit at the motor shaft, N m.
     """
 
     base: tuple[float, float]
@@ -326,7 +326,7 @@ class Mechanism:
 _TOP_KEYS = {"name", "gravity", "platform", "chains"}
 _PLATFORM_KEYS = {"mass", "inertia", "com"}
 _CHAIN_KEYS = {"base", "attach", "elbow", "torque_limit", "link1", "link2"}
-_CHAIN_KEYS |= {"drive", "motor_torque_limit"}  # optional gearmotor (rrr_drake.drive)
+_CHAIN_KEYS |= {"drive", "motor_torque_limit"}  # optional gearmotor (rrr_drake.description.drive)
 _LINK_KEYS = {"length", "mass", "inertia", "com"}
 
 

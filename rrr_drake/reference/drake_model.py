@@ -1,7 +1,7 @@
 """SDFormat model of an n-RRR mechanism with loop-closing ball constraints, and its plant.
 
-The SDF is generated from a :class:`~rrr_drake.mechanism.Mechanism`; the committed files in
-``sdf/`` are the output for the presets. Names (found by name, never by index):
+The SDF is generated from a :class:`~rrr_drake.description.mechanism.Mechanism`; the committed files
+in ``sdf/`` are the output for the presets. Names (found by name, never by index):
 
 * links ``ground``, ``platform``, ``link{i}1``, ``link{i}2`` (i = 1..n);
 * joints ``ground_weld`` (world-ground), ``platform_planar`` (ground-platform, q = x, y, phi),
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import escape
 
+from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.errors import DrakeModelError
-from rrr_drake.mechanism import Mechanism
 
 #: Thickness (m) of the visual bars and pivots; visual only, no collision geometry.
 _BAR = 0.012
@@ -294,7 +294,7 @@ def make_sdf(mech: Mechanism, *, spec: str | None = None, explicit_rotors: bool 
 
 def committed_sdf_path(preset: str) -> Path:
     """Where the committed SDF of a preset lives (``sdf/<preset>.sdf`` in the repository)."""
-    return Path(__file__).resolve().parent.parent / "sdf" / f"{preset}.sdf"
+    return Path(__file__).resolve().parents[2] / "sdf" / f"{preset}.sdf"
 
 
 def add_mechanism_to_plant(

@@ -21,7 +21,7 @@ forward), -1 the other, 0 inside the gap. The play output is delta itself: 0 at 
 the gap, +-b/2 at the flanks, beyond them the mesh deflection.
 
 Rotor friction (at the motor shaft): tau_f = -(coulomb tanh(omega_r / omega_s) + viscous
-omega_r), the one law of :func:`rrr_drake.drive.friction_at_motor` with the drive's
+omega_r), the one law of :func:`rrr_drake.dynamics.drives.friction_at_motor` with the drive's
 ``stiction_velocity`` omega_s (a physical parameter of the drive, independent of the step).
 The tanh's slope at rest, coulomb / omega_s, acts as a damper on the rotor alone, and an
 explicit step stays monotone (no chatter) when h coulomb / (omega_s I_r) <= 1/2
@@ -55,7 +55,8 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from rrr_drake.drive import Drive, friction_at_motor
+from rrr_drake.description.drive import Drive
+from rrr_drake.dynamics.drives import friction_at_motor
 from rrr_drake.errors import SimulationError
 
 #: The time step must be at most this fraction of the explicit mesh's critical step (the
@@ -196,7 +197,7 @@ class GearDrives(LeafSystem):
         ``tau_friction``: (n,) friction torque on each rotor, N m.
 
     Args:
-        drives: one :class:`~rrr_drake.drive.Drive` per coupling.
+        drives: one :class:`~rrr_drake.description.drive.Drive` per coupling.
         rotor_q, rotor_v, link_q, link_v: the rotor and link joints' position and velocity
             indices in the plant's q and v (``joint.position_start()``, ``velocity_start()``).
         num_positions, num_velocities: the plant's nq and nv.

@@ -15,8 +15,9 @@ from functools import lru_cache
 import numpy as np
 
 from rrr_drake.checks import CheckResult
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.sim_studies import (
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import preset as trajectory_preset
+from rrr_drake.studies.sim_studies import (
     DECAY_GAINS,
     DECAY_STEP,
     DECAY_TOL,
@@ -45,7 +46,6 @@ from rrr_drake.sim_studies import (
     preload_study,
     tracking_study,
 )
-from rrr_drake.trajectory import preset as trajectory_preset
 
 # --------------------------------------------------------------------------- suite rows
 
@@ -436,3 +436,18 @@ def report_data(quick: bool = False) -> dict:
             "mu_reaction_how": MU_REACTION_HOW,
         }
     return out
+
+
+# --------------------------------------------------------------------------- entry points
+
+
+def verification_checks(quick: bool = False) -> list[CheckResult]:
+    """Rows for ``rrr-drake verify`` (see :func:`verification_rows`)."""
+    from rrr_drake.studies import drive_studies
+
+    return list(verification_rows(quick)) + drive_studies.verification_checks()
+
+
+def study_data(quick: bool = False) -> dict:
+    """The studies' series for the report (see :func:`report_data`)."""
+    return report_data(quick)

@@ -1,8 +1,8 @@
 """The paper's four stated findings (Gao & Zhang 2014, Fig. 2-5) checked against our results.
 
-:func:`paper_findings` turns the data of :mod:`rrr_drake.figures` into one verdict per finding
-('yes', 'partly' or 'no'), with our numbers and, where it does not reproduce, the reason. The
-three preload findings are judged on the Fig. 4-5 reproduction (a dead band tau_min > 0) and,
+:func:`paper_findings` turns the data of :mod:`rrr_drake.studies.figures` into one verdict per
+finding ('yes', 'partly' or 'no'), with our numbers and, where it does not reproduce, the reason.
+The three preload findings are judged on the Fig. 4-5 reproduction (a dead band tau_min > 0) and,
 beside it, on its tau_min = 0 counterpart, whose verdicts come with the reason that a setting
 without a dead band cannot give them (docs/figures.md derives it).
 

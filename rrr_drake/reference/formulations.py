@@ -1,9 +1,9 @@
 """Inverse dynamics along a trajectory with either formulation, behind one result type.
 
 ``screw`` is Gao & Zhang's screw-theory Jacobian with Newton-Euler / virtual-work b
-(:func:`rrr_drake.screw.inverse_dynamics`); ``drake`` is the independent MultibodyPlant reference
-(:class:`rrr_drake.drake_reference.DrakeReference`). Both give the min-norm torques
-tau = (J^T)^+ b (Eq. 19; for n = 3 the unique J^-T b).
+(:func:`rrr_drake.dynamics.screw.inverse_dynamics`); ``drake`` is the independent MultibodyPlant
+reference (:class:`rrr_drake.reference.drake_reference.DrakeReference`). Both give the min-norm
+torques tau = (J^T)^+ b (Eq. 19; for n = 3 the unique J^-T b).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
 from rrr_drake.errors import InputError
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.trajectory import Trajectory
 
 FORMULATIONS = ("screw", "drake")
 
@@ -59,7 +59,7 @@ def torque_profile(
     """Inverse dynamics and min-norm torques along ``traj``.
 
     b and tau are output-side: the links' and the platform's, without the drives' rotors (their
-    motor-side torques are :func:`rrr_drake.drive.motor_torques` of these).
+    motor-side torques are :func:`rrr_drake.dynamics.drives.motor_torques` of these).
 
     Args:
         mech: the mechanism.
@@ -71,7 +71,7 @@ def torque_profile(
         InputError: an unknown formulation.
     """
     if formulation == "screw":
-        from rrr_drake.screw import inverse_dynamics
+        from rrr_drake.dynamics.screw import inverse_dynamics
 
         dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot, traj.wrench, t=traj.t)
         return _screw_profile(dyn, traj.t)
@@ -81,7 +81,7 @@ def torque_profile(
 
 
 def _screw_profile(dyn, t: np.ndarray) -> TorqueProfile:
-    from rrr_drake.screw import min_norm_torques
+    from rrr_drake.dynamics.screw import min_norm_torques
 
     tau = min_norm_torques(dyn.J, dyn.b)
     return TorqueProfile(
@@ -98,14 +98,14 @@ def _screw_profile(dyn, t: np.ndarray) -> TorqueProfile:
 
 
 def _drake_reference(mech: Mechanism):
-    from rrr_drake.drake_reference import DrakeReference
-    from rrr_drake.drive import without_drives
+    from rrr_drake.dynamics.drives import without_drives
+    from rrr_drake.reference.drake_reference import DrakeReference
 
     return DrakeReference(without_drives(mech))
 
 
 def _drake_profile(ref, traj: Trajectory) -> TorqueProfile:
-    from rrr_drake.drive import drake_actuated_accelerations
+    from rrr_drake.dynamics.drives import drake_actuated_accelerations
 
     res = ref.solve_trajectory(traj)
     return TorqueProfile(
@@ -147,8 +147,8 @@ def torque_profile_blocks(
     Raises:
         as :func:`torque_profile`; InputError: block_samples < 1.
     """
-    from rrr_drake.kinematics import inverse_kinematics
-    from rrr_drake.screw import inverse_dynamics
+    from rrr_drake.dynamics.kinematics import inverse_kinematics
+    from rrr_drake.dynamics.screw import inverse_dynamics
 
     if formulation not in FORMULATIONS:
         raise InputError(f"unknown formulation {formulation!r} (expected one of {FORMULATIONS})")

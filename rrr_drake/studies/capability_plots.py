@@ -1,6 +1,6 @@
 """Workspace maps as figures: cond(J), sigma_min(J_x) and the acceleration capability.
 
-The functions take :class:`~rrr_drake.capability.CapabilityMap` objects and return a
+The functions take :class:`~rrr_drake.studies.capability.CapabilityMap` objects and return a
 matplotlib Figure (Agg backend, no display needed), so that the report can embed them;
 :func:`write_workspace_figures` writes the PNGs of ``rrr-drake workspace``.
 """
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr_drake.capability import CapabilityMap
 from rrr_drake.io import atomic_write_bytes
+from rrr_drake.studies.capability import CapabilityMap
 
 
 def _pyplot():
@@ -131,7 +131,7 @@ def capability_comparison(
     Returns:
         (figure, maps).
     """
-    from rrr_drake.capability import capability_map
+    from rrr_drake.studies.capability import capability_map
 
     maps = [
         capability_map(m, half_width=half_width, resolution=resolution, phi=phi, mu_min=mu_min)

@@ -6,13 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rrr_drake.kinematics import (
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.kinematics import (
     condition_number,
     inverse_kinematics,
     reachable,
     screw_jacobian,
 )
-from rrr_drake.mechanism import Mechanism
 
 #: Memory of the capability maps per grid point, bytes: `rrr-drake workspace --resolution
 #: 801` peaked at 1.66 GB on the 4-RRR (641,601 points), about 2.6 KB a point.

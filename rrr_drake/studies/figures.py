@@ -9,8 +9,8 @@
 
 The plotting functions take data (arrays, an :class:`~rrr_drake.allocation.AllocationResult`)
 and an Axes, so that the report can reuse them; :func:`write_figures` makes the PNGs and
-``summary.txt``. The findings are judged in :mod:`rrr_drake.findings`. Matplotlib runs on the
-Agg backend (no display needed).
+``summary.txt``. The findings are judged in :mod:`rrr_drake.studies.findings`. Matplotlib runs on
+the Agg backend (no display needed).
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from rrr_drake.allocation import PAPER_PRELOAD_MIN, AllocationResult, allocate
+from rrr_drake.description.mechanism import load_mechanism
+from rrr_drake.description.trajectory import load_trajectory
 from rrr_drake.document import figure_png
-from rrr_drake.findings import PAPER, paper_findings, paper_orientation
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.io import atomic_write_bytes, atomic_write_text
-from rrr_drake.mechanism import load_mechanism
-from rrr_drake.screw import inverse_dynamics
-from rrr_drake.trajectory import load_trajectory
+from rrr_drake.studies.findings import PAPER, paper_findings, paper_orientation
 
 __all__ = [
     "FIGURES",

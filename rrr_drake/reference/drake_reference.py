@@ -21,7 +21,8 @@ Drake's ``CalcInverseDynamics`` works on the kinematic tree and ignores the loop
 
 J here is Drake's: the actuated rows of the velocity map. The loop forces follow from the chain
 rows, A_c^T lambda = tau_tree,c - B_c u. Nothing here uses the screw-theory code
-(``rrr_drake.screw``); the only shared piece is the closed-form IK that seeds the positions.
+(``rrr_drake.dynamics.screw``); the only shared piece is the closed-form IK that seeds the
+positions.
 """
 
 from __future__ import annotations
@@ -31,16 +32,16 @@ from pathlib import Path
 
 import numpy as np
 
-from rrr_drake.drake_model import ModelNames, make_plant, make_sdf
-from rrr_drake.errors import DrakeModelError, SingularityError
-from rrr_drake.kinematics import (
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.dynamics.kinematics import (
     as_batch,
     inverse_kinematics,
     sample_label,
     svd_condition_number,
 )
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.trajectory import Trajectory
+from rrr_drake.errors import DrakeModelError, SingularityError
+from rrr_drake.reference.drake_model import ModelNames, make_plant, make_sdf
 
 #: A loop whose Drake-measured gap |p_W(tip of link i2) - p_W(C_i)| exceeds this (m) is not
 #: closed: the model does not match the mechanism. Rounding leaves ~1e-17 m on 0.1 m links; 1 nm
@@ -210,7 +211,7 @@ class DrakeReference:
     """Inverse dynamics of a closed-chain mechanism from Drake's MultibodyPlant alone.
 
     Built once per mechanism (one plant, one reused context); joints, frames and actuators are
-    found by name (:class:`~rrr_drake.drake_model.ModelNames`).
+    found by name (:class:`~rrr_drake.reference.drake_model.ModelNames`).
 
     Args:
         mech: the mechanism (its gravity is the plant's gravity).

@@ -20,7 +20,7 @@ Each study compares a Drake run with a prediction made without Drake:
   rest, so ``e(t) = e0 (1 + w t) exp(-w t)`` in x, y and phi. The same run logs (Drake's
   ``LogVectorOutput``) the plant state, the commanded acceleration and the applied torques at
   every step; at sampled steps the torques are compared with Drake's own inverse dynamics
-  (:class:`rrr_drake.drake_reference.DrakeReference`) at that state and acceleration.
+  (:class:`rrr_drake.reference.drake_reference.DrakeReference`) at that state and acceleration.
 * Loop gap: SAP's ball constraint has a relaxation time of one step (Drake 1.51), so the gap
   settles near ``h^2 |a_rel|``, ``a_rel`` the centripetal acceleration of the tip of link i2
   relative to the platform point.
@@ -37,8 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake.allocation import PAPER_PRELOAD_MIN, sign_changes
-from rrr_drake.checks import CheckResult
-from rrr_drake.mechanism import Mechanism, load_mechanism
+from rrr_drake.description.mechanism import Mechanism, load_mechanism
+from rrr_drake.description.trajectory import Trajectory
+from rrr_drake.description.trajectory import preset as trajectory_preset
 from rrr_drake.simulation import (
     AllocationSettings,
     Disturbance,
@@ -49,8 +50,6 @@ from rrr_drake.simulation import (
     simulate,
     task_space_inertia,
 )
-from rrr_drake.trajectory import Trajectory
-from rrr_drake.trajectory import preset as trajectory_preset
 
 #: Time steps of the convergence study, s.
 CONVERGENCE_STEPS = (1.0e-3, 5.0e-4, 2.5e-4, 1.0e-4)
@@ -303,8 +302,8 @@ class TorqueCheck:
     Attributes:
         t: the sampled step times from the plan's start, (N,), s.
         tau: the applied output-side torques logged there (the controller's ``tau``: at joints
-            i1; with drives the motor-side actuation is :func:`rrr_drake.drive.motor_torques`
-            of it, not checked here), (N, n), N m.
+            i1; with drives the motor-side actuation is
+            :func:`rrr_drake.dynamics.drives.motor_torques` of it, not checked here), (N, n), N m.
         tau_reference: the expected torques, (N, n), N m.
         max_abs: max |tau - tau_reference|, N m; max_rel: max over samples of that sample's
             largest difference over its largest |tau_reference|.
@@ -319,8 +318,8 @@ class TorqueCheck:
 
 def applied_torque_check(setup, *, stride: int = TORQUE_CHECK_STRIDE) -> TorqueCheck:
     """:class:`TorqueCheck` of a run built with ``log_steps=True`` (computed-torque), run."""
-    from rrr_drake.drake_reference import DrakeReference
-    from rrr_drake.drive import without_drives
+    from rrr_drake.dynamics.drives import without_drives
+    from rrr_drake.reference.drake_reference import DrakeReference
 
     t, state = setup.logged("plant_state")
     _, a_cmd = setup.logged("a_cmd")
@@ -577,21 +576,3 @@ def preload_study(
         reaction_sign_changes=sign_changes(res.tau_reaction),
         plan_sign_changes=sign_changes(plan.tau),
     )
-
-
-# --------------------------------------------------------------------------- entry points
-
-
-def verification_checks(quick: bool = False) -> list[CheckResult]:
-    """Rows for ``rrr-drake verify`` (see :func:`rrr_drake.sim_checks.verification_rows`)."""
-    from rrr_drake import drive_studies
-    from rrr_drake.sim_checks import verification_rows
-
-    return list(verification_rows(quick)) + drive_studies.verification_checks()
-
-
-def study_data(quick: bool = False) -> dict:
-    """The studies' series for the report (see :func:`rrr_drake.sim_checks.report_data`)."""
-    from rrr_drake.sim_checks import report_data
-
-    return report_data(quick)

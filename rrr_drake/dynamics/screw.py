@@ -17,8 +17,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rrr_drake.errors import InputError, SingularityError, UnreachablePoseError
-from rrr_drake.kinematics import (
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.kinematics import (
     ChainPoses,
     ScrewJacobian,
     _blocks,
@@ -33,7 +33,7 @@ from rrr_drake.kinematics import (
     perp,
     rotation,
 )
-from rrr_drake.mechanism import Mechanism
+from rrr_drake.errors import InputError, SingularityError, UnreachablePoseError
 
 
 @dataclass(frozen=True)
@@ -239,8 +239,8 @@ def inverse_dynamics(
 ) -> InverseDynamics:
     """Gao & Zhang (2014) Eq. 9-16, batched.
 
-    The samples are processed in blocks of :data:`rrr_drake.kinematics.BLOCK` (no Python loop
-    per sample). The (N, ...) arrays of the result may be transposed views of chain-major
+    The samples are processed in blocks of :data:`rrr_drake.dynamics.kinematics.BLOCK` (no Python
+    loop per sample). The (N, ...) arrays of the result may be transposed views of chain-major
     storage.
 
     Args:

@@ -10,8 +10,8 @@ Presets (all analytic, so they can also be evaluated at any time with :meth:`Tra
 * ``circle``: a circle of radius 30 mm about the origin in 2 s with the platform rotating
   phi = 0.3 sin(2 pi t / 2 s) rad.
 * ``sway``: one cycle of y(t) = -0.06 sin(2 pi t / 6 s) m with x = phi = 0, 6 s, 601 samples:
-  the motion of the paper's Fig. 4-5 reproduction (see :mod:`rrr_drake.figures`). The platform
-  passes through home at t = 0, 3 and 6 s.
+  the motion of the paper's Fig. 4-5 reproduction (see :mod:`rrr_drake.studies.figures`). The
+  platform passes through home at t = 0, 3 and 6 s.
 
 CSV files: header ``t,x,y,phi,vx,vy,omega,ax,ay,alpha`` and optional ``fx,fy,mz`` (any
 order, comma-separated, UTF-8 with or without a byte-order mark). A file whose columns

@@ -11,8 +11,8 @@ with ``g = b(x, 0, 0)`` the wrench that holds the platform against gravity, ``A 
 
 **Limits.** Motor i has the output limit ``|tau_i| <= l_i`` and, with a
 ``motor_torque_limit`` L_i, the limit ``|u_i| <= L_i`` on its shaft torque
-``u_i = tau_i / N_i + r_i`` (:func:`rrr_drake.drive.motor_torques`; ``r_i`` is that torque at
-``tau_i = 0``: the rotor term ``I_r N_i thetaddot_i``, friction being zero at rest). So tau_i
+``u_i = tau_i / N_i + r_i`` (:func:`rrr_drake.dynamics.drives.motor_torques`; ``r_i`` is that torque
+at ``tau_i = 0``: the rotor term ``I_r N_i thetaddot_i``, friction being zero at rest). So tau_i
 lies in the output box intersected with a motor box shifted by the rotor term,
 
 .. math:: \\max(-l_i, N_i(-L_i - r_i)) \\le \\tau_i \\le \\min(l_i, N_i(L_i - r_i)),
@@ -54,8 +54,8 @@ the plane of accelerations, and the capability is the radius of the largest disk
 inside them, ``r = min_m f_m / |E_m|`` exactly (0 where some ``f_m < 0``: the motors cannot
 even hold the platform at rest). The half-space that attains the minimum says which limit
 binds: ``output``, ``motor`` or both (``output+motor``). Everything is batched over poses.
-:mod:`rrr_drake.capability_certificate` checks the radius both ways with radial LPs. Units: a
-in m/s^2, tau and l in N m at the output, u, r and L in N m at the motor shaft, b in
+:mod:`rrr_drake.studies.capability_certificate` checks the radius both ways with radial LPs. Units:
+a in m/s^2, tau and l in N m at the output, u, r and L in N m at the motor shaft, b in
 (N, N, N m).
 """
 
@@ -67,10 +67,10 @@ from itertools import combinations
 import numpy as np
 
 from rrr_drake.allocation import null_direction
-from rrr_drake.drive import gear_ratios, motor_torque_limits, motor_torques
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.drives import gear_ratios, motor_torque_limits, motor_torques
+from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.errors import RRRError
-from rrr_drake.mechanism import Mechanism
-from rrr_drake.screw import inverse_dynamics
 
 #: A generator pair whose cross product is shorter than this fraction of |j_i| |j_j| is taken as
 #: parallel: it spans no facet (its normal is round-off), so it bounds nothing.
@@ -145,7 +145,7 @@ class LimitHalfspaces:
     ``{(b, r) : C b + D r <= h}`` (the module docstring derives it).
 
     ``r`` is the motor-shaft torque each drive needs at zero output torque,
-    ``motor_torques(mech, 0, thetadot, thetaddot)`` of :mod:`rrr_drake.drive` (the rotor
+    ``motor_torques(mech, 0, thetadot, thetaddot)`` of :mod:`rrr_drake.description.drive` (the rotor
     inertia's ``I_r N thetaddot`` and friction), N m; for a state and an acceleration it is
     affine in thetaddot, so along a path the half-spaces stay linear in the path acceleration.
 
@@ -439,12 +439,12 @@ def capability_map(
     limits=None,
     motor_limits=None,
 ) -> CapabilityMap:
-    """cond(J), sigma_min(J_x) (from :func:`rrr_drake.workspace.conditioning_map`) and the
+    """cond(J), sigma_min(J_x) (from :func:`rrr_drake.studies.workspace.conditioning_map`) and the
     capability with and without preload over the same grid, batched over the grid.
 
     ``limits`` and ``motor_limits`` as in :func:`acceleration_capability`.
     """
-    from rrr_drake.workspace import conditioning_map
+    from rrr_drake.studies.workspace import conditioning_map
 
     cm = conditioning_map(mech, half_width=half_width, resolution=resolution, phi=phi)
     X, Y = np.meshgrid(cm.xs, cm.ys)

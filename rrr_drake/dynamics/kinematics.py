@@ -18,8 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.errors import ConvergenceError, InputError, SingularityError, UnreachablePoseError
-from rrr_drake.mechanism import Mechanism
 
 #: Default limit on cond(J) above which a pose counts as singular. J mixes 1/m (translation)
 #: and 1 (rotation) columns; well-conditioned poses of the presets sit around 2-10, so 1e4
@@ -348,8 +348,8 @@ def screw_jacobian(mech: Mechanism, poses: ChainPoses) -> ScrewJacobian:
     The actuation wrench of chain i is the unit force along B_i -> C_i: its line passes through
     both passive joints, so it is reciprocal to their twists, and dotting the chain's twist sum
     (Eq. 4) with it leaves only the actuated rate (Eq. 5). Every screw is referenced at O'.
-    :func:`rrr_drake.screw.inverse_dynamics` evaluates the same quantities in a fused, blocked
-    kernel; the tests hold the two to rounding.
+    :func:`rrr_drake.dynamics.screw.inverse_dynamics` evaluates the same quantities in a fused,
+    blocked kernel; the tests hold the two to rounding.
 
     Args:
         poses: the chains' poses (:func:`inverse_kinematics`), or platform poses x, (N, 3) or

@@ -1,15 +1,15 @@
 """The capability certificate: radial LPs that bound the disk radius from both sides.
 
-The capability r of :mod:`rrr_drake.capability` is the radius of the largest disk inside the
+The capability r of :mod:`rrr_drake.studies.capability` is the radius of the largest disk inside the
 convex set F of accelerations reachable at rest. Along a unit direction d the radial LP gives
 the ray length
 
 .. math:: t(d) = \\max \\{ t : J^T \\tau = g + t A d,\\ |\\tau_i| \\le l_i,\\
           |u_i| \\le L_i\\ (,\\ B^T \\tau \\ge \\mu_{min}) \\},
 
-with ``u = motor_torques(mech, tau, 0, t Q d)`` (:mod:`rrr_drake.drive`, the rotor inertia
-included): tau and t are its variables, no half-space of the exact method enters it. It bounds
-r both ways:
+with ``u = motor_torques(mech, tau, 0, t Q d)`` (:mod:`rrr_drake.description.drive`, the rotor
+inertia included): tau and t are its variables, no half-space of the exact method enters it. It
+bounds r both ways:
 
 * **Lower.** The disk lies in F, so ``t(d) >= r`` along every direction. An r that is too
   large (a facet missed, a limit forgotten) fails along the directions that leave F through
@@ -38,15 +38,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake.allocation import null_direction
-from rrr_drake.capability import (
+from rrr_drake.description.mechanism import Mechanism
+from rrr_drake.dynamics.drives import motor_torque_limits, motor_torques
+from rrr_drake.errors import ConvergenceError, InputError
+from rrr_drake.studies.capability import (
     CapabilityMap,
     RestDynamics,
     capability_at,
     rest_dynamics,
 )
-from rrr_drake.drive import motor_torque_limits, motor_torques
-from rrr_drake.errors import ConvergenceError, InputError
-from rrr_drake.mechanism import Mechanism
 
 #: Directions of the workspace command's certificate (K >= 360 for the bound to be tight).
 DIRECTIONS = 720
@@ -77,7 +77,8 @@ def radial_ray_lengths(
     """t(d_j) (K,) at pose ``k`` of ``rd`` for unit directions (K, 2), m/s^2; None if even a = 0
     is infeasible (the motors cannot hold the platform).
 
-    ``limits`` and ``motor_limits`` as in :func:`rrr_drake.capability.acceleration_capability`.
+    ``limits`` and ``motor_limits`` as in
+    :func:`rrr_drake.studies.capability.acceleration_capability`.
     """
     import scipy.optimize
     import scipy.sparse as sp

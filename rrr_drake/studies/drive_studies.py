@@ -26,7 +26,7 @@ import os
 from dataclasses import dataclass
 
 #: The time step of the study, s: below the presets' accuracy step, 2.9e-4 s
-#: (:func:`rrr_drake.gear_mesh.accurate_time_step`); every figure is also given at h / 2.
+#: (:func:`rrr_drake.simulation.gear_mesh.accurate_time_step`); every figure is also given at h / 2.
 STUDY_TIME_STEP = 1.0e-4
 #: The steps every table shows its figures at.
 STUDY_TIME_STEPS = (STUDY_TIME_STEP, STUDY_TIME_STEP / 2)
@@ -116,9 +116,9 @@ def backlash_run(
     """Simulate one (mechanism, move, allocation, scenario) of the study (cached per process).
 
     ``preload_min`` overrides the allocation's mu_min (the bisection's runs)."""
-    from rrr_drake.mechanism import load_mechanism
+    from rrr_drake.description.mechanism import load_mechanism
+    from rrr_drake.description.trajectory import preset
     from rrr_drake.simulation import AllocationSettings, Disturbance, simulate
-    from rrr_drake.trajectory import preset
 
     name, kw, duration = MOVES[move]
     traj = preset(name, **kw)

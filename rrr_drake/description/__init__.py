@@ -1,0 +1,1 @@
+"""The description layer: mechanisms (chains, links, platform, drives) and trajectories."""

@@ -1,0 +1,1 @@
+"""Kinematics and dynamics: IK, FK, the screw Jacobian, inverse dynamics, drive torques."""

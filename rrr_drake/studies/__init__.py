@@ -1,0 +1,1 @@
+"""Studies on the library: simulation and drive studies, figures, capability, workspace."""
