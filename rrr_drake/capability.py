@@ -39,15 +39,17 @@ With motor limits the wrench set is no longer one zonotope in b; it is the polyt
 ``{(b, r) : C b + D r <= h}`` of :func:`limit_halfspaces`, exact for generators in general
 position.
 
-**Preload** (n = 4, ``mu = B^T tau >= mu_min``, ``B`` the unit null direction of ``J^T`` of
-:func:`rrr_drake.allocation.null_direction`): ``tau = P b + mu B`` with
-``P = J (J^T J)^-1``; the box leaves mu an interval, nonempty iff b is in the zonotope, and it
-reaches ``mu_min`` iff, for every motor with ``s_k = sign(B_k) != 0``,
+**Preload** (n >= 4, every ``mu_j >= mu_min`` with ``tau = P b + N mu``, ``P = J (J^T J)^-1``
+and N the allocation's null basis of :func:`rrr_drake.allocation.null_basis` against its
+reference chains; for n = 4 the unit null direction B, ``mu = B^T tau``): the projection of
+the preload rows to (b, r) by :mod:`rrr_drake.capability_preload`, exact. For n = 4 it is, for
+every motor with ``s_k = sign(B_k) != 0``,
 
 .. math:: s_k P_k b \\le l_k - \\mu_{min} |B_k|, \\quad
           s_k P_k b + s_k N_k r_k \\le N_k L_k - \\mu_{min} |B_k|,
 
-two more half-spaces per motor (the second only with a motor limit).
+two more half-spaces per motor (the second only with a motor limit); for n > 4 one per circuit
+of the basis rows and the preload rows and per choice of limits.
 
 **Capability.** With ``b = g + A a`` and ``r = R a`` the half-spaces become ``E a <= f`` in
 the plane of accelerations, and the capability is the radius of the largest disk ``|a| <= r``
@@ -66,7 +68,8 @@ from itertools import combinations
 
 import numpy as np
 
-from rrr_drake.allocation import null_direction
+from rrr_drake.allocation import reference_chains
+from rrr_drake.capability_preload import preload_row_count, preload_rows
 from rrr_drake.drive import gear_ratios, motor_torque_limits, motor_torques
 from rrr_drake.errors import RRRError
 from rrr_drake.mechanism import Mechanism
@@ -163,19 +166,28 @@ class LimitHalfspaces:
 
 
 def limit_halfspaces(
-    J: np.ndarray, limits, *, gear_ratio=1.0, motor_limits=np.inf, mu_min: float | None = None
+    J: np.ndarray,
+    limits,
+    *,
+    gear_ratio=1.0,
+    motor_limits=np.inf,
+    mu_min: float | None = None,
+    reference: tuple[int, int, int] | None = None,
 ) -> LimitHalfspaces:
-    """Half-spaces of {J^T tau : |tau_i| <= l_i, |tau_i / N_i + r_i| <= L_i (, B^T tau >= mu_min)}.
+    """Half-spaces of {J^T tau : |tau_i| <= l_i, |tau_i / N_i + r_i| <= L_i (, N^+ tau >= mu_min)}.
 
     Args:
         J: (N, n, 3).
         limits: output limits l, (n,) or scalar, N m (inf: none).
         gear_ratio: N per motor, (n,) or scalar.
         motor_limits: L per motor, (n,) or scalar, N m at the shaft (inf: none).
-        mu_min: require the preload mu >= mu_min (4 chains only); None: no preload.
+        mu_min: require every preload mu_j >= mu_min (n >= 4); None: no preload.
+        reference: the null basis' reference chains, 0-based (n > 4); None:
+            ``reference_chains(J)`` of this batch.
 
     Raises:
-        AllocationError: a preload with J not 4-chain or rank deficient (``null_direction``).
+        AllocationError: a preload with fewer than 4 chains, or a null basis that is singular
+            at a pose (``null_basis``).
     """
     J = np.asarray(J, dtype=float)
     N_poses, n = J.shape[:2]
@@ -221,26 +233,20 @@ def limit_halfspaces(
         d[:, k] = ratio[k]
         for sign in (1.0, -1.0):
             row(np.zeros((N_poses, 3)), sign * d, np.full(N_poses, lim[k] + NL[k]), BINDS[2])
+    C, D, h = [np.stack(a, axis=1) for a in (C, D, h)]
     if mu_min is not None:
-        B = null_direction(J)  # (N, 4)
-        P = np.einsum("nik,nkl->nil", J, np.linalg.inv(np.einsum("nik,nil->nkl", J, J)))
-        sB = np.sign(B)
-        for k in range(n):
-            cut = float(mu_min) * np.abs(B[:, k])
-            c = sB[:, k, None] * P[:, k]
-            row(c, zero_d, np.where(sB[:, k] != 0, lim[k] - cut, np.inf), "output")
-            if motor[k]:
-                d = zero_d.copy()
-                d[:, k] = sB[:, k] * ratio[k]
-                row(c, d, np.where(sB[:, k] != 0, NL[k] - cut, np.inf), "motor")
-    return LimitHalfspaces(
-        C=np.stack(C, axis=1), D=np.stack(D, axis=1), h=np.stack(h, axis=1), binds=tuple(binds)
-    )
+        groups = list(preload_rows(J, lim, ratio, NL, motor, float(mu_min), reference=reference))
+        C, D, h = (
+            np.concatenate([a] + [g[i] for g in groups], axis=1) for i, a in enumerate((C, D, h))
+        )
+        binds += [b for g in groups for b in g[3]]
+    return LimitHalfspaces(C=C, D=D, h=h, binds=tuple(binds))
 
 
 def mechanism_halfspaces(
-    mech: Mechanism, J: np.ndarray, *, limits=None, motor_limits=None, mu_min=None
-) -> LimitHalfspaces:
+    mech: Mechanism, J: np.ndarray, *, limits=None, motor_limits=None, mu_min=None,
+    reference=None,
+) -> LimitHalfspaces:  # fmt: skip
     """:func:`limit_halfspaces` with the mechanism's limits and gear ratios.
 
     Args:
@@ -254,6 +260,7 @@ def mechanism_halfspaces(
         gear_ratio=gear_ratios(mech),
         motor_limits=motor_torque_limits(mech) if motor_limits is None else motor_limits,
         mu_min=mu_min,
+        reference=reference,
     )
 
 
@@ -281,11 +288,14 @@ class AccelerationHalfspaces:
 
 
 def acceleration_halfspaces(
-    mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None
-) -> AccelerationHalfspaces:
+    mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None,
+    reference=None,
+) -> AccelerationHalfspaces:  # fmt: skip
     """The polytope of accelerations at rest with output and motor limits (b = g + A a and
     r = r0 + R a substituted into :func:`mechanism_halfspaces`)."""
-    hs = mechanism_halfspaces(mech, rd.J, limits=limits, motor_limits=motor_limits, mu_min=mu_min)
+    hs = mechanism_halfspaces(
+        mech, rd.J, limits=limits, motor_limits=motor_limits, mu_min=mu_min, reference=reference
+    )
     r0, R = rotor_terms(mech, rd)
     E = np.einsum("nmk,nkj->nmj", hs.C, rd.A) + np.einsum("nmk,nkj->nmj", hs.D, R)
     f = hs.h - np.einsum("nmk,nk->nm", hs.C, rd.g) - np.einsum("nmk,nk->nm", hs.D, r0)
@@ -353,19 +363,30 @@ class Capability:
 
 
 def capability_at(
-    mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None
-) -> Capability:
+    mech: Mechanism, rd: RestDynamics, *, limits=None, motor_limits=None, mu_min=None,
+    reference=None,
+) -> Capability:  # fmt: skip
     """The capability at the poses of ``rd`` and which limit binds, in blocks of poses of at
-    most :data:`BLOCK_FLOATS` floats (memory bounded in the number of poses)."""
+    most :data:`BLOCK_FLOATS` floats (memory bounded in the number of poses).
+
+    ``reference``: the null basis' reference chains of the preload (0-based); None:
+    ``reference_chains(rd.J)`` over all the poses, one triple for every block.
+    """
     N, n = rd.J.shape[:2]
     rows = n * (n - 1) * 2 ** max(n - 2, 0) + 4 * n
+    if mu_min is not None:
+        L = motor_torque_limits(mech) if motor_limits is None else motor_limits
+        rows += preload_row_count(n, np.isfinite(np.broadcast_to(L, (n,))))
+        if reference is None and n > 4:
+            reference = reference_chains(rd.J)
     block = max(1, BLOCK_FLOATS // (rows * (n + 6)))
     radius, binds = np.empty(N), np.empty(N, dtype=object)
     for start in range(0, N, block):
         sl = slice(start, min(N, start + block))
         hs = acceleration_halfspaces(
-            mech, rd.take(sl), limits=limits, motor_limits=motor_limits, mu_min=mu_min
-        )
+            mech, rd.take(sl), limits=limits, motor_limits=motor_limits, mu_min=mu_min,
+            reference=reference,
+        )  # fmt: skip
         r = disk_radius(hs.E, hs.f)
         k = binding_halfspace(hs.E, hs.f)
         radius[sl] = r
@@ -374,7 +395,13 @@ def capability_at(
 
 
 def acceleration_capability(
-    mech: Mechanism, x: np.ndarray, *, limits=None, motor_limits=None, mu_min: float | None = None
+    mech: Mechanism,
+    x: np.ndarray,
+    *,
+    limits=None,
+    motor_limits=None,
+    mu_min: float | None = None,
+    reference: tuple[int, int, int] | None = None,
 ) -> np.ndarray:
     """Capability (m/s^2) at the poses ``x`` (N, 3), at rest with alpha = 0, (N,).
 
@@ -384,10 +411,14 @@ def acceleration_capability(
         limits: output torque limits, N m; default ``mech.torque_limits``.
         motor_limits: motor-shaft limits, N m; default the chains' ``motor_torque_limit``
             (``np.inf``: the output limits alone).
-        mu_min: require the preload mu >= mu_min (4 chains only); None: no preload.
+        mu_min: require every preload mu_j >= mu_min (n >= 4); None: no preload.
+        reference: the preload's reference chains (0-based, n > 4); None:
+            ``reference_chains`` over the poses ``x``.
     """
     rd = rest_dynamics(mech, x)
-    return capability_at(mech, rd, limits=limits, motor_limits=motor_limits, mu_min=mu_min).radius
+    return capability_at(
+        mech, rd, limits=limits, motor_limits=motor_limits, mu_min=mu_min, reference=reference
+    ).radius
 
 
 # --------------------------------------------------------------------------- maps
@@ -406,11 +437,13 @@ class CapabilityMap:
             force parts dimensionless, moment part in m), same shape.
         capability: acceleration capability, m/s^2, where reachable with cond(J) <= cond_limit,
             within the output and the motor torque limits.
-        capability_preload: the same with mu >= mu_min required; NaN for 3 chains.
+        capability_preload: the same with every mu_j >= mu_min required; NaN for 3 chains.
         binds, binds_preload: which limits bind at each point (:data:`BINDS`; "" off the map).
         cond_limit: the cond(J) above which no capability is computed.
         mu_min: the preload bound, N m.
         motor_limited: whether any motor-shaft limit entered.
+        reference: the preload's reference chains (0-based; :func:`rrr_drake.allocation.
+            reference_chains` over the mapped points), None for 3 chains.
     """
 
     mechanism: str
@@ -426,6 +459,7 @@ class CapabilityMap:
     cond_limit: float
     mu_min: float
     motor_limited: bool
+    reference: tuple[int, int, int] | None = None
 
 
 def capability_map(
@@ -452,13 +486,15 @@ def capability_map(
     cap, cap_mu = np.full(X.size, np.nan), np.full(X.size, np.nan)
     binds, binds_mu = np.full(X.size, "", dtype=object), np.full(X.size, "", dtype=object)
     kw = {"limits": limits, "motor_limits": motor_limits}
+    reference = None
     if np.any(ok):
         poses = np.stack((X.ravel()[ok], Y.ravel()[ok], np.full(int(ok.sum()), phi)), -1)
         rd = rest_dynamics(mech, poses)
         free = capability_at(mech, rd, **kw)
         cap[ok], binds[ok] = free.radius, free.binds
-        if mech.n == 4:
-            pre = capability_at(mech, rd, mu_min=mu_min, **kw)
+        if mech.n >= 4:
+            reference = reference_chains(rd.J)
+            pre = capability_at(mech, rd, mu_min=mu_min, reference=reference, **kw)
             cap_mu[ok], binds_mu[ok] = pre.radius, pre.binds
     L = motor_torque_limits(mech) if motor_limits is None else motor_limits
     return CapabilityMap(
@@ -475,4 +511,5 @@ def capability_map(
         cond_limit=float(cond_limit),
         mu_min=float(mu_min),
         motor_limited=bool(np.any(np.isfinite(np.broadcast_to(L, (mech.n,))))),
+        reference=reference,
     )

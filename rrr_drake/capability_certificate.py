@@ -5,11 +5,13 @@ convex set F of accelerations reachable at rest. Along a unit direction d the ra
 the ray length
 
 .. math:: t(d) = \\max \\{ t : J^T \\tau = g + t A d,\\ |\\tau_i| \\le l_i,\\
-          |u_i| \\le L_i\\ (,\\ B^T \\tau \\ge \\mu_{min}) \\},
+          |u_i| \\le L_i\\ (,\\ N^+ \\tau \\ge \\mu_{min}) \\},
 
 with ``u = motor_torques(mech, tau, 0, t Q d)`` (:mod:`rrr_drake.drive`, the rotor inertia
-included): tau and t are its variables, no half-space of the exact method enters it. It bounds
-r both ways:
+included) and, with a preload, ``mu = N^+ tau`` in the allocation's null basis N
+(:func:`rrr_drake.allocation.null_basis` against the same reference chains as the radius; for
+n = 4 ``mu = B^T tau``), every component >= mu_min: tau and t are its variables, no
+half-space of the exact method enters it. It bounds r both ways:
 
 * **Lower.** The disk lies in F, so ``t(d) >= r`` along every direction. An r that is too
   large (a facet missed, a limit forgotten) fails along the directions that leave F through
@@ -37,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rrr_drake.allocation import null_direction
+from rrr_drake.allocation import null_basis
 from rrr_drake.capability import (
     CapabilityMap,
     RestDynamics,
@@ -73,11 +75,13 @@ def radial_ray_lengths(
     limits=None,
     motor_limits=None,
     mu_min: float | None = None,
+    reference: tuple[int, int, int] = (0, 1, 2),
 ) -> np.ndarray | None:
     """t(d_j) (K,) at pose ``k`` of ``rd`` for unit directions (K, 2), m/s^2; None if even a = 0
     is infeasible (the motors cannot hold the platform).
 
-    ``limits`` and ``motor_limits`` as in :func:`rrr_drake.capability.acceleration_capability`.
+    ``limits`` and ``motor_limits`` as in :func:`rrr_drake.capability.acceleration_capability`;
+    ``reference``: the preload's reference chains (0-based, n > 4; ``CapabilityMap.reference``).
     """
     import scipy.optimize
     import scipy.sparse as sp
@@ -96,7 +100,8 @@ def radial_ray_lengths(
     m = motor_torques(mech, np.zeros((K, n)), np.zeros((K, n)), d @ Q.T) - u0  # (K, n)
     blocks_eq, blocks_ub, rhs_ub = [], [], []
     motor = np.flatnonzero(np.isfinite(L))
-    B = None if mu_min is None else null_direction(J[None])[0]
+    # the preload rows -N^+ tau <= -mu_min (for n = 4, N^+ = B^T)
+    Npinv = None if mu_min is None else np.linalg.pinv(null_basis(J[None], reference)[0])
     for j in range(K):
         blocks_eq.append(np.hstack((J.T, -(A @ d[j])[:, None])))
         rows, rhs = [], []
@@ -105,8 +110,8 @@ def radial_ray_lengths(
             rows += [Mu, -Mu]
             rhs += [L[motor] - u0[motor], L[motor] + u0[motor]]
         if mu_min is not None:
-            rows.append(np.append(-B, 0.0)[None])
-            rhs.append([-float(mu_min)])
+            rows.append(np.hstack((-Npinv, np.zeros((Npinv.shape[0], 1)))))
+            rhs.append(np.full(Npinv.shape[0], -float(mu_min)))
         if rows:
             blocks_ub.append(np.vstack(rows))
             rhs_ub.append(np.concatenate(rhs))
@@ -187,16 +192,19 @@ def radial_certificate(
     limits=None,
     motor_limits=None,
     mu_min: float | None = None,
+    reference: tuple[int, int, int] = (0, 1, 2),
 ) -> RadialCertificate:
-    """Check radii ``r`` (P,) at the poses of ``rd`` against K radial LPs each."""
+    """Check radii ``r`` (P,) at the poses of ``rd`` against K radial LPs each (``reference``
+    as in :func:`radial_ray_lengths`)."""
     if directions < 3:
         raise InputError(f"directions {directions}: need at least 3")
     d = unit_directions(directions)
     t_min = np.empty(len(r))
     for k in range(len(r)):
         t = radial_ray_lengths(
-            mech, rd, k, d, limits=limits, motor_limits=motor_limits, mu_min=mu_min
-        )
+            mech, rd, k, d, limits=limits, motor_limits=motor_limits, mu_min=mu_min,
+            reference=reference,
+        )  # fmt: skip
         t_min[k] = 0.0 if t is None else float(t.min())
     return RadialCertificate(
         directions=directions,
@@ -225,7 +233,7 @@ def lp_check(
     """
     X, Y = np.meshgrid(m.xs, m.ys)
     mapped = np.isfinite(m.capability)
-    if mech.n == 4:
+    if mech.n >= 4:
         mapped &= np.isfinite(m.capability_preload)
     ok = np.flatnonzero(mapped.ravel())
     pick = np.random.default_rng(seed).choice(ok, size=min(points, ok.size), replace=False)
@@ -242,11 +250,14 @@ def lp_check(
         "capability": None,
         "preload": None,
     }
-    cases = [("capability", None)] + ([("preload", m.mu_min)] if mech.n == 4 else [])
+    cases = [("capability", None)] + ([("preload", m.mu_min)] if mech.n >= 4 else [])
     kw = {"limits": limits, "motor_limits": motor_limits}
+    ref = m.reference or (0, 1, 2)
     for key, mu in cases:
-        r = capability_at(mech, rd, mu_min=mu, **kw).radius
-        cert = radial_certificate(mech, rd, r, directions=directions, mu_min=mu, **kw)
+        r = capability_at(mech, rd, mu_min=mu, reference=ref, **kw).radius
+        cert = radial_certificate(
+            mech, rd, r, directions=directions, mu_min=mu, reference=ref, **kw
+        )
         e = cert.excess
         out[key] = {
             "min_excess": float(e.min()) if e.size else None,

@@ -78,14 +78,14 @@ def workspace_metrics(mech: Mechanism, ws: WorkspaceGrid) -> dict:
         "min_sigma_jx": float(m.sigma_min_Jx[reach].min()) if reach.any() else math.nan,
         "usable_workspace_fraction": float(usable.mean()),
         "accel_capability": low(m.capability),
-        "accel_capability_preload": low(m.capability_preload) if mech.n == 4 else math.nan,
+        "accel_capability_preload": low(m.capability_preload) if mech.n >= 4 else math.nan,
     }
 
 
 def trajectory_metrics(mech: Mechanism, traj: Trajectory) -> dict:
     """Torque metrics of one trajectory: min-norm (Eq. 19, no limits) and the paper's
-    power-optimal allocation (closed form, within the torque limits, preload >= 0.2 N m for
-    4 chains).
+    power-optimal allocation (the exact backend, within the torque limits, every preload
+    mu_j >= 0.2 N m for n >= 4 chains).
 
     Raises:
         UnreachablePoseError, SingularityError: the design cannot move this trajectory.
@@ -99,7 +99,7 @@ def trajectory_metrics(mech: Mechanism, traj: Trajectory) -> dict:
     tau = min_norm_torques(dyn.J, dyn.b)
     res = allocate(
         mech, dyn.J, dyn.b, dyn.theta_dot, method="power", backend="closed-form", t=traj.t,
-        preload_min=None if mech.n == 4 else 0.0,
+        preload_min=None if mech.n >= 4 else 0.0,
     )  # fmt: skip
     feasible = bool(np.all(res.ok))
     s = summarize(res, dyn.theta_dot)
@@ -107,7 +107,7 @@ def trajectory_metrics(mech: Mechanism, traj: Trajectory) -> dict:
         "peak_tau_min_norm": float(np.abs(tau).max()),
         "rms_tau_min_norm": _trapezoid_rms(traj.t, tau),
         "peak_tau_power": float(max(s["peak_abs_tau"])) if feasible else math.nan,
-        "preload_feasible": feasible if mech.n == 4 else None,
+        "preload_feasible": feasible if mech.n >= 4 else None,
         "energy_power": float(s["energy_J"]) if feasible else math.nan,
     }
 

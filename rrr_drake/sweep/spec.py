@@ -49,8 +49,6 @@ _TOP_KEYS |= {"workspace", "simulation"}
 _PARAMETER_KEYS = {"name", "path", "range", "values"}
 _WORKSPACE_KEYS = {"half_width", "resolution", "phi", "cond_limit", "preload_min"}
 _SIMULATION_KEYS = {"time_step"}
-#: Chain counts a sweep supports (those of the closed-form allocation).
-SUPPORTED_CHAINS = (3, 4)
 #: Column names the results already use; a parameter may not take one.
 RESERVED_NAMES = {"design", "trajectory", "base", "chains", "status", "reason"}
 
@@ -370,9 +368,6 @@ def parse_spec(text: str, *, source: str = "<spec>", base_dir: str | Path = ".")
         trajs = [load_trajectory(_resolve(t, TRAJECTORY_PRESETS, base_dir)) for t in raw_traj]
     except RRRError as exc:
         raise _err(source, str(exc)) from None
-    for b, m in zip(bases, mechs):
-        if m.n not in SUPPORTED_CHAINS:
-            raise _err(source, f"base {b}: {m.n} chains; a sweep's allocation metrics need 3 or 4")
     base_dicts = tuple(mechanism_dict(m) for m in mechs)
     for bd in base_dicts:
         for p in pars:

@@ -103,7 +103,8 @@ def summary_text(table: pa.Table, parameter_names) -> str:
     pf = [r["preload_feasible"] for r in rows if r.get("preload_feasible") is not None]
     if pf:
         lines.append(
-            f"preload feasible (4 chains, power allocation): {sum(pf)} of {counted(len(pf), 'row')}"
+            "preload feasible (n >= 4 chains, power allocation): "
+            f"{sum(pf)} of {counted(len(pf), 'row')}"
         )
     head = ["metric", "best", "value", "unit", "trajectory", "design", "base", *parameter_names]
     body = [
