@@ -189,6 +189,7 @@ def _summary(m) -> dict:
         "binds_preload_centre": centre(m.binds_preload) or None,
         "binds_fraction": _fractions(m.binds),
         "binds_preload_fraction": _fractions(m.binds_preload),
+        "preload_reference_chains": [i + 1 for i in m.reference] if m.reference else None,
     }
 
 
