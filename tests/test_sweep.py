@@ -255,15 +255,56 @@ range = [0.4, 0.6]
     assert row["sim_max_loop_gap"] == pytest.approx(run.max_loop_gap, rel=SIM_RTOL)
 
 
-def test_a_five_chain_base_is_refused_before_any_work(tmp_path):
-    from sample_mechanisms import asymmetric
+def test_five_and_six_chain_bases_give_every_metric():
+    # The direct (no-Dask) rows of the 5- and 6-chain verification articles against independent
+    # computations: the power allocation with every mu_j >= 0.2 N m by MathematicalProgram
+    # (Clarabel) where the sweep uses the exact enumeration, and both capability columns
+    # against the radial LP (HiGHS, no half-spaces) at every usable grid point: the minimum of
+    # the rays lies in [column, column (1 + c / K^2)].
+    from pathlib import Path
 
-    from rrr_drake.mechanism import mechanism_to_toml
+    from rrr_drake.allocation import reference_chains
+    from rrr_drake.capability import rest_dynamics
+    from rrr_drake.capability_certificate import LP_RTOL, radial_certificate
+    from rrr_drake.sweep import sweep_rows
 
-    (tmp_path / "five.toml").write_text(mechanism_to_toml(asymmetric(5)))
-    text = "base = 'five.toml'\ntrajectories = ['paper']\nsamples = 2\n"
-    with pytest.raises(SweepError, match="5 chains"):
-        parse_spec(text, source="spec.toml", base_dir=tmp_path)
+    root = Path(__file__).resolve().parent.parent
+    spec = parse_spec(
+        """
+base = ["verify/mechanisms/asym5.toml", "verify/mechanisms/asym6.toml"]
+trajectories = ["paper"]
+grid = true
+[workspace]
+resolution = 3
+half_width = 0.02
+""",
+        source="spec",
+        base_dir=root,
+    )
+    rows = sweep_rows(spec)
+    assert [r["chains"] for r in rows] == [5, 6]
+    traj = load_trajectory("paper")
+    ws = spec.workspace
+    for r in rows:
+        mech = load_mechanism(root / r["base"])
+        assert r["status"] == "ok"
+        dyn = inverse_dynamics(mech, traj.x, traj.xi, traj.xi_dot)
+        power = allocate(mech, dyn.J, dyn.b, dyn.theta_dot, method="power", backend="mp", t=traj.t)
+        assert np.all(power.ok) and r["preload_feasible"] is True
+        assert np.all(power.mu >= 0.2 * (1 - ALLOC_RTOL))  # every component of the preload
+        assert r["peak_tau_power"] == pytest.approx(np.abs(power.tau).max(), rel=ALLOC_RTOL)
+        cm = conditioning_map(mech, half_width=ws.half_width, resolution=ws.resolution)
+        usable = cm.cond <= ws.cond_limit
+        X, Y = np.meshgrid(cm.xs, cm.ys)
+        rd = rest_dynamics(mech, np.stack((X[usable], Y[usable], np.zeros(usable.sum())), -1))
+        ref = reference_chains(rd.J)  # the preload's coordinates, as the map measures them
+        for col, mu in (("accel_capability", None), ("accel_capability_preload", ws.preload_min)):
+            cert = radial_certificate(
+                mech, rd, np.full(len(rd.J), r[col]), mu_min=mu, directions=360, reference=ref
+            )
+            assert cert.t_min.min() >= r[col] * (1 - LP_RTOL)
+            assert cert.t_min.min() <= r[col] * (1 + cert.bound + LP_RTOL)
+        assert r["accel_capability_preload"] < r["accel_capability"]
 
 
 def test_capability_column_uses_the_motor_limits(tmp_path):
