@@ -81,7 +81,8 @@ PARALLEL_REL = 1.0e-12
 
 #: Floats per block of the half-space computation (16 MB): a block of P poses holds
 #: P m (n + 6) of them, m <= n (n - 1) 2^(n-2) + 4 n half-spaces per pose (64 for n = 4, 3616
-#: for n = 8), so memory stays bounded in the grid size and the number of chains.
+#: for n = 8), plus with a preload at most ``preload_row_count`` (4 for n = 4 without motor
+#: limits, 3818 for n = 8), so memory stays bounded in the grid size and the number of chains.
 BLOCK_FLOATS = 2**21
 
 
