@@ -39,13 +39,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rrr_drake.allocation import null_basis
 from rrr_drake.capability import (
     CapabilityMap,
     RestDynamics,
     capability_at,
     rest_dynamics,
 )
+from rrr_drake.capability_preload import preload_basis
 from rrr_drake.drive import motor_torque_limits, motor_torques
 from rrr_drake.errors import ConvergenceError, InputError
 from rrr_drake.mechanism import Mechanism
@@ -101,7 +101,7 @@ def radial_ray_lengths(
     blocks_eq, blocks_ub, rhs_ub = [], [], []
     motor = np.flatnonzero(np.isfinite(L))
     # the preload rows -N^+ tau <= -mu_min (for n = 4, N^+ = B^T)
-    Npinv = None if mu_min is None else np.linalg.pinv(null_basis(J[None], reference)[0])
+    Npinv = None if mu_min is None else np.linalg.pinv(preload_basis(J[None], reference)[0])
     for j in range(K):
         blocks_eq.append(np.hstack((J.T, -(A @ d[j])[:, None])))
         rows, rhs = [], []

@@ -42,7 +42,7 @@ from itertools import combinations
 
 import numpy as np
 
-from rrr_drake.allocation import null_basis, reference_chains
+from rrr_drake.allocation import null_basis, null_direction, reference_chains
 
 #: A singular value of a column set (unit columns: N's columns are unit and its rows at most 1)
 #: below this counts as zero. The structural zeros of N are exact (a circuit's smallest singular
@@ -53,6 +53,15 @@ CIRCUIT_TOL = 1.0e-9
 #: A preload multiplier -z_j of a unit null vector z counts as >= 0 above -this (rounding of
 #: an exact zero), and is then taken as 0.
 SIGN_TOL = 1.0e-12
+
+
+def preload_basis(J: np.ndarray, reference: tuple[int, int, int] | None = None) -> np.ndarray:
+    """The null basis N (N, n, n - 3) the allocation measures mu in: for n = 4 its unit null
+    direction B (whatever the reference, valid wherever J has full rank), for n > 4
+    ``null_basis(J, reference)`` (``reference_chains(J)`` when None)."""
+    if J.shape[1] == 4:
+        return null_direction(J)[:, :, None]
+    return null_basis(J, reference_chains(J) if reference is None else reference)
 
 
 def column_sets(n: int) -> Iterator[tuple[tuple[int, ...], tuple[int, ...]]]:
@@ -133,12 +142,11 @@ def preload_rows(
             :func:`rrr_drake.allocation.reference_chains` of ``J``.
 
     Raises:
-        AllocationError: J has fewer than 4 chains, or the null basis is singular at a pose.
+        AllocationError: J has fewer than 4 chains or is rank deficient, or (n > 4) the
+            reference chains are singular at a pose.
     """
     N_poses, n = J.shape[:2]
-    if reference is None:
-        reference = reference_chains(J)
-    Nb = null_basis(J, reference)  # (N, n, n - 3)
+    Nb = preload_basis(J, reference)  # (N, n, n - 3)
     P = np.einsum("nik,nkl->nil", J, np.linalg.inv(np.einsum("nik,nil->nkl", J, J)))
     for (nk, nq), (Ks, Qs) in _structural_circuits(Nb).items():
         s = nk + nq
