@@ -19,7 +19,7 @@ import pytest
 from pydrake.solvers import MathematicalProgram, Solve
 from sample_mechanisms import asymmetric
 
-from rrr_drake.allocation import null_basis, reference_chains
+from rrr_drake.allocation import null_basis, null_direction, reference_chains
 from rrr_drake.capability import (
     acceleration_halfspaces,
     capability_at,
@@ -96,7 +96,9 @@ def _lp_along(mech, x, u, mu_min, reference):
             prog.AddLinearConstraint(
                 np.array([[per_tau, per_s]]), [-L - m0[i]], [L - m0[i]], [tau[i], s]
             )
-    Npinv = np.linalg.pinv(null_basis(J[None], reference)[0])  # mu = N^+ tau
+    # mu = B^T tau for 4 chains, N^+ tau for more
+    four = n == 4
+    Npinv = null_direction(J[None]) if four else np.linalg.pinv(null_basis(J[None], reference)[0])
     prog.AddLinearConstraint(Npinv, np.full(n - 3, mu_min), np.full(n - 3, np.inf), tau)
     prog.AddLinearCost(-s)
     result = Solve(prog)
@@ -130,6 +132,23 @@ def test_preload_capability_of_five_and_six_chains_matches_lp(name, mu_min):
             assert got == pytest.approx(want, rel=CAPABILITY_RTOL), (k, a)
         u = worst_direction(hs.E[k : k + 1], hs.f[k : k + 1])[0]
         assert r[k] == pytest.approx(_lp_along(mech, x, u, mu_min, ref), rel=CAPABILITY_RTOL)
+
+
+def test_four_chain_preload_needs_only_b_where_chains_1_to_3_are_singular():
+    # At these poses of the 4rrr preset chains 1-3 (and 2-4) are singular: B has zeros
+    # (B_1 = B_4 = 0 at (0, -0.2)), so the basis of more chains is undefined there, but the
+    # preload mu = B^T tau is not. Along 12 directions against the LP.
+    mech = load_mechanism("4rrr")
+    poses = np.array([[0.0, -0.2, 0.0], [-0.2, 0.0, 0.0]])
+    rd = rest_dynamics(mech, poses)
+    assert np.abs(null_direction(rd.J)[:, 3]).max() < 1e-12
+    hs = acceleration_halfspaces(mech, rd, mu_min=0.2)
+    assert np.all(disk_radius(hs.E, hs.f) > 0)
+    for k, x in enumerate(poses):
+        for a in 2 * np.pi * np.arange(RAYS) / RAYS:
+            u = np.array([np.cos(a), np.sin(a)])
+            got = ray_length(hs.E[k : k + 1], hs.f[k : k + 1], u)[0]
+            assert got == pytest.approx(_lp_along(mech, x, u, 0.2, None), rel=CAPABILITY_RTOL)
 
 
 @pytest.mark.parametrize("name", ["asym5-geared", "asym6"])
