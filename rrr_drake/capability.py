@@ -473,11 +473,14 @@ def capability_map(
     cond_limit: float = 1.0e4,
     limits=None,
     motor_limits=None,
+    reference: tuple[int, int, int] | None = None,
 ) -> CapabilityMap:
     """cond(J), sigma_min(J_x) (from :func:`rrr_drake.workspace.conditioning_map`) and the
     capability with and without preload over the same grid, batched over the grid.
 
-    ``limits`` and ``motor_limits`` as in :func:`acceleration_capability`.
+    ``limits`` and ``motor_limits`` as in :func:`acceleration_capability`; ``reference``: the
+    preload's reference chains (0-based, n > 4); None: ``reference_chains`` over the mapped
+    points.
     """
     from rrr_drake.workspace import conditioning_map
 
@@ -487,14 +490,16 @@ def capability_map(
     cap, cap_mu = np.full(X.size, np.nan), np.full(X.size, np.nan)
     binds, binds_mu = np.full(X.size, "", dtype=object), np.full(X.size, "", dtype=object)
     kw = {"limits": limits, "motor_limits": motor_limits}
-    reference = None
+    if mech.n < 4:
+        reference = None
     if np.any(ok):
         poses = np.stack((X.ravel()[ok], Y.ravel()[ok], np.full(int(ok.sum()), phi)), -1)
         rd = rest_dynamics(mech, poses)
         free = capability_at(mech, rd, **kw)
         cap[ok], binds[ok] = free.radius, free.binds
         if mech.n >= 4:
-            reference = reference_chains(rd.J)
+            if reference is None:
+                reference = reference_chains(rd.J)
             pre = capability_at(mech, rd, mu_min=mu_min, reference=reference, **kw)
             cap_mu[ok], binds_mu[ok] = pre.radius, pre.binds
     L = motor_torque_limits(mech) if motor_limits is None else motor_limits

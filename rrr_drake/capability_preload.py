@@ -1,18 +1,19 @@
 """The preload's half-spaces of the reachable wrenches: mu_j >= mu_min projected to wrench space.
 
-Every torque of the balance is ``tau = P b + N mu`` with ``P = J (J^T J)^-1``, mu = N^+ tau in
-R^q (q = n - 3) and N the allocation's null basis (:func:`rrr_drake.allocation.null_basis`,
+Every torque of the balance is ``tau = P b + Nb mu`` with ``P = J (J^T J)^-1``, mu = Nb^+ tau
+in R^q (q = n - 3) and Nb the allocation's null basis (:func:`rrr_drake.allocation.null_basis`,
 measured against its reference chains; for n = 4 the unit null direction B). The preload asks
 every ``mu_j >= mu_min``. Each motor k bounds ``sigma tau_k <= h_k`` (sigma = +-1, h_k the
-output limit l_k or, with a motor limit, ``N_k L_k - sigma N_k r_k``), a row whose part in mu is
-``sigma N_k`` (the k-th row of N); the preload rows are ``-mu_j <= -mu_min``, part ``-e_j``.
+output limit l_k or, with a motor limit, ``N_k L_k - sigma N_k r_k``, N_k the gear ratio), a
+row whose part in mu is ``sigma n_k`` (n_k the k-th row of Nb); the preload rows are
+``-mu_j <= -mu_min``, part ``-e_j``.
 The wrenches (and rotor terms r) for which some mu meets all rows are the projection of that
 polytope in (b, r, mu) onto (b, r): by Fourier-Motzkin (Chernikov), it is cut out by the
 combinations ``lambda >= 0`` of rows whose mu parts cancel, and the extreme ones suffice. An
 extreme combination uses rows whose mu parts are minimally dependent (a circuit: a one-
 dimensional null space), at most one level of each motor and never both signs of one (those
 give the zonotope's own rows). So for every set K of motors and set Q of preload rows, with
-``z`` the null vector of the columns (N_k for k in K, e_j for j in Q), oriented so that
+``z`` the null vector of the columns (n_k for k in K, e_j for j in Q), oriented so that
 ``z_j <= 0`` on Q (the preload rows' multipliers ``-z_j`` must be >= 0; a circuit whose z_j
 have both signs gives nothing), the combination is
 
@@ -24,12 +25,12 @@ for every set S of the motors in K whose motor limit is taken. With Q empty thes
 zonotope's facets (normal to pairs of generators), which
 :func:`~rrr_drake.capability.limit_halfspaces` already holds; here Q is not empty and
 |K| + |Q| <= n - 2 (q + 1 columns in R^q always have a null vector; fewer have one only where
-N is structured: the basis column of a chain outside the reference is zero on the other such
+Nb is structured: the basis column of a chain outside the reference is zero on the other such
 chains, so that chain's motor and its preload row alone form a circuit). For n = 4 (q = 1) the
 circuits are the pairs {motor k, the preload row}, z = sign(B_k) (1, -|B_k|):
 ``sign(B_k) P_k b <= l_k - mu_min |B_k|``.
 
-Which sets can be circuits follows from N's zeros alone (:func:`_structural_circuits`); the
+Which sets can be circuits follows from Nb's zeros alone (:func:`_structural_circuits`); the
 rank of each such set is then decided per pose from its singular values against
 :data:`CIRCUIT_TOL`, and a set that is no circuit at a pose, or whose z_j have both signs there,
 gives ``h = inf`` there (a set that gives nothing at every pose of the batch gives no row).
@@ -44,10 +45,11 @@ import numpy as np
 
 from rrr_drake.allocation import null_basis, null_direction, reference_chains
 
-#: A singular value of a column set (unit columns: N's columns are unit and its rows at most 1)
-#: below this counts as zero. The structural zeros of N are exact (a circuit's smallest singular
-#: value is ~1e-16); the generic sets' smallest nonzero ones are ~1e-2 or more on the designs
-#: here, so the decision is far from both.
+#: A singular value of a column set (unit columns: Nb's columns are unit and its rows at most 1)
+#: below this counts as zero. Measured over the 21 x 21 maps of asym5, asym6 and a geared
+#: asymmetric 5-chain: the zero singular value of the structural circuits is at most 1.5e-16
+#: (Nb's zeros are exact), the nonzero ones they need at least 3.3e-3, so the decision is far
+#: from both.
 CIRCUIT_TOL = 1.0e-9
 
 #: A preload multiplier -z_j of a unit null vector z counts as >= 0 above -this (rounding of
