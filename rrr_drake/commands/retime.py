@@ -79,6 +79,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="keep the fraction F of every limit free (default 0: the exact optimum)",
     )
     p.add_argument(
+        "--shape",
+        action="store_true",
+        help="for compliant gears: convolve the optimum with a zero-vibration shaper on each "
+        "mesh mode of the drives, so that its torque steps do not ring the meshes; the shaped "
+        "motion (longer by the shapers' half periods) is written",
+    )
+    p.add_argument(
         "--grid",
         type=_grid,
         default=GRID_DEFAULT,
@@ -104,11 +111,12 @@ def run(args: argparse.Namespace) -> int:
         hold_pattern=args.hold_pattern,
         margin=args.margin,
         grid=args.grid,
+        shape=args.shape,
     )
     limits = settings.limits(mech.n)
     result = retime(mech, traj, settings)
     T_cvx, gap = certify(result)
-    atomic_write_text(args.out, trajectory_to_csv(result.trajectory))
+    out = result.trajectory if result.shaped is None else result.shaped.trajectory
     what = "any torques in the limits"
     if settings.hold_pattern:
         signs = "".join("+" if v > 0 else "-" for v in result.pattern)
@@ -134,5 +142,31 @@ def run(args: argparse.Namespace) -> int:
         print(f"    s = {_mm(s0)} .. {_mm(s1)}: {label}")
     if len(runs) > len(shown):
         print(f"    ... {len(runs) - len(shown)} more runs")
-    _common.wrote(args.out, counted(result.trajectory.n_samples, "sample"))
-    return 0 if gap <= AGREE_REL else 1
+    ok = gap <= AGREE_REL
+    if result.shaped is not None:
+        ok = _print_shaped(result, settings.margin) and ok
+    if not ok:
+        print("  nothing written")
+        return 1
+    atomic_write_text(args.out, trajectory_to_csv(out))
+    _common.wrote(args.out, counted(out.n_samples, "sample"))
+    return 0
+
+
+def _print_shaped(result, margin: float) -> bool:
+    """The shaped motion's lines; whether it keeps inside the limits."""
+    sh = result.shaped
+    modes = ", ".join(f"{m.frequency_hz:.1f}" for m in sh.shaper.modes)
+    extra = sh.time / result.time - 1.0
+    print(
+        f"  shaped for the mesh modes {modes} Hz (zero-vibration, {len(sh.shaper.t)} impulses "
+        f"over {1e3 * sh.shaper.duration:.3g} ms): time {sh.time:.6g} s (+{100 * extra:.3g} %)"
+    )
+    if sh.margin_kept < 0:
+        print("  the shaped motion EXCEEDS the limits (a larger --margin leaves it room)")
+        return False
+    print(
+        f"  the shaped motion keeps {100 * sh.margin_kept:.3g} % of every limit free "
+        f"(asked {100 * margin:g} %)"
+    )
+    return True

@@ -27,6 +27,7 @@ from rrr_drake.retime.constraints import (
     with_pattern,
 )
 from rrr_drake.retime.path import GRID_DEFAULT, Path, path_from_trajectory
+from rrr_drake.retime.shaping import Shaped, shape_result
 from rrr_drake.retime.topp_ra import solve_toppra
 from rrr_drake.trajectory import Trajectory
 
@@ -66,6 +67,9 @@ class RetimeSettings:
         hold_pattern: hold one sign pattern along the whole path (the fastest one).
         margin: F in [0, 1), the fraction of every limit kept free.
         grid: the number of stages.
+        shape: convolve the optimum with zero-vibration shapers on the mesh modes of the
+            drives (:mod:`rrr_drake.retime.shaping`); the result then also holds the shaped
+            motion, longer by the shapers' half periods.
     """
 
     allocation: str = "feasible"
@@ -74,6 +78,7 @@ class RetimeSettings:
     hold_pattern: bool = False
     margin: float = 0.0
     grid: int = GRID_DEFAULT
+    shape: bool = False
 
     def __post_init__(self) -> None:
         if self.allocation not in ALLOCATIONS:
@@ -113,6 +118,7 @@ class RetimeResult:
         time: the minimum time (TOPP-RA), s.
         pattern: the held sign pattern, or None.
         trajectory: the retimed trajectory at the grid points.
+        shaped: the motion shaped for the mesh modes (``RetimeSettings.shape``), or None.
     """
 
     path: Path
@@ -124,6 +130,7 @@ class RetimeResult:
     time: float
     pattern: tuple[int, ...] | None
     trajectory: Trajectory
+    shaped: Shaped | None = None
 
     @property
     def sd(self) -> np.ndarray:
@@ -262,7 +269,7 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
         wrench=None if path.wrench is None else path.wrench.copy(),
         name=f"{path.name}-retimed",
     )
-    return RetimeResult(
+    result = RetimeResult(
         path=path,
         constraints=sc,
         projection=proj,
@@ -273,6 +280,10 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
         pattern=pattern,
         trajectory=retimed,
     )
+    if not settings.shape:
+        return result
+    shaped = shape_result(mech, result, settings.limits(mech.n, pattern))
+    return dataclasses.replace(result, shaped=shaped)
 
 
 def certify(result: RetimeResult):
