@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from rrr_drake.capability import ray_length, rest_dynamics, zonotope_halfspaces
+from rrr_drake.capability import acceleration_halfspaces, ray_length, rest_dynamics
 from rrr_drake.drive import gear_ratios, motor_speed_limits, motor_torque_limits, motor_torques
 from rrr_drake.errors import AllocationError, TrajectoryError
 from rrr_drake.mechanism import Link, load_mechanism
@@ -64,8 +64,8 @@ def _massless(mech):
 def _capability_along(mech, poses, direction):
     """Largest acceleration along ``direction`` (unit, in the plane) at each pose, at rest."""
     rd = rest_dynamics(mech, poses)
-    C, h = zonotope_halfspaces(rd.J, mech.torque_limits)
-    return ray_length(C, h, rd.A, rd.g, np.asarray(direction, dtype=float))
+    hs = acceleration_halfspaces(mech, rd)
+    return ray_length(hs.E, hs.f, np.asarray(direction, dtype=float))
 
 
 @pytest.mark.parametrize("name", ["3rrr", "4rrr"])

@@ -230,6 +230,8 @@ def retime(mech: Mechanism, traj: Trajectory, settings: RetimeSettings) -> Retim
 
 def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> RetimeResult:
     """:func:`retime` on a :class:`Path`."""
+    if settings.shape and not any(c.drive is not None for c in mech.chains):
+        raise AllocationError(f"{mech.name}: no geared drive, so no mesh mode to shape for")
     dyn = stage_dynamics(mech, path)
     s = path.s
     if settings.hold_pattern:
