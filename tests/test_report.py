@@ -50,6 +50,7 @@ SECTIONS = (
     "allocation",
     "conditioning",
     "simulation",
+    "retime",
     "environment",
 )
 
@@ -125,6 +126,7 @@ def test_every_section_present(report):
         "Allocation strategies",
         "Workspace conditioning",
         "Simulated runs",
+        "How fast: time-optimal motion with the gears held",
         "Environment",
     ):
         assert f"## {title}" in md

@@ -20,6 +20,7 @@ from rrr_drake.report.comparison import section_3v4
 from rrr_drake.report.conventions import section_conventions
 from rrr_drake.report.drives import section_drives
 from rrr_drake.report.environment import section_environment
+from rrr_drake.report.retime import section_retime
 from rrr_drake.report.simulation import section_simulation
 from rrr_drake.report.workspace import section_conditioning
 from rrr_drake.trajectory import preset as trajectory_preset
@@ -103,6 +104,11 @@ def build_report(
         replays.extend(files)
         return sec
 
+    def retime():
+        sec, failed = section_retime(quick=quick)
+        failures.extend(failed)
+        return sec
+
     steps = [
         lambda: section_conventions(mechs, trajs),
         agreement,
@@ -111,6 +117,7 @@ def build_report(
         lambda: section_conditioning(mechs, resolution=61 if quick else 161),
         simulation,
         lambda: section_drives(quick=quick, bisection=drive_bisection and not quick),
+        retime,
     ]
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for fn in steps:
