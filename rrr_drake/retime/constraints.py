@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rrr_drake.allocation import null_direction
+from rrr_drake.allocation.problem import null_basis, reference_chains
 from rrr_drake.drive import gear_ratios, motor_speed_limits, motor_torque_limits, motor_torques
 from rrr_drake.errors import AllocationError
 from rrr_drake.mechanism import Mechanism
@@ -142,7 +143,9 @@ class StageConstraints:
         E: (K + 1, m, n); e_u, e_x, e_0: (K + 1, m).
         labels: what each of the m rows is (``output torque limit, motor 2``, ...).
         x_max: the speed limit on x = s'^2, (K + 1,), (m/s)^2 (inf where none).
-        B: null directions (K + 1, n) (zeros for 3 chains).
+        B: null basis of J^T, (K + 1, n, n - 3): for 4 chains the null direction B, for more
+            the allocation's :func:`~rrr_drake.allocation.problem.null_basis` (its best
+            conditioned reference chains); tau = tau_p + B mu.
     """
 
     dyn: StageDynamics
@@ -172,8 +175,8 @@ def stage_constraints(
             the wrong length, or no limit at all (the motion would take no time).
     """
     K1, n = dyn.J.shape[0], mech.n
-    if n not in (3, 4):
-        raise AllocationError(f"{mech.name}: retiming supports 3 or 4 chains, got {n}")
+    if n < 3:
+        raise AllocationError(f"{mech.name}: retiming needs 3 or more chains, got {n}")
     keep = 1.0 - limits.margin
     rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     labels: list[str] = []
@@ -228,16 +231,20 @@ def stage_constraints(
             f"{mech.name}: no torque limit (torque_limit or motor_torque_limit) on any chain; "
             "the time-optimal motion would be instantaneous"
         )
-    B = np.zeros((K1, n))
-    if n == 4:
-        B = null_direction(dyn.J)
+    B = null_space(dyn.J)
     if limits.preload_min is not None and limits.preload_min > 0:
-        if n != 4:
+        if n == 3:
             raise AllocationError(
                 f"{mech.name}: a {n}-chain mechanism has no internal force to preload; "
                 "use --preload-min 0 or --hold-pattern"
             )
-        add(-B, zeros, zeros, np.full(K1, limits.preload_min), "preload mu >= mu_min")
+        # mu = (N^T N)^-1 N^T tau (tau0 is orthogonal to the null space): mu_j >= mu_min each,
+        # as the allocation's preload for n > 4.
+        M_mu = np.linalg.solve(np.einsum("kni,knj->kij", B, B), B.transpose(0, 2, 1))
+        d = B.shape[2]
+        for j in range(d):
+            name = "preload mu >= mu_min" if d == 1 else f"preload mu_{j + 1} >= mu_min"
+            add(-M_mu[:, j], zeros, zeros, np.full(K1, limits.preload_min), name)
     E, e_u, e_x, e_0 = (np.stack([r[j] for r in rows], axis=1) for j in range(4))
     W = motor_speed_limits(mech)
     w1 = np.abs(dyn.theta_dot_1) * gear_ratios(mech)  # motor speed per unit s'
@@ -277,13 +284,24 @@ def with_pattern(sc: StageConstraints, pattern, tau_min: float) -> StageConstrai
     )
 
 
+def null_space(J: np.ndarray) -> np.ndarray:
+    """The null basis (K + 1, n, n - 3) of J^T along the path, as the allocation writes it."""
+    K1, n = J.shape[:2]
+    if n == 3:
+        return np.zeros((K1, 3, 0))
+    if n == 4:
+        return null_direction(J)[..., None]
+    return null_basis(J, reference_chains(J))
+
+
 @dataclass(frozen=True)
 class Projection:
     """The feasible (u, x) set per stage: ``a u + b x + c <= 0`` row by row.
 
     Attributes:
         a, b, c: (K + 1, M) (padded rows are 0 u + 0 x - 1 <= 0).
-        pair: (M, 2) the rows of :class:`StageConstraints` each row combines (-1: none).
+        pair: (M, 2^d) the rows of :class:`StageConstraints` each row combines (-1: none),
+            d = n - 3 the components of mu eliminated.
         x_max: the speed limit, (K + 1,).
     """
 
@@ -295,41 +313,77 @@ class Projection:
 
 
 def project(sc: StageConstraints) -> Projection:
-    """Eliminate tau: tau = tau_p(u, x) + mu B, then mu by Fourier-Motzkin (exact).
+    """Eliminate tau: tau = tau_p(u, x) + B mu, then mu_1, .., mu_d by Fourier-Motzkin (exact).
 
-    Every row r reads ``p_r u + q_r x + k_r + z_r mu <= 0`` with z_r = E_r B. Rows with
-    z_r = 0 stay; every pair with z_p > 0 > z_q gives ``(row_p / z_p) + (row_q / |z_q|)``.
-    Rows are normalised to |(a, b)| = 1 where that is not 0.
+    Every row r reads ``p_r u + q_r x + k_r + z_r . mu <= 0`` with z_r = E_r B. Eliminating
+    one component of mu keeps the rows without it and adds, for every pair with opposite
+    coefficients, their positive combination that cancels it; rows no stage forms are dropped.
+    For 4 chains that is one elimination (at most m + m^2 / 4 rows); each further component
+    can square the count, so :data:`MAX_PROJECTED_FLOATS` bounds what is built. Rows are
+    normalised to |(a, b)| = 1 where that is not 0.
+
+    Raises:
+        AllocationError: the projection would exceed MAX_PROJECTED_FLOATS.
     """
     P = sc.dyn.tau_p  # tau_p = P0 u + P1 x + P2
     p = np.einsum("kmn,kn->km", sc.E, P[0]) + sc.e_u
     q = np.einsum("kmn,kn->km", sc.E, P[1]) + sc.e_x
     k = np.einsum("kmn,kn->km", sc.E, P[2]) + sc.e_0
-    z = np.einsum("kmn,kn->km", sc.E, sc.B)
-    m = p.shape[1]
-    flat = np.abs(z) <= ZERO_SLOPE
-    a_list, b_list, c_list = [np.where(flat, p, 0.0)], [np.where(flat, q, 0.0)], []
-    c_list.append(np.where(flat, k, -1.0))
-    pairs = [np.stack((np.arange(m), np.full(m, -1)), -1)]
+    z = np.einsum("kmn,knd->kmd", sc.E, sc.B)
+    K1, m = p.shape
+    pair = np.arange(m)[:, None]
+    for j in range(z.shape[2]):
+        p, q, k, z, pair = _eliminate(p, q, k, z, pair, j)
+    norm = np.hypot(p, q)
+    scale = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 1.0)
+    return Projection(a=p * scale, b=q * scale, c=k * scale, pair=pair, x_max=sc.x_max)
+
+
+#: The projected rows (K + 1) x M x 3 floats are refused above this (about 0.8 GB): with more
+#: than 4 chains each eliminated component of mu can square the row count.
+MAX_PROJECTED_FLOATS = 100_000_000
+
+
+def _eliminate(p, q, k, z, pair, j):
+    """One Fourier-Motzkin step on mu_j; padded rows are 0 u + 0 x - 1 <= 0."""
+    K1, m = p.shape
+    zj = z[:, :, j]
+    flat = np.abs(zj) <= ZERO_SLOPE
+    keep = flat.any(axis=0)
+    parts = [
+        (
+            np.where(flat, p, 0.0)[:, keep],
+            np.where(flat, q, 0.0)[:, keep],
+            np.where(flat, k, -1.0)[:, keep],
+            np.where(flat[..., None], z, 0.0)[:, keep],
+            np.concatenate((pair, np.full_like(pair, -1)), axis=1)[keep],
+        )
+    ]
     if not np.all(flat):
         ip, iq = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
         ip, iq = ip.ravel(), iq.ravel()
-        zp, zq = z[:, ip], z[:, iq]
-        ok = (zp > ZERO_SLOPE) & (zq < -ZERO_SLOPE)
+        ok = (zj[:, ip] > ZERO_SLOPE) & (zj[:, iq] < -ZERO_SLOPE)
+        used = ok.any(axis=0)  # the pairs some stage forms
+        ip, iq, ok = ip[used], iq[used], ok[:, used]
+        if K1 * (keep.sum() + ip.size) * 3 > MAX_PROJECTED_FLOATS:
+            raise AllocationError(
+                f"the projection for TOPP-RA would take {keep.sum() + ip.size} rows per stage "
+                f"on {K1} stages (more than {MAX_PROJECTED_FLOATS:.0e} floats); use fewer "
+                "stages (--grid)"
+            )
         with np.errstate(divide="ignore", invalid="ignore"):
-            wp, wq = np.where(ok, 1.0 / zp, 0.0), np.where(ok, -1.0 / zq, 0.0)
-        a_list.append(wp * p[:, ip] + wq * p[:, iq])
-        b_list.append(wp * q[:, ip] + wq * q[:, iq])
-        c_list.append(np.where(ok, wp * k[:, ip] + wq * k[:, iq], -1.0))
-        pairs.append(np.stack((ip, iq), -1))
-        used = ok.any(axis=0)  # drop the pairs that no stage forms
-        a_list[-1], b_list[-1], c_list[-1] = (
-            v[:, used] for v in (a_list[-1], b_list[-1], c_list[-1])
+            wp = np.where(ok, 1.0 / zj[:, ip], 0.0)
+            wq = np.where(ok, -1.0 / zj[:, iq], 0.0)
+        parts.append(
+            (
+                wp * p[:, ip] + wq * p[:, iq],
+                wp * q[:, ip] + wq * q[:, iq],
+                np.where(ok, wp * k[:, ip] + wq * k[:, iq], -1.0),
+                wp[..., None] * z[:, ip] + wq[..., None] * z[:, iq],
+                np.concatenate((pair[ip], pair[iq]), axis=1),
+            )
         )
-        pairs[-1] = pairs[-1][used]
-    a, b, c = (np.concatenate(v, axis=1) for v in (a_list, b_list, c_list))
-    norm = np.hypot(a, b)
-    scale = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 1.0)
-    return Projection(
-        a=a * scale, b=b * scale, c=c * scale, pair=np.concatenate(pairs), x_max=sc.x_max
-    )
+    cols = zip(*parts, strict=True)
+    p, q, k, z, pair = (np.concatenate(v, axis=1 if i < 4 else 0) for i, v in enumerate(cols))
+    z[:, :, j] = 0.0
+    return p, q, k, z, pair

@@ -31,6 +31,9 @@ from rrr_drake.retime.constraints import StageConstraints
 #: reaches the TOPP-RA time to 1e-6 in fewer iterations (19 against 33). The programme's KKT
 #: systems are regular without it (the torques are pinned by J^T tau = b and their box).
 SETTINGS = {"static_regularization_enable": 0}
+#: Where that solve stops without a solution (InsufficientProgress: on the asymmetric 4- and
+#: 5-chain test mechanisms under gravity with a preload, 60 stages), the programme is solved
+#: again with Clarabel's defaults, which then reach the TOPP-RA time to 4e-7.
 
 
 @dataclass(frozen=True)
@@ -121,10 +124,14 @@ def solve_convex(sc: StageConstraints, s: np.ndarray) -> ConvexSolution:
         prog.AddRotatedLorentzConeConstraint(A2, b2, np.array([ev[i], dv[i], dv[i + 1]]))
     prog.AddLinearCost(2.0 * delta, 0.0, ev)
 
-    solver, options = ClarabelSolver(), SolverOptions()
-    for key, value in SETTINGS.items():
-        options.SetOption(ClarabelSolver.id(), key, value)
-    result = solver.Solve(prog, None, options)
+    solver = ClarabelSolver()
+    for settings in (SETTINGS, {}):  # without the regularisation first, then Clarabel's own
+        options = SolverOptions()
+        for key, value in settings.items():
+            options.SetOption(ClarabelSolver.id(), key, value)
+        result = solver.Solve(prog, None, options)
+        if result.is_success():
+            break
     if not result.is_success():
         raise AllocationError(
             f"the convex programme found no time-optimal profile ({result.get_solution_result()})"
