@@ -35,6 +35,9 @@ ZV_RESIDUAL = 1.0e-6
 #: A mode 5 % off the shaper's frequency keeps a residual near |cos(pi r / 2)| = 0.08: more
 #: than ZV_RESIDUAL, much less than the unshaped step's 1 (the shaper is not robust to more).
 DETUNED_RESIDUAL = 0.15
+#: At 10 % off, ZV leaves |cos(0.55 pi)| = 0.16 of the step and ZVD its square, 0.02: ZVD
+#: must be at least this much quieter.
+ZVD_GAIN = 0.2
 #: Positions against the trapezoidal integral of velocities on the shaped samples, m: the
 #: move is a straight line in the pose and s'' is constant between samples, so the trapezoid
 #: is exact up to round-off on a 20 mm path.
@@ -109,7 +112,7 @@ def test_shaped_motion_is_rest_to_rest_longer_by_the_shaper_and_within_its_kept_
     mech = load_mechanism(spec)
     move = point_to_point(start=(0.0, 0.0, 0.0), end=(0.02, 0.01, 0.05), duration=1.0)
     settings = RetimeSettings(
-        allocation="power", hold_pattern=True, tau_min=tau_min, margin=0.05, grid=60, shape=True
+        allocation="power", hold_pattern=True, tau_min=tau_min, margin=0.05, grid=60, shape="zv"
     )
     r = retime(mech, move, settings)
     sh = r.shaped
@@ -126,7 +129,7 @@ def test_shaped_motion_is_rest_to_rest_longer_by_the_shaper_and_within_its_kept_
 
 
 def test_shape_without_drives_is_refused_with_one_line(tmp_path):
-    r = run_cli("retime", "-m", "4rrr", "-t", "paper", "-o", "f.csv", "--shape", cwd=tmp_path)
+    r = run_cli("retime", "-m", "4rrr", "-t", "paper", "-o", "f.csv", "--shape", "zv", cwd=tmp_path)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "no geared drive" in r.stderr
     assert not (tmp_path / "f.csv").exists()
@@ -141,7 +144,7 @@ def test_shaped_held_pattern_keeps_the_gears_held_in_drake(tmp_path):
     for shape in (False, True):
         args = ["retime", "-m", "4rrr-geared", "-t", "move.csv", "-o", f"r{shape}.csv",
                 "--allocation", "power", "--hold-pattern", "--tau-min", "5", "--margin", "0.05",
-                "--grid", "100"] + (["--shape"] if shape else [])  # fmt: skip
+                "--grid", "100"] + (["--shape", "zv"] if shape else [])  # fmt: skip
         r = run_cli(*args, cwd=tmp_path)
         assert r.returncode == 0, r.stdout + r.stderr
         T = np.loadtxt(tmp_path / f"r{shape}.csv", delimiter=",", skiprows=1)[-1, 0]
@@ -162,3 +165,14 @@ def test_shaped_held_pattern_keeps_the_gears_held_in_drake(tmp_path):
             assert np.abs(tau).max() <= LIMIT
     assert crossings[True] == 0
     assert crossings[False] > 0  # the check can fail: the optimum itself rings the meshes
+
+
+def test_zvd_shaper_is_flat_in_the_frequency_error():
+    """ZVD (each ZV twice) leaves a 10 % detuned mode far quieter than ZV (integrated)."""
+    mode = Mode(frequency_hz=70.0, damping=0.03)
+    zv, zvd = zv_shaper((mode,), "zv"), zv_shaper((mode,), "zvd")
+    assert len(zvd.t) == 3 and abs(zvd.duration - 2 * zv.duration) < 1e-12
+    assert _residual(mode, zvd.t, zvd.A, 70.0) < ZV_RESIDUAL
+    off_zv = _residual(mode, zv.t, zv.A, 77.0)
+    off_zvd = _residual(mode, zvd.t, zvd.A, 77.0)
+    assert off_zvd < ZVD_GAIN * off_zv

@@ -78,12 +78,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="F",
         help="keep the fraction F of every limit free (default 0: the exact optimum)",
     )
+    from rrr_drake.retime.shaping import SHAPERS
+
     p.add_argument(
         "--shape",
-        action="store_true",
+        choices=SHAPERS,
+        default=None,
         help="for compliant gears: convolve the optimum with a zero-vibration shaper on each "
-        "mesh mode of the drives, so that its torque steps do not ring the meshes; the shaped "
-        "motion (longer by the shapers' half periods) is written",
+        "mesh mode of the drives (zv; zvd: each twice, robust to the modes' spread, twice the "
+        "delay), so that its torque steps do not ring the meshes; the shaped motion is written",
     )
     p.add_argument(
         "--grid",
@@ -159,8 +162,9 @@ def _print_shaped(result, margin: float) -> bool:
     modes = ", ".join(f"{m.frequency_hz:.1f}" for m in sh.shaper.modes)
     extra = sh.time / result.time - 1.0
     print(
-        f"  shaped for the mesh modes {modes} Hz (zero-vibration, {len(sh.shaper.t)} impulses "
-        f"over {1e3 * sh.shaper.duration:.3g} ms): time {sh.time:.6g} s (+{100 * extra:.3g} %)"
+        f"  shaped for the mesh modes {modes} Hz ({sh.shaper.kind.upper()}, "
+        f"{len(sh.shaper.t)} impulses over {1e3 * sh.shaper.duration:.3g} ms): "
+        f"time {sh.time:.6g} s (+{100 * extra:.3g} %)"
     )
     if sh.margin_kept < 0:
         print("  the shaped motion EXCEEDS the limits (a larger --margin leaves it room)")

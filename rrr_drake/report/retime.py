@@ -162,7 +162,7 @@ def _drake(quick: bool):
             )
         )
     geared = load_mechanism("4rrr-geared")
-    r = retime(geared, preset("paper"), dataclasses.replace(held, shape=True))
+    r = retime(geared, preset("paper"), dataclasses.replace(held, shape="zv"))
     if not quick:
         cases.append(
             ("4rrr-geared, held, optimum", geared, r.trajectory, r.time, held_alloc, 1.0, True)

@@ -56,11 +56,13 @@ class Mode:
 
 @dataclass(frozen=True)
 class Shaper:
-    """Impulses A_j (sum 1) at times t_j (t_0 = 0), s, and the modes they null."""
+    """Impulses A_j (sum 1) at times t_j (t_0 = 0), s, the modes they null, and the kind
+    (:data:`SHAPERS`)."""
 
     t: np.ndarray
     A: np.ndarray
     modes: tuple[Mode, ...]
+    kind: str = "zv"
 
     @property
     def duration(self) -> float:
@@ -133,16 +135,33 @@ def grouped(modes: tuple[Mode, ...]) -> tuple[Mode, ...]:
     )
 
 
-def zv_shaper(modes: tuple[Mode, ...]) -> Shaper:
-    """The convolution of one ZV shaper per (grouped) mode."""
+#: The shapers ``--shape`` takes: ZV, one zero-vibration shaper per mode; ZVD, each of them
+#: twice (ZV convolved with itself is the zero-vibration-and-derivative shaper of Singer &
+#: Seering, (1, 2K, K^2) / (1 + K)^2 at 0, pi / omega_d, 2 pi / omega_d, whose residual is
+#: flat in the frequency error instead of linear; it costs twice the time).
+SHAPERS = ("zv", "zvd")
+
+
+def zv_shaper(modes: tuple[Mode, ...], kind: str = "zv") -> Shaper:
+    """The convolution of one ZV (``zvd``: two ZV) shaper(s) per (grouped) mode."""
+    if kind not in SHAPERS:
+        raise AllocationError(f"shaper {kind!r}: expected one of {', '.join(SHAPERS)}")
     t, A = np.zeros(1), np.ones(1)
     used = grouped(modes)
     for m in used:
         tj, Aj = zv_impulses(m)
-        t = (t[:, None] + tj[None, :]).ravel()
-        A = (A[:, None] * Aj[None, :]).ravel()
-    order = np.argsort(t, kind="stable")
-    return Shaper(t=t[order], A=A[order], modes=used)
+        for _ in range(SHAPERS.index(kind) + 1):
+            t = (t[:, None] + tj[None, :]).ravel()
+            A = (A[:, None] * Aj[None, :]).ravel()
+        # impulses at the same time (to round-off) are one
+        t, inv = np.unique(np.round(t, TIME_DECIMALS), return_inverse=True)
+        A = np.bincount(inv.ravel(), weights=A)
+    return Shaper(t=t, A=A, modes=used, kind=kind)
+
+
+#: Impulse times are merged when equal to this many decimals of a second (1e-12 s, far below
+#: any time step; ZVD repeats each half period exactly).
+TIME_DECIMALS = 12
 
 
 @dataclass(frozen=True)
@@ -262,7 +281,7 @@ class Shaped:
     """A retimed motion shaped for the mesh modes.
 
     Attributes:
-        shaper: the convolved ZV shaper.
+        shaper: the convolved ZV (or ZVD) shaper.
         profile: the shaped path parameter.
         trajectory: the shaped platform trajectory, one sample per breakpoint.
         time: its duration, s.
@@ -277,7 +296,7 @@ class Shaped:
     margin_kept: float
 
 
-def shape_result(mech: Mechanism, result, limits) -> Shaped:
+def shape_result(mech: Mechanism, result, limits, kind: str = "zv") -> Shaped:
     """Shape a :class:`~rrr_drake.retime.solve.RetimeResult` for the mesh modes at the pose of
     its largest jump of s'' (the switching point whose torque step rings the meshes), and
     re-check the shaped motion against ``limits``.
@@ -286,7 +305,7 @@ def shape_result(mech: Mechanism, result, limits) -> Shaped:
         AllocationError: a mechanism without geared drives.
     """
     k = int(np.argmax(np.abs(np.diff(result.u[:-1])))) if result.u.shape[0] > 2 else 0
-    shaper = zv_shaper(mesh_modes(mech, result.path.x[k]))
+    shaper = zv_shaper(mesh_modes(mech, result.path.x[k]), kind)
     profile = shape_profile(result.path.s, result.x, result.t, shaper)
     traj = shaped_trajectory(result.path, profile)
     return Shaped(

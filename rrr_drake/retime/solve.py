@@ -27,7 +27,7 @@ from rrr_drake.retime.constraints import (
     with_pattern,
 )
 from rrr_drake.retime.path import GRID_DEFAULT, Path, path_from_trajectory
-from rrr_drake.retime.shaping import Shaped, shape_result
+from rrr_drake.retime.shaping import SHAPERS, Shaped, shape_result
 from rrr_drake.retime.topp_ra import solve_toppra
 from rrr_drake.trajectory import Trajectory
 
@@ -67,9 +67,9 @@ class RetimeSettings:
         hold_pattern: hold one sign pattern along the whole path (the fastest one).
         margin: F in [0, 1), the fraction of every limit kept free.
         grid: the number of stages.
-        shape: convolve the optimum with zero-vibration shapers on the mesh modes of the
-            drives (:mod:`rrr_drake.retime.shaping`); the result then also holds the shaped
-            motion, longer by the shapers' half periods.
+        shape: None, or ``zv`` / ``zvd``: convolve the optimum with zero-vibration shapers
+            on the mesh modes of the drives (:mod:`rrr_drake.retime.shaping`); the result then
+            also holds the shaped motion, longer by the shapers' half periods.
     """
 
     allocation: str = "feasible"
@@ -78,7 +78,7 @@ class RetimeSettings:
     hold_pattern: bool = False
     margin: float = 0.0
     grid: int = GRID_DEFAULT
-    shape: bool = False
+    shape: str | None = None
 
     def __post_init__(self) -> None:
         if self.allocation not in ALLOCATIONS:
@@ -95,6 +95,8 @@ class RetimeSettings:
             raise AllocationError(
                 "--tau-min is the dead band of a held pattern: add --hold-pattern"
             )
+        if self.shape is not None and self.shape not in SHAPERS:
+            raise AllocationError(f"shape {self.shape!r}: expected one of {', '.join(SHAPERS)}")
 
     def limits(self, n: int, pattern: tuple[int, ...] | None = None) -> Limits:
         mu = self.preload_min
@@ -284,7 +286,7 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
     )
     if not settings.shape:
         return result
-    shaped = shape_result(mech, result, settings.limits(mech.n, pattern))
+    shaped = shape_result(mech, result, settings.limits(mech.n, pattern), settings.shape)
     return dataclasses.replace(result, shaped=shaped)
 
 
