@@ -163,33 +163,18 @@ def _drake(quick: bool):
         )
     geared = load_mechanism("4rrr-geared")
     r = retime(geared, preset("paper"), dataclasses.replace(held, shape="zv"))
+    zv = r.shaped
     if not quick:
         cases.append(
             ("4rrr-geared, held, optimum", geared, r.trajectory, r.time, held_alloc, 1.0, True)
         )
-    cases.append(
-        (
-            "4rrr-geared, held, --shape",
-            geared,
-            r.shaped.trajectory,
-            r.shaped.time,
-            held_alloc,
-            1.0,
-            True,
-        )
-    )
+    for factor in (1.0,) if quick else (1.0, 2.0):
+        cases.append(("4rrr-geared, held, --shape zv", geared, zv.trajectory, zv.time,
+                      held_alloc, factor, True))  # fmt: skip
     if not quick:
-        cases.append(
-            (
-                "4rrr-geared, held, --shape",
-                geared,
-                r.shaped.trajectory,
-                r.shaped.time,
-                held_alloc,
-                2.0,
-                True,
-            )
-        )
+        zvd = retime(geared, preset("paper"), dataclasses.replace(held, shape="zvd")).shaped
+        cases.append(("4rrr-geared, held, --shape zvd", geared, zvd.trajectory, zvd.time,
+                      held_alloc, 1.0, True))  # fmt: skip
     rows, failed = [], []
     for label, mech, traj, T, alloc, factor, gear in cases:
         h, res = _drake_run(mech, traj, alloc, factor=factor)
@@ -198,10 +183,12 @@ def _drake(quick: bool):
         over = int(np.count_nonzero(np.any(np.abs(tau) > lim, axis=1)))
         use = float(np.max(np.abs(tau) / lim))
         err_mm = 1e3 * float(res.max_position_error)
-        cross = res.summary.backlash.total_crossings if gear else None
+        bl = res.summary.backlash
+        cross = bl.total_crossings if gear else None
+        gap = f"{1e3 * max(bl.time_in_gap):.3g}" if gear else "-"
         rows.append([
             label, f"{1e3 * T:.2f}", f"{h:.4g}", f"{err_mm:.3g}", f"{100 * use:.1f} %",
-            f"{over} of {len(tau)}", "-" if cross is None else str(cross),
+            f"{over} of {len(tau)}", "-" if cross is None else str(cross), gap,
         ])  # fmt: skip
         meant = "optimum" not in label  # the unshaped optimum is shown as the failure it is
         if meant and (err_mm >= TRACKING_MM or over > 0 or (cross or 0) > 0 or res.stopped):
@@ -257,11 +244,14 @@ def section_retime(*, quick: bool = False) -> tuple[Section, list[str]]:
                     "Drake (computed torque, margin 0.05). The time-optimal torques jump at the "
                     "switching point, and on compliant gears that step rings the mesh modes: the "
                     "held-pattern optimum crosses the backlash although no planned torque does. "
-                    f"`--shape` convolves the optimum with one zero-vibration shaper per mesh "
+                    f"`--shape zv` convolves the optimum with one zero-vibration shaper per mesh "
                     f"mode of the drives' linearisation (here {modes} Hz, "
                     f"+{1e3 * sh.shaper.duration:.1f} ms), so the steps leave the meshes at "
                     f"rest; the shaped motion keeps {100 * sh.margin_kept:.2f} % of every limit "
-                    f"free. Dead band |tau_i| >= {HELD_TAU_MIN:g} N m."
+                    "free. It crosses no backlash, but one mesh still opens briefly (the "
+                    "residual of the allocation's own changes within the transition); `--shape "
+                    "zvd` (each shaper twice, robust to the modes' spread) keeps every mesh "
+                    f"closed at twice the delay. Dead band |tau_i| >= {HELD_TAU_MIN:g} N m."
                 ),
                 Table(
                     header=[
