@@ -260,7 +260,7 @@ def shaped_margin(mech, path, profile: ShapedProfile, limits) -> float:
 
     def ok(F: float) -> bool:
         sc = stage_constraints(mech, dyn, dataclasses.replace(limits, margin=F), sd=profile.sd)
-        # Coulomb friction at rest only at the shaped motion's two ends
+        # the Coulomb term is zero at the two ends (the first and last samples), at rest
         proj = project(sc)
         r = proj.a * profile.u[:, None] + proj.b * X[:, None] + proj.c
         return bool(np.all(r <= ROW_TOL) and np.all(X <= proj.x_max * (1.0 + ROW_TOL)))
