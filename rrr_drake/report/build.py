@@ -23,6 +23,7 @@ from rrr_drake.report.comparison import section_3v4
 from rrr_drake.report.conventions import section_conventions
 from rrr_drake.report.drives import section_drives
 from rrr_drake.report.environment import section_environment
+from rrr_drake.report.retime import section_retime
 from rrr_drake.report.simulation import section_simulation
 from rrr_drake.report.workspace import section_conditioning
 from rrr_drake.verification.cases import case_files
@@ -129,6 +130,11 @@ def _build(out_dir, quick, verification, cases, progress, animations, drive_bise
         replays.extend(files)
         return sec
 
+    def retime():
+        sec, failed = section_retime(quick=quick)
+        failures.extend(failed)
+        return sec
+
     steps = [
         lambda: section_conventions(mechs, trajs),
         agreement,
@@ -137,6 +143,7 @@ def _build(out_dir, quick, verification, cases, progress, animations, drive_bise
         lambda: section_conditioning(mechs, resolution=61 if quick else 161),
         simulation,
         lambda: section_drives(quick=quick, bisection=drive_bisection and not quick),
+        retime,
     ]
     with Progress(len(steps) + 1, "report", enabled=progress) as bar:
         for fn in steps:

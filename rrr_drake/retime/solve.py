@@ -28,6 +28,7 @@ from rrr_drake.retime.constraints import (
     with_pattern,
 )
 from rrr_drake.retime.path import GRID_DEFAULT, Path, path_from_trajectory
+from rrr_drake.retime.shaping import SHAPERS, Shaped, shape_result
 from rrr_drake.retime.topp_ra import solve_toppra
 
 ALLOCATIONS = ("feasible", "power")
@@ -67,6 +68,9 @@ class RetimeSettings:
         hold_pattern: hold one sign pattern along the whole path (the fastest one).
         margin: F in [0, 1), the fraction of every limit kept free.
         grid: the number of stages.
+        shape: None, or ``zv`` / ``zvd``: convolve the optimum with zero-vibration shapers
+            on the mesh modes of the drives (:mod:`rrr_drake.retime.shaping`); the result then
+            also holds the shaped motion, longer by the shapers' half periods.
     """
 
     allocation: str = "feasible"
@@ -75,6 +79,7 @@ class RetimeSettings:
     hold_pattern: bool = False
     margin: float = 0.0
     grid: int = GRID_DEFAULT
+    shape: str | None = None
 
     def __post_init__(self) -> None:
         if self.allocation not in ALLOCATIONS:
@@ -91,6 +96,8 @@ class RetimeSettings:
             raise AllocationError(
                 "--tau-min is the dead band of a held pattern: add --hold-pattern"
             )
+        if self.shape is not None and self.shape not in SHAPERS:
+            raise AllocationError(f"shape {self.shape!r}: expected one of {', '.join(SHAPERS)}")
 
     def limits(self, n: int, pattern: tuple[int, ...] | None = None) -> Limits:
         mu = self.preload_min
@@ -114,6 +121,7 @@ class RetimeResult:
         time: the minimum time (TOPP-RA), s.
         pattern: the held sign pattern, or None.
         trajectory: the retimed trajectory at the grid points.
+        shaped: the motion shaped for the mesh modes (``RetimeSettings.shape``), or None.
     """
 
     path: Path
@@ -125,6 +133,7 @@ class RetimeResult:
     time: float
     pattern: tuple[int, ...] | None
     trajectory: Trajectory
+    shaped: Shaped | None = None
 
     @property
     def sd(self) -> np.ndarray:
@@ -226,6 +235,8 @@ def retime(mech: Mechanism, traj: Trajectory, settings: RetimeSettings) -> Retim
 
 def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> RetimeResult:
     """:func:`retime` on a :class:`Path`."""
+    if settings.shape and not any(c.drive is not None for c in mech.chains):
+        raise AllocationError(f"{mech.name}: no geared drive, so no mesh mode to shape for")
     dyn = stage_dynamics(mech, path)
     s = path.s
     if settings.hold_pattern:
@@ -265,7 +276,7 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
         wrench=None if path.wrench is None else path.wrench.copy(),
         name=f"{path.name}-retimed",
     )
-    return RetimeResult(
+    result = RetimeResult(
         path=path,
         constraints=sc,
         projection=proj,
@@ -276,6 +287,10 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
         pattern=pattern,
         trajectory=retimed,
     )
+    if not settings.shape:
+        return result
+    shaped = shape_result(mech, result, settings.limits(mech.n, pattern), settings.shape)
+    return dataclasses.replace(result, shaped=shaped)
 
 
 def certify(result: RetimeResult):
