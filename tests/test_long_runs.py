@@ -6,6 +6,7 @@ Peak memory itself is measured by ``benchmarks/bench_long_runs.py`` (not in a te
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,3 +119,24 @@ def test_a_long_mathematical_program_run_says_first_how_long_it_takes(capsys, mo
     first_summary = next(i for i, ln in enumerate(lines) if ln.startswith("mechanism "))
     assert k < first_summary  # before the run's results, not after them
     assert "for 401 samples" in lines[k] and "measured on the first 256" in lines[k]
+
+
+def test_cli_allocate_in_blocks_on_six_chains_measures_every_mu_against_one_triple(
+    tmp_path, capsys, monkeypatch
+):
+    # n > 4: the mu_j columns are internal forces against three reference chains, which the run
+    # picks over the whole move (the best conditioned triple); in blocks it must pick the same
+    # triple for every block, or the columns would change meaning at a block's edge.
+    mech = str(Path(__file__).resolve().parents[1] / "verify" / "mechanisms" / "asym6.toml")
+    argv = ["allocate", "-m", mech, "-t", "paper", "--method", "power", "--preload-min", "0.2"]
+    argv += ["--backend", "closed-form"]
+
+    def run(name):
+        out = tmp_path / f"{name}.csv"
+        rc, text, _ = _run([*argv, "-o", str(out)], capsys)
+        return rc, out.read_bytes(), "\n".join(ln for ln in text.splitlines() if "wrote" not in ln)
+
+    one = run("one")
+    monkeypatch.setattr(allocate_command, "BLOCK_SAMPLES", CLI_BLOCK)
+    blocks = run("blocks")
+    assert one == blocks

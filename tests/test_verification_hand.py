@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import rrr_drake.description.mechanism as mechanism_module
-from rrr_drake.verification import DEFAULT_CASES_DIR, HAND_TAU_TOL, REPO_ROOT, load_case, run_case
+from rrr_drake.verification import DEFAULT_CASES_DIR, HAND_TAU_TOL, load_case, run_case
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -76,7 +76,7 @@ def _hand_torques(case_data: dict, mech: dict) -> np.ndarray:
 def _files(name):
     path = DEFAULT_CASES_DIR / f"{name}.toml"
     data = _read(path)
-    return path, data, _read(REPO_ROOT / data["mechanism"])
+    return path, data, _read(path.parent / data["mechanism"])  # relative to the case file
 
 
 @pytest.mark.parametrize("name", HAND_CASES)

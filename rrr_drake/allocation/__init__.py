@@ -59,6 +59,7 @@ from rrr_drake.allocation.problem import (
     power_tiebreak,
     prepare_problem,
     reference_chains,
+    reference_chains_over,
     sign_patterns,
     trapezoid_weights,
 )
@@ -106,6 +107,7 @@ __all__ = [
     "power_tiebreak",
     "prepare_problem",
     "reference_chains",
+    "reference_chains_over",
     "segments",
     "sign_changes",
     "sign_patterns",

@@ -10,6 +10,7 @@ N = B[..., None]. Sign patterns are in :func:`sign_patterns` order.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,16 +134,25 @@ def reference_chains(J: np.ndarray) -> tuple[int, int, int]:
     Args:
         J: (N, n, 3) Jacobians.
     """
-    J = np.asarray(J, dtype=float)
-    n = J.shape[1]
-    if n <= 4:
-        return (0, 1, 2)
+    return reference_chains_over([J])
+
+
+def reference_chains_over(blocks: Iterable[np.ndarray]) -> tuple[int, int, int]:
+    """:func:`reference_chains` of a run given in blocks of Jacobians, (N_k, n, 3) each: the
+    same triple as for the blocks put together, without holding them at once."""
+    worst: dict[tuple[int, ...], float] = {}
+    for J in blocks:
+        J = np.asarray(J, dtype=float)
+        n = J.shape[1]
+        if n <= 4:
+            return (0, 1, 2)
+        for T in itertools.combinations(range(n), 3):
+            sv = np.linalg.svd(J[:, list(T), :], compute_uv=False)
+            worst[T] = min(worst.get(T, np.inf), float((sv[:, -1] / sv[:, 0]).min()))
     best, arg = -1.0, (0, 1, 2)
-    for T in itertools.combinations(range(n), 3):
-        sv = np.linalg.svd(J[:, list(T), :], compute_uv=False)
-        worst = float((sv[:, -1] / sv[:, 0]).min())
-        if worst > best * (1.0 + 1e-9):
-            best, arg = worst, T
+    for T, w in worst.items():  # insertion order: lexicographic
+        if w > best * (1.0 + 1e-9):
+            best, arg = w, T
     return arg
 
 

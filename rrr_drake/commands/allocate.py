@@ -223,7 +223,7 @@ def _merge_certificates(certs: list, offsets: list[int]) -> allocation.Certifica
             out[f.name] = None if w is None else (w[0], w[1] + offsets[worst], *w[2:])
         elif f.name.startswith("max_"):
             out[f.name] = max(vals)
-        elif f.name in ("agree_rel", "cost_unit"):
+        elif f.name in ("agree_rel", "cost_unit", "reference"):
             out[f.name] = vals[0]
         else:  # a new figure: say how it combines over blocks before it is reported
             raise AssertionError(f"Certificate.{f.name}: no rule to merge it over blocks")
@@ -331,6 +331,19 @@ def _tiebreak(mech, traj, args, weights, starts) -> float | None:
     return allocation.power_tiebreak(np.full((1, 1), np.sqrt(peak)))
 
 
+def _reference(mech, traj, starts) -> tuple[int, int, int] | None:
+    """The reference chains of the whole run (n > 4), by a first pass over its blocks, so that
+    every block's mu_j are measured against the same three chains."""
+    if mech.n <= 4 or len(starts) == 1:
+        return None
+    from rrr_drake.dynamics.kinematics import screw_jacobian
+
+    return allocation.reference_chains_over(
+        screw_jacobian(mech, traj.window(start, stop).x).J
+        for start, stop in zip(starts, starts[1:] + [traj.n_samples])
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
@@ -349,6 +362,9 @@ def run(args: argparse.Namespace) -> int:
         hold_pattern=args.hold_pattern,
         tiebreak=tiebreak,
     )
+    reference = _reference(mech, traj, starts)
+    if reference is not None:
+        settings["reference"] = reference
     if args.backend == "mp" and N >= LARGE_N:  # before the long run: how long, and the faster way
         part, dyn = _dynamics(mech, traj, 0, HINT_SAMPLES[1], args.max_cond)
         probes = [
