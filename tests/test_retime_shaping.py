@@ -22,6 +22,7 @@ from test_retime import _lp_usage
 
 from rrr_drake.description.mechanism import load_mechanism
 from rrr_drake.description.trajectory import point_to_point, trajectory_to_csv
+from rrr_drake.report.retime import CHECK_BANDWIDTH_HZ
 from rrr_drake.retime import RetimeSettings, retime
 from rrr_drake.retime.shaping import Mode, mesh_modes, zv_impulses, zv_shaper
 
@@ -137,7 +138,9 @@ def test_shape_without_drives_is_refused_with_one_line(tmp_path):
 
 def test_shaped_held_pattern_keeps_the_gears_held_in_drake(tmp_path):
     """Drake (independent): the shaped held-pattern motion crosses no backlash and tracks within
-    0.5 mm with the motors in their limits; the same motion unshaped crosses it."""
+    0.5 mm with the motors in their limits; the same motion unshaped crosses it. The loop runs
+    at the report's check bandwidth (see CHECK_BANDWIDTH_HZ), which the simulation's stability
+    check accepts."""
     move = point_to_point(start=(0.0, 0.0, 0.0), end=(0.03, 0.0, 0.0), duration=1.0)
     (tmp_path / "move.csv").write_text(trajectory_to_csv(move))
     crossings = {}
@@ -152,7 +155,7 @@ def test_shaped_held_pattern_keeps_the_gears_held_in_drake(tmp_path):
         s = run_cli(
             "simulate", "-m", "4rrr-geared", "-t", f"r{shape}.csv", "-o", "sim.csv",
             "--allocation", "power", "--hold-pattern", "--tau-min", "5", "--preload-min", "0",
-            "-H", repr(h),
+            "-H", repr(h), "--bandwidth", repr(CHECK_BANDWIDTH_HZ),
             cwd=tmp_path,
         )  # fmt: skip
         assert s.returncode == 0, s.stdout + s.stderr

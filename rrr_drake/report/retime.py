@@ -119,16 +119,24 @@ def _figures(results, quick: bool) -> list[Figure]:
     return [phase, torques]
 
 
+#: The position loop's bandwidth of the Drake check, Hz. A time-optimal motion loads the meshes
+#: hard and fast, and their deflection is what the loop corrects, an error that falls as the
+#: square of the bandwidth: the default (half the largest stable bandwidth, about 24 Hz on
+#: 4rrr-geared) leaves about 0.5 mm on the shaped held motion, 40 Hz (inside the linearised
+#: loop's stability limit of about 48 Hz there, which the simulation checks) about 0.37 mm.
+CHECK_BANDWIDTH_HZ = 40.0
+
+
 def _drake_run(mech, traj, allocation, *, factor: float = 1.0):
     """Simulate ``traj`` with computed torque at about STEP / factor: (h, result)."""
-    from rrr_drake.simulation import simulate
+    from rrr_drake.simulation import Gains, simulate
 
     T = float(traj.t[-1] - traj.t[0])
     h = T / round(T / (STEP / factor))
     with open(os.devnull, "w") as sink:
         res = simulate(
             mech, traj, controller="computed-torque", time_step=h, allocation=allocation,
-            cross_check=False, stream=sink,
+            gains=Gains(bandwidth_hz=CHECK_BANDWIDTH_HZ), cross_check=False, stream=sink,
         )  # fmt: skip
     return h, res
 
