@@ -17,7 +17,7 @@ import pytest
 from pydrake.solvers import MathematicalProgram, Solve
 from sample_mechanisms import asymmetric
 
-from rrr_drake.allocation import null_direction
+from rrr_drake.allocation import null_basis, null_direction
 from rrr_drake.description.mechanism import load_mechanism
 from rrr_drake.dynamics.drives import motor_torques
 from rrr_drake.dynamics.screw import inverse_dynamics, min_norm_torques
@@ -96,9 +96,11 @@ def _mech(name):
     return asymmetric(int(name[-1]))
 
 
-def _lp_along(mech, x, u, *, mu_min=None):
+def _lp_along(mech, x, u, *, mu_min=None, reference=None):
     """max s with J^T tau = b(x, 0, s u) within the output limits, and with drives the motor
-    limits on motor_torques(tau, 0, s thetaddot(u)) (and B^T tau >= mu_min)."""
+    limits on motor_torques(tau, 0, s thetaddot(u)), and with a preload every mu_j >= mu_min
+    (mu = B^T tau for 4 chains, N^+ tau in the null basis against ``reference`` for more);
+    None if infeasible."""
     zero = np.zeros((1, 3))
     b0 = inverse_dynamics(mech, x[None], zero, zero, continuous=False).b[0]
     dyn = inverse_dynamics(mech, x[None], zero, np.array([[u[0], u[1], 0.0]]), continuous=False)
@@ -123,8 +125,11 @@ def _lp_along(mech, x, u, *, mu_min=None):
             L = c.motor_torque_limit
             prog.AddLinearConstraint(np.array([[per_tau, per_s]]), [-L - m0], [L - m0], [tau[i], s])
     if mu_min is not None:
-        B = null_direction(J[None])[0]
-        prog.AddLinearConstraint(B[None, :], [mu_min], [np.inf], tau)
+        if n == 4:
+            rows = null_direction(J[None])
+        else:
+            rows = np.linalg.pinv(null_basis(J[None], reference)[0])
+        prog.AddLinearConstraint(rows, np.full(n - 3, mu_min), np.full(n - 3, np.inf), tau)
     prog.AddLinearCost(-s)
     result = Solve(prog)
     if not result.is_success():

@@ -16,13 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.solvers import MathematicalProgram, Solve
 from sample_mechanisms import asymmetric
+from test_capability import _lp_along
 
-from rrr_drake.allocation import null_basis, null_direction, reference_chains
+from rrr_drake.allocation import null_direction, reference_chains
 from rrr_drake.description.mechanism import load_mechanism
-from rrr_drake.dynamics.drives import motor_torques
-from rrr_drake.dynamics.screw import inverse_dynamics
 from rrr_drake.studies.capability import (
     acceleration_halfspaces,
     capability_at,
@@ -69,42 +67,6 @@ def _mech(name):
     )
 
 
-def _lp_along(mech, x, u, mu_min, reference):
-    """max s with J^T tau = b(x, 0, s u), |tau_i| <= l_i, the motor limits on
-    motor_torques(tau, 0, s thetaddot(u)) and N^+ tau >= mu_min; None if infeasible."""
-    zero = np.zeros((1, 3))
-    b0 = inverse_dynamics(mech, x[None], zero, zero, continuous=False).b[0]
-    dyn = inverse_dynamics(mech, x[None], zero, np.array([[u[0], u[1], 0.0]]), continuous=False)
-    J, slope, qdd = dyn.J[0], dyn.b[0] - b0, dyn.theta_ddot[0]
-    n = mech.n
-    prog = MathematicalProgram()
-    tau = prog.NewContinuousVariables(n, "tau")
-    s = prog.NewContinuousVariables(1, "s")[0]
-    prog.AddLinearEqualityConstraint(np.hstack((J.T, -slope[:, None])), b0, np.append(tau, s))
-    lim = np.where(np.isfinite(mech.torque_limits), mech.torque_limits, 1.0e9)
-    prog.AddBoundingBoxConstraint(-lim, lim, tau)
-    prog.AddBoundingBoxConstraint(0.0, 1.0e6, s)
-    z = np.zeros((1, n))
-    m0 = motor_torques(mech, z, z, z)[0]
-    for i, c in enumerate(mech.chains):
-        if c.motor_torque_limit is not None:
-            e = np.zeros((1, n))
-            e[0, i] = 1.0
-            per_tau = motor_torques(mech, e, z, z)[0, i] - m0[i]
-            per_s = motor_torques(mech, z, z, qdd[None])[0, i] - m0[i]
-            L = c.motor_torque_limit
-            prog.AddLinearConstraint(
-                np.array([[per_tau, per_s]]), [-L - m0[i]], [L - m0[i]], [tau[i], s]
-            )
-    # mu = B^T tau for 4 chains, N^+ tau for more
-    four = n == 4
-    Npinv = null_direction(J[None]) if four else np.linalg.pinv(null_basis(J[None], reference)[0])
-    prog.AddLinearConstraint(Npinv, np.full(n - 3, mu_min), np.full(n - 3, np.inf), tau)
-    prog.AddLinearCost(-s)
-    result = Solve(prog)
-    return result.GetSolution(s) if result.is_success() else None
-
-
 @pytest.mark.parametrize(
     "name,mu_min",
     [("asym5", 0.2), ("asym6", 0.2), ("asym6", 2.0), ("asym5-geared", 0.2)],
@@ -127,11 +89,13 @@ def test_preload_capability_of_five_and_six_chains_matches_lp(name, mu_min):
     for k, x in enumerate(POSES):
         for a in angles:
             u = np.array([np.cos(a), np.sin(a)])
-            want = _lp_along(mech, x, u, mu_min, ref)
+            want = _lp_along(mech, x, u, mu_min=mu_min, reference=ref)
             got = ray_length(hs.E[k : k + 1], hs.f[k : k + 1], u)[0]
             assert got == pytest.approx(want, rel=CAPABILITY_RTOL), (k, a)
         u = worst_direction(hs.E[k : k + 1], hs.f[k : k + 1])[0]
-        assert r[k] == pytest.approx(_lp_along(mech, x, u, mu_min, ref), rel=CAPABILITY_RTOL)
+        assert r[k] == pytest.approx(
+            _lp_along(mech, x, u, mu_min=mu_min, reference=ref), rel=CAPABILITY_RTOL
+        )
 
 
 def test_four_chain_preload_needs_only_b_where_chains_1_to_3_are_singular():
@@ -148,7 +112,7 @@ def test_four_chain_preload_needs_only_b_where_chains_1_to_3_are_singular():
         for a in 2 * np.pi * np.arange(RAYS) / RAYS:
             u = np.array([np.cos(a), np.sin(a)])
             got = ray_length(hs.E[k : k + 1], hs.f[k : k + 1], u)[0]
-            assert got == pytest.approx(_lp_along(mech, x, u, 0.2, None), rel=CAPABILITY_RTOL)
+            assert got == pytest.approx(_lp_along(mech, x, u, mu_min=0.2), rel=CAPABILITY_RTOL)
 
 
 @pytest.mark.parametrize("name", ["asym5-geared", "asym6"])
@@ -193,7 +157,7 @@ def test_workspace_command_gives_the_preload_of_six_chains(tmp_path, capsys):
     # the centre's figure is the LP's along the direction where the disk touches
     hs = acceleration_halfspaces(mech, rest_dynamics(mech, np.zeros((1, 3))), mu_min=0.2,
                                  reference=ref)  # fmt: skip
-    want = _lp_along(mech, np.zeros(3), worst_direction(hs.E, hs.f)[0], 0.2, ref)
+    want = _lp_along(mech, np.zeros(3), worst_direction(hs.E, hs.f)[0], mu_min=0.2, reference=ref)
     assert doc["capability_preload_centre"] == pytest.approx(want, rel=CAPABILITY_RTOL)
     (line,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("asym6: reach")]
     assert "nan" not in line and f"with preload {doc['capability_preload_centre']:.4g}" in line
