@@ -17,8 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from rrr_drake import load_mechanism  # noqa: E402
 from rrr_drake.description.trajectory import preset  # noqa: E402
 from rrr_drake.retime import RetimeSettings, certify, retime  # noqa: E402
-from rrr_drake.retime.convex import solve_convex  # noqa: E402
-from rrr_drake.retime.plots import phase_plane, torques_against_limits  # noqa: E402
+from rrr_drake.retime.plots import phase_plane, torques_figure  # noqa: E402
 
 FREE = RetimeSettings()
 PRELOAD = RetimeSettings(allocation="power")  # mu >= 0.2 N m
@@ -70,12 +69,7 @@ def main() -> None:
 
     mech = load_mechanism("4rrr-geared")
     r = retime(mech, preset("paper"), FREE)
-    tau = solve_convex(r.constraints, r.path.s).tau
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9.6, 3.8))
-    torques_against_limits(ax1, ax2, mech, r, tau)
-    ax1.set_title("4rrr-geared, time-optimal paper path: output")
-    ax2.set_title("motor shaft (dotted: limits)")
-    fig.tight_layout()
+    fig = torques_figure(mech, r, title="4rrr-geared, time-optimal paper path")
     fig.savefig("retime_torques.png", dpi=120)
     print("wrote retime_torques.png")
 

@@ -78,8 +78,7 @@ def _figures(results, quick: bool) -> list[Figure]:
     from rrr_drake.description.mechanism import load_mechanism
     from rrr_drake.description.trajectory import preset
     from rrr_drake.retime import RetimeSettings, retime
-    from rrr_drake.retime.convex import solve_convex
-    from rrr_drake.retime.plots import phase_plane, torques_against_limits
+    from rrr_drake.retime.plots import phase_plane, torques_figure
 
     fig, (ax, ax_c) = plt.subplots(1, 2, figsize=(10.0, 4.0))
     phase_plane(
@@ -103,12 +102,7 @@ def _figures(results, quick: bool) -> list[Figure]:
     mech = load_mechanism("4rrr-geared")
     grid = GRID_QUICK if quick else GRID_FULL
     r = retime(mech, preset("paper"), RetimeSettings(grid=grid))
-    tau = solve_convex(r.constraints, r.path.s).tau
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9.6, 3.8))
-    torques_against_limits(ax1, ax2, mech, r, tau)
-    ax1.set_title("4rrr-geared, time-optimal paper path: output")
-    ax2.set_title("motor shaft (dotted: limits)")
-    fig.tight_layout()
+    fig = torques_figure(mech, r, title="4rrr-geared, time-optimal paper path")
     torques = Figure(
         "retime_torques.png",
         figure_png(fig),

@@ -68,3 +68,19 @@ def torques_against_limits(ax_out, ax_motor, mech, result: RetimeResult, tau: np
             ax_motor.axhline(-L[i], color=f"C{i}", ls=":", lw=0.8)
     ax_motor.set_xlabel("t (ms)")
     ax_motor.set_ylabel("motor-shaft torque tau_motor_i (N m)")
+
+
+def torques_figure(mech, result: RetimeResult, *, title: str):
+    """A figure of the motion's torques against their limits: output (left), motor shaft
+    (right), from the convex programme's torques on the same stages."""
+    import matplotlib.pyplot as plt
+
+    from rrr_drake.retime.convex import solve_convex
+
+    tau = solve_convex(result.constraints, result.path.s).tau
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9.6, 3.8))
+    torques_against_limits(ax1, ax2, mech, result, tau)
+    ax1.set_title(f"{title}: output")
+    ax2.set_title("motor shaft (dotted: limits)")
+    fig.tight_layout()
+    return fig
