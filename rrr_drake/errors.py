@@ -56,6 +56,10 @@ class AllocationError(RRRError):
     """Bad allocation settings (bounds, preload, method)."""
 
 
+class InfeasibleRetimeError(AllocationError):
+    """No motion along the path satisfies the limits (an infeasible result, not bad input)."""
+
+
 class DrakeModelError(RRRError):
     """The SDF model cannot be generated or parsed, or a loop cannot be closed."""
 

@@ -85,3 +85,33 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, args, words)
     err = r.stderr.strip()
     assert "\n" not in err and "Traceback" not in err and words in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--allocation", "power", "--hold-pattern", "--tau-min", "25"], "no sign pattern"),
+        (["--allocation", "power", "--preload-min", "100"], "preload mu >= 100 N m is the cause"),
+    ],
+)
+def test_an_infeasible_result_is_one_line_exit_1_and_nothing_written(tmp_path, args, words):
+    """Limits no motion satisfies are an infeasible result (exit 1, as allocate), not bad
+    input (exit 2)."""
+    out = tmp_path / "out.csv"
+    r = run_cli("retime", "-m", "4rrr", "-o", str(out), *args, cwd=tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    err = r.stderr.strip()
+    assert "\n" not in err and "Traceback" not in err and words in err, err
+    assert not out.exists()
+
+
+def test_power_run_is_quiet_on_stderr_and_the_held_header_names_the_preload(tmp_path):
+    """Clarabel's INFO lines through the drake logger do not reach stderr; a preload given
+    with a held pattern changes the result, so the header says it."""
+    out = tmp_path / "out.csv"
+    common = ["-m", "4rrr", "-o", str(out), "--allocation", "power", "--preload-min", "5"]
+    r = run_cli("retime", *common, "--grid", "60", cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr.strip() == "", r.stderr
+    r = run_cli("retime", *common, "--grid", "60", "--hold-pattern", cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr.strip() == "", r.stderr
+    assert "preload mu >= 5 N m" in r.stdout.splitlines()[0], r.stdout

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from rrr_drake.commands import _common
 from rrr_drake.io import atomic_write_text
@@ -103,6 +104,7 @@ def _mm(v: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from rrr_drake.description.trajectory import trajectory_to_csv
+    from rrr_drake.errors import InfeasibleRetimeError
     from rrr_drake.retime.solve import AGREE_REL, RetimeSettings, active_runs, certify, retime
 
     mech = _common.mechanism(args)
@@ -117,13 +119,19 @@ def run(args: argparse.Namespace) -> int:
         shape=args.shape,
     )
     limits = settings.limits(mech.n)
-    result = retime(mech, traj, settings)
+    try:
+        result = retime(mech, traj, settings)
+    except InfeasibleRetimeError as exc:  # an infeasible result, not bad input
+        print(f"rrr-drake retime: {exc}", file=sys.stderr)
+        return 1
     T_cvx, gap = certify(result)
     out = result.trajectory if result.shaped is None else result.shaped.trajectory
     what = "any torques in the limits"
     if settings.hold_pattern:
         signs = "".join("+" if v > 0 else "-" for v in result.pattern)
         what = f"held sign pattern {signs}, |tau_i| >= {limits.tau_min:g} N m"
+        if limits.preload_min:
+            what += f", preload mu >= {limits.preload_min:g} N m"
     elif limits.preload_min:
         what = f"preload mu >= {limits.preload_min:g} N m"
     print(

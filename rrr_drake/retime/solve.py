@@ -16,7 +16,7 @@ import numpy as np
 from rrr_drake.allocation import PAPER_PRELOAD_MIN
 from rrr_drake.description.mechanism import Mechanism
 from rrr_drake.description.trajectory import Trajectory
-from rrr_drake.errors import AllocationError, ConvergenceError
+from rrr_drake.errors import AllocationError, ConvergenceError, InfeasibleRetimeError
 from rrr_drake.progress import Progress
 from rrr_drake.retime.constraints import (
     Limits,
@@ -166,7 +166,9 @@ def _final_u(proj: Projection, u_last: float) -> float:
     stage's feasible interval at x = 0 (the acceleration where the motion stops)."""
     lo, hi = _rest_interval(proj, -1)
     if lo > hi:
-        raise AllocationError("the limits cannot hold the platform at rest at the end of the path")
+        raise InfeasibleRetimeError(
+            "the limits cannot hold the platform at rest at the end of the path"
+        )
     return float(np.clip(u_last, lo, hi))
 
 
@@ -226,7 +228,8 @@ def retime(mech: Mechanism, traj: Trajectory, settings: RetimeSettings) -> Retim
 
     Raises:
         TrajectoryError: a bad grid or path.
-        AllocationError: bad settings, or no motion satisfies the limits.
+        AllocationError: bad settings.
+        InfeasibleRetimeError: no motion satisfies the limits.
         UnreachablePoseError: a pose of the path that some chain cannot reach.
     """
     path = path_from_trajectory(traj, grid=settings.grid)
@@ -257,14 +260,28 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
                 if best is None or T < best[0]:
                     best = (T, sigma, sc, proj, u, x)
         if best is None:
-            raise AllocationError(
+            raise InfeasibleRetimeError(
                 f"{mech.name}: no sign pattern can be held along the whole path with |tau_i| >= "
                 f"{settings.limits(mech.n).tau_min:g} N m"
             )
         _, pattern, sc, proj, u, x = best
     else:
         pattern = None
-        sc, proj, u, x = _profile(mech, dyn, settings.limits(mech.n), s)
+        limits = settings.limits(mech.n)
+        try:
+            sc, proj, u, x = _profile(mech, dyn, limits, s)
+        except InfeasibleRetimeError as exc:
+            if not limits.preload_min:
+                raise
+            try:  # is the preload what makes it infeasible?
+                _profile(mech, dyn, dataclasses.replace(limits, preload_min=None), s)
+            except InfeasibleRetimeError:
+                raise exc from None
+            where = str(exc).partition(": the limits cannot")[0]
+            raise InfeasibleRetimeError(
+                f"{where}: the preload mu >= {limits.preload_min:g} N m is the cause (without "
+                "it a motion exists); ask a smaller --preload-min"
+            ) from None
     u_all = np.r_[u, _final_u(proj, u[-1])]
     t = travel_time(s, x)
     sd = np.sqrt(x)
@@ -295,9 +312,13 @@ def retime_path(mech: Mechanism, path: Path, settings: RetimeSettings) -> Retime
 
 def certify(result: RetimeResult):
     """The convex programme on the same stage constraints: (its time, s; relative gap)."""
+    import pydrake.solvers  # noqa: F401  (importing pydrake sets the drake logger's level)
+
+    from rrr_drake.allocation.mp import _quiet_drake
     from rrr_drake.retime.convex import solve_convex
 
-    sol = solve_convex(result.constraints, result.path.s)
+    with _quiet_drake():  # Clarabel reports some instances at INFO through the drake logger
+        sol = solve_convex(result.constraints, result.path.s)
     T = float(travel_time(result.path.s, sol.x)[-1])
     return T, abs(T - result.time) / result.time
 

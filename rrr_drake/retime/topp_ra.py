@@ -14,7 +14,7 @@ import logging
 
 import numpy as np
 
-from rrr_drake.errors import AllocationError
+from rrr_drake.errors import AllocationError, InfeasibleRetimeError
 from rrr_drake.retime.constraints import Projection
 
 #: toppra needs a finite bound on x = s'^2; this one, (10 km/s)^2 of arc parameter, is far
@@ -101,7 +101,7 @@ def solve_toppra(proj: Projection, s: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """(u (K,), x (K + 1,)): the time-optimal profile, rest to rest.
 
     Raises:
-        AllocationError: no profile exists (a stage with no feasible (u, x) at all, for
+        InfeasibleRetimeError: no profile exists (a stage with no feasible (u, x) at all, for
             example the load cannot be held at rest there), naming the first such stage.
     """
     with _quiet():
@@ -110,7 +110,7 @@ def solve_toppra(proj: Projection, s: np.ndarray) -> tuple[np.ndarray, np.ndarra
     if sd is None or np.any(~np.isfinite(sd)):
         bad = np.flatnonzero(~np.isfinite(K).all(axis=1)) if K is not None else []
         where = f" at s = {s[bad[-1]]:.6g} m (stage {bad[-1]})" if len(bad) else ""
-        raise AllocationError(
+        raise InfeasibleRetimeError(
             f"no motion along the path satisfies the limits{where}: the limits cannot even "
             "hold the platform at rest there"
         )
