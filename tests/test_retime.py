@@ -278,3 +278,20 @@ def test_external_wrench_is_carried_along_the_path_and_held():
     usage = _lp_usage(mech, _through_csv(result.trajectory))  # the LP sees the CSV's wrench
     assert usage.max() <= 1.0 + LP_FEAS_TOL
     assert np.mean(usage[1:-1] >= NEAR_LIMIT) >= NEAR_FRACTION
+
+
+def test_a_path_that_retraces_itself_is_refused_naming_the_turn():
+    """Out along x and back: the arc parameter's direction reverses at the far end (sample
+    20 by construction, x = 10 mm), where a single profile would pass at speed. The path is
+    refused there, and the same motion without its way back is retimed."""
+    t = np.linspace(0.0, 1.0, 31)
+    reach = np.minimum(t / t[20], 1.0 - (t - t[20]) / t[20])  # 0 -> 1 at sample 20 -> 0.5
+    x = np.zeros((t.size, 3))
+    x[:, 0] = 0.01 * reach
+    zero = np.zeros_like(x)
+    traj = Trajectory(t=t, x=x, xi=zero, xi_dot=zero, name="there-and-back")
+    mech = load_mechanism("4rrr")
+    with pytest.raises(TrajectoryError, match=r"reverses its direction at sample 20 .*x = 10 mm"):
+        retime(mech, traj, RetimeSettings(grid=GRID_MIN))
+    out = Trajectory(t=t[:21], x=x[:21], xi=zero[:21], xi_dot=zero[:21], name="there")
+    assert retime(mech, out, RetimeSettings(grid=GRID_MIN)).time > 0

@@ -93,11 +93,37 @@ def arc_parameter(x: np.ndarray) -> np.ndarray:
     return np.r_[0.0, np.cumsum(np.linalg.norm(d, axis=1))]
 
 
+def _check_no_reversal(traj: Trajectory, pose: np.ndarray, index: np.ndarray) -> None:
+    """Refuse a path whose direction reverses (a cusp, or a path that retraces itself).
+
+    There the arc parameter's tangent flips: consecutive chords (rotation weighted by
+    ROTATION_LENGTH) have a negative dot product, a turn of more than 90 degrees between two
+    samples. A rest-to-rest profile along such a path would need s' = 0 at the turn; one
+    profile over the whole arc passes it at speed, a jump of the velocity.
+
+    Args:
+        pose: the distinct poses kept (unwrapped), (N, 3); index: their rows in ``traj``.
+    """
+    d = np.diff(pose, axis=0) * np.array([1.0, 1.0, ROTATION_LENGTH])
+    turn = np.flatnonzero(np.einsum("ij,ij->i", d[:-1], d[1:]) < 0.0)
+    if turn.size == 0:
+        return
+    row = int(index[turn[0] + 1])
+    x, y, phi = traj.x[row]
+    raise TrajectoryError(
+        f"{traj.name}: the path reverses its direction at sample {row} (t = {traj.t[row]:.6g} s, "
+        f"x = {1e3 * x:.4g} mm, y = {1e3 * y:.4g} mm, phi = {np.degrees(phi):.4g} deg"
+        f"{'' if turn.size == 1 else f'; {turn.size} reversals in all'}); retime one "
+        "profile per segment between reversals (each starts and stops at rest)"
+    )
+
+
 def path_from_trajectory(traj: Trajectory, *, grid: int = GRID_DEFAULT) -> Path:
     """The path of ``traj`` on ``grid`` stages of uniform arc parameter.
 
     Raises:
-        TrajectoryError: a bad grid, or a trajectory whose pose does not move.
+        TrajectoryError: a bad grid, a trajectory whose pose does not move, or a path that
+            reverses its direction (:func:`_check_no_reversal`).
     """
     from scipy.interpolate import CubicSpline
 
@@ -112,6 +138,7 @@ def path_from_trajectory(traj: Trajectory, *, grid: int = GRID_DEFAULT) -> Path:
     s_k, pose = s_k[keep], pose[keep]
     if s_k.shape[0] < 2:
         raise TrajectoryError(f"{traj.name}: the path needs at least two distinct poses")
+    _check_no_reversal(traj, pose, np.flatnonzero(keep))
     spline = CubicSpline(s_k, pose, axis=0) if s_k.shape[0] > 2 else None
     s = np.linspace(0.0, L, K + 1)
     if spline is None:  # two poses: the straight segment between them
