@@ -115,3 +115,19 @@ def test_power_run_is_quiet_on_stderr_and_the_held_header_names_the_preload(tmp_
     r = run_cli("retime", *common, "--grid", "60", "--hold-pattern", cwd=tmp_path)
     assert r.returncode == 0 and r.stderr.strip() == "", r.stderr
     assert "preload mu >= 5 N m" in r.stdout.splitlines()[0], r.stdout
+
+
+def test_seven_chains_are_refused_by_size_before_allocating(tmp_path):
+    """The free allocation's projection for 7 chains would need ~1e10 floats even at the
+    fewest stages (before, numpy raised MemoryError): one line naming the chains and the
+    size, exit 2, nothing written."""
+    from pathlib import Path
+
+    mech = Path(__file__).parent / "mechanisms" / "asym7.toml"
+    out = tmp_path / "out.csv"
+    r = run_cli("retime", "-m", str(mech), "--grid", "60", "-o", str(out), cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    err = r.stderr.strip()
+    assert "\n" not in err and "Traceback" not in err, err
+    assert re.search(r"7 chains: the projection for TOPP-RA needs .* floats, more than", err), err
+    assert not out.exists()

@@ -336,7 +336,10 @@ def project(sc: StageConstraints) -> Projection:
     K1, m = p.shape
     pair = np.arange(m)[:, None]
     for j in range(z.shape[2]):
-        p, q, k, z, pair = _eliminate(p, q, k, z, pair, j)
+        p, q, k, z, pair = _eliminate(p, q, k, z, pair, j, sc.E.shape[2])
+    # TOPP-RA's constraint takes the rows through an (M, M) matrix (topp_ra.StageRows).
+    M = p.shape[1]
+    _check_size(M * M, f"{M} rows per stage, an {M} x {M} matrix in its solver", sc.E.shape[2])
     norm = np.hypot(p, q)
     scale = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 1.0)
     return Projection(a=p * scale, b=q * scale, c=k * scale, pair=pair, x_max=sc.x_max)
@@ -347,7 +350,22 @@ def project(sc: StageConstraints) -> Projection:
 MAX_PROJECTED_FLOATS = 100_000_000
 
 
-def _eliminate(p, q, k, z, pair, j):
+def _check_size(floats: int, need: str, n_chains: int) -> None:
+    """Refuse, before building them, arrays above MAX_PROJECTED_FLOATS (``need``: what)."""
+    if floats > MAX_PROJECTED_FLOATS:
+        raise AllocationError(
+            f"{n_chains} chains: the projection for TOPP-RA needs {need} ({floats:.3g} floats, "
+            f"more than {MAX_PROJECTED_FLOATS:.0e}); retime handles fewer chains with this "
+            "allocation (6 at most on the mechanisms tested)"
+        )
+
+
+def _rows_size(K1: int, rows: int, n_chains: int, least: bool = False) -> None:
+    need = f"{'at least ' if least else ''}{rows} rows per stage on {K1} grid points"
+    _check_size(3 * K1 * rows, need, n_chains)
+
+
+def _eliminate(p, q, k, z, pair, j, n_chains):
     """One Fourier-Motzkin step on mu_j; padded rows are 0 u + 0 x - 1 <= 0."""
     K1, m = p.shape
     zj = z[:, :, j]
@@ -363,17 +381,17 @@ def _eliminate(p, q, k, z, pair, j):
         )
     ]
     if not np.all(flat):
-        ip, iq = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
-        ip, iq = ip.ravel(), iq.ravel()
+        pos, neg = zj > ZERO_SLOPE, zj < -ZERO_SLOPE
+        # Every stage forms npos * nneg pairs: at least the most of them are built.
+        most = int(keep.sum() + (pos.sum(axis=1) * neg.sum(axis=1)).max())
+        _rows_size(K1, most, n_chains, least=True)
+        cp, cn = np.flatnonzero(pos.any(axis=0)), np.flatnonzero(neg.any(axis=0))
+        _check_size(cp.size * cn.size, f"{cp.size} x {cn.size} candidate pairs", n_chains)
+        formed = pos[:, cp].T.astype(float) @ neg[:, cn].astype(float)  # pairs some stage forms
+        ip, iq = np.nonzero(formed)
+        ip, iq = cp[ip], cn[iq]
+        _rows_size(K1, int(keep.sum()) + ip.size, n_chains)
         ok = (zj[:, ip] > ZERO_SLOPE) & (zj[:, iq] < -ZERO_SLOPE)
-        used = ok.any(axis=0)  # the pairs some stage forms
-        ip, iq, ok = ip[used], iq[used], ok[:, used]
-        if K1 * (keep.sum() + ip.size) * 3 > MAX_PROJECTED_FLOATS:
-            raise AllocationError(
-                f"the projection for TOPP-RA would take {keep.sum() + ip.size} rows per stage "
-                f"on {K1} stages (more than {MAX_PROJECTED_FLOATS:.0e} floats); use fewer "
-                "stages (--grid)"
-            )
         with np.errstate(divide="ignore", invalid="ignore"):
             wp = np.where(ok, 1.0 / zj[:, ip], 0.0)
             wq = np.where(ok, -1.0 / zj[:, iq], 0.0)
