@@ -71,6 +71,8 @@ def test_retime_held_pattern_names_the_pattern(tmp_path):
         (["-m", "3rrr", "--allocation", "power"], "no internal force"),
         (["-m", "verify/mechanisms/asym4.toml"], "no torque limit"),
         (["-t", "nosuch.csv"], "no such trajectory"),
+        (["--allocation", "power", "--preload-min", "-1"], "--preload-min -1 N m: must be >= 0"),
+        (["-t", "sway"], "sway: the path reverses its direction at sample 150"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, args, words):
@@ -130,4 +132,14 @@ def test_seven_chains_are_refused_by_size_before_allocating(tmp_path):
     err = r.stderr.strip()
     assert "\n" not in err and "Traceback" not in err, err
     assert re.search(r"7 chains: the projection for TOPP-RA needs .* floats, more than", err), err
+    assert not out.exists()
+
+
+def test_a_one_row_csv_is_refused_naming_the_file_and_the_cause(tmp_path):
+    csv_path = tmp_path / "onerow.csv"
+    csv_path.write_text(",".join(CSV_COLUMNS) + "\n" + ",".join(["0"] * len(CSV_COLUMNS)) + "\n")
+    out = tmp_path / "out.csv"
+    r = run_cli("retime", "-t", str(csv_path), "-o", str(out), cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"{csv_path}: one row only" in r.stderr and "\n" not in r.stderr.strip(), r.stderr
     assert not out.exists()

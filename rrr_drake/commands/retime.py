@@ -15,6 +15,10 @@ HELP = (
 )
 
 
+#: The library's parameter names and the options that set them (for the error lines).
+OPTION_OF_PARAMETER = {"preload_min": "--preload-min", "tau_min": "--tau-min", "margin": "--margin"}
+
+
 def _margin(text: str) -> float:
     v = _common.finite_float(text)
     if not 0.0 <= v < 1.0:
@@ -104,11 +108,15 @@ def _mm(v: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from rrr_drake.description.trajectory import trajectory_to_csv
-    from rrr_drake.errors import InfeasibleRetimeError
+    from rrr_drake.errors import InfeasibleRetimeError, TrajectoryError
     from rrr_drake.retime.solve import AGREE_REL, RetimeSettings, active_runs, certify, retime
 
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
+    if traj.n_samples < 2:
+        raise TrajectoryError(
+            f"{args.trajectory}: one row only; a path to retime needs at least two poses"
+        )
     settings = RetimeSettings(
         allocation=args.allocation,
         preload_min=args.preload_min,

@@ -129,13 +129,15 @@ class Limits:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.margin) and 0.0 <= self.margin < 1.0):
-            raise AllocationError(f"margin {self.margin!r}: must be in [0, 1)")
+            raise AllocationError(f"margin {self.margin!r}: must be in [0, 1)", param="margin")
         if self.preload_min is not None and not (
             np.isfinite(self.preload_min) and self.preload_min >= 0
         ):
-            raise AllocationError(f"preload_min {self.preload_min!r} N m: must be >= 0")
+            raise AllocationError(
+                f"preload_min {self.preload_min!r} N m: must be >= 0", param="preload_min"
+            )
         if not (np.isfinite(self.tau_min) and self.tau_min >= 0):
-            raise AllocationError(f"tau_min {self.tau_min!r} N m: must be >= 0")
+            raise AllocationError(f"tau_min {self.tau_min!r} N m: must be >= 0", param="tau_min")
         if self.pattern is not None and any(s not in (1, -1) for s in self.pattern):
             raise AllocationError(f"pattern {self.pattern!r}: signs must be +1 or -1")
 
