@@ -179,3 +179,24 @@ def test_zvd_shaper_is_flat_in_the_frequency_error():
     off_zv = _residual(mode, zv.t, zv.A, 77.0)
     off_zvd = _residual(mode, zvd.t, zvd.A, 77.0)
     assert off_zvd < ZVD_GAIN * off_zv
+
+
+def test_a_shaped_motion_over_the_limits_names_the_limit_and_a_sample_that_exceeds_it():
+    """At margin 0 the shaped paper move exceeds the limits; the line names the limit and the
+    time, and there the LP over the torques (HiGHS, sharing nothing with the projection)
+    needs more than the limits: usage > 1 at that sample."""
+    import re
+
+    from rrr_drake.description.trajectory import preset
+    from rrr_drake.retime.shaping import shaped_excess
+
+    mech = load_mechanism("4rrr-geared")
+    r = retime(mech, preset("paper"), RetimeSettings(grid=60, shape="zv"))
+    sh = r.shaped
+    assert sh.margin_kept < 0
+    text = shaped_excess(mech, r.path, sh.profile, RetimeSettings().limits(mech.n))
+    m = re.fullmatch(r"output torque limit \(motor [\d, ]+\) at t = (\S+) s \(s = \S+ mm\)", text)
+    assert m, text
+    k = int(np.argmin(np.abs(sh.trajectory.t - float(m.group(1)))))
+    usage = _lp_usage(mech, sh.trajectory)
+    assert usage[k] > 1.0 + LP_USAGE_TOL, (usage[k], usage.max())

@@ -163,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"    ... {len(runs) - len(shown)} more runs")
     ok = gap <= AGREE_REL
     if result.shaped is not None:
-        ok = _print_shaped(result, settings.margin) and ok
+        held = settings.limits(mech.n, result.pattern)
+        ok = _print_shaped(mech, result, held, settings.margin) and ok
     if not ok:
         print("  nothing written")
         return 1
@@ -172,8 +173,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_shaped(result, margin: float) -> bool:
+def _print_shaped(mech, result, limits, margin: float) -> bool:
     """The shaped motion's lines; whether it keeps inside the limits."""
+    from rrr_drake.retime.shaping import shaped_excess
+
     sh = result.shaped
     modes = ", ".join(f"{m.frequency_hz:.1f}" for m in sh.shaper.modes)
     extra = sh.time / result.time - 1.0
@@ -183,7 +186,11 @@ def _print_shaped(result, margin: float) -> bool:
         f"time {sh.time:.6g} s (+{100 * extra:.3g} %)"
     )
     if sh.margin_kept < 0:
-        print("  the shaped motion EXCEEDS the limits (a larger --margin leaves it room)")
+        where = shaped_excess(mech, result.path, sh.profile, limits)
+        print(
+            f"  the shaped motion EXCEEDS the limits, most the {where} (a larger --margin "
+            "leaves it room)"
+        )
         return False
     print(
         f"  the shaped motion keeps {100 * sh.margin_kept:.3g} % of every limit free "

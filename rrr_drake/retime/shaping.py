@@ -276,6 +276,40 @@ def shaped_margin(mech, path, profile: ShapedProfile, limits) -> float:
     return lo
 
 
+def shaped_excess(mech, path, profile: ShapedProfile, limits) -> str:
+    """Where the shaped profile most exceeds the limits themselves (margin 0) and which:
+    ``motor torque limit (motor 3) at t = ... s (s = ... mm)``, from the same rows as
+    :func:`shaped_margin` (a projected row names the limits it combines)."""
+    import dataclasses
+
+    from rrr_drake.retime.constraints import project, stage_constraints, stage_dynamics
+
+    p = resample(path, profile.s)
+    sc = stage_constraints(
+        mech, stage_dynamics(mech, p), dataclasses.replace(limits, margin=0.0), sd=profile.sd
+    )
+    proj = project(sc)
+    X = profile.sd**2
+    r = proj.a * profile.u[:, None] + proj.b * X[:, None] + proj.c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speed = np.where(np.isfinite(proj.x_max), X / proj.x_max - 1.0, -np.inf)
+    k, row = np.unravel_index(int(np.argmax(r)), r.shape)
+    if speed.max() > max(r[k, row], 0.0):
+        k = int(np.argmax(speed))
+        what = f"motor speed limit (s' above it by {100 * (np.sqrt(speed[k] + 1.0) - 1.0):.3g} %)"
+    else:
+        names: dict[str, set[str]] = {}
+        for j in proj.pair[row]:
+            if j >= 0:
+                head, _, motor = sc.labels[j].partition(", motor ")
+                names.setdefault(head, set()).add(motor)
+        what = " with ".join(
+            head + (f" (motor {', '.join(sorted(m))})" if any(m) else "")
+            for head, m in sorted(names.items())
+        )
+    return f"{what} at t = {profile.t[k]:.6g} s (s = {1e3 * profile.s[k]:.4g} mm)"
+
+
 @dataclass(frozen=True)
 class Shaped:
     """A retimed motion shaped for the mesh modes.
