@@ -71,6 +71,8 @@ def test_retime_held_pattern_names_the_pattern(tmp_path):
         (["-m", "3rrr", "--allocation", "power"], "no internal force"),
         (["-m", "verify/mechanisms/asym4.toml"], "no torque limit"),
         (["-t", "nosuch.csv"], "no such trajectory"),
+        (["--allocation", "power", "--preload-min", "-1"], "--preload-min -1 N m: must be >= 0"),
+        (["-t", "sway"], "sway: the path reverses its direction at sample 150"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, args, words):
@@ -84,4 +86,60 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, args, words)
     assert r.returncode == 2, r.stdout + r.stderr
     err = r.stderr.strip()
     assert "\n" not in err and "Traceback" not in err and words in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--allocation", "power", "--hold-pattern", "--tau-min", "25"], "no sign pattern"),
+        (["--allocation", "power", "--preload-min", "100"], "preload mu >= 100 N m is the cause"),
+    ],
+)
+def test_an_infeasible_result_is_one_line_exit_1_and_nothing_written(tmp_path, args, words):
+    """Limits no motion satisfies are an infeasible result (exit 1, as allocate), not bad
+    input (exit 2)."""
+    out = tmp_path / "out.csv"
+    r = run_cli("retime", "-m", "4rrr", "-o", str(out), *args, cwd=tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    err = r.stderr.strip()
+    assert "\n" not in err and "Traceback" not in err and words in err, err
+    assert not out.exists()
+
+
+def test_power_run_is_quiet_on_stderr_and_the_held_header_names_the_preload(tmp_path):
+    """Clarabel's INFO lines through the drake logger do not reach stderr; a preload given
+    with a held pattern changes the result, so the header says it."""
+    out = tmp_path / "out.csv"
+    common = ["-m", "4rrr", "-o", str(out), "--allocation", "power", "--preload-min", "5"]
+    r = run_cli("retime", *common, "--grid", "60", cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr.strip() == "", r.stderr
+    r = run_cli("retime", *common, "--grid", "60", "--hold-pattern", cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr.strip() == "", r.stderr
+    assert "preload mu >= 5 N m" in r.stdout.splitlines()[0], r.stdout
+
+
+def test_seven_chains_are_refused_by_size_before_allocating(tmp_path):
+    """The free allocation's projection for 7 chains would need ~1e10 floats even at the
+    fewest stages (before, numpy raised MemoryError): one line naming the chains and the
+    size, exit 2, nothing written."""
+    from pathlib import Path
+
+    mech = Path(__file__).parent / "mechanisms" / "asym7.toml"
+    out = tmp_path / "out.csv"
+    r = run_cli("retime", "-m", str(mech), "--grid", "60", "-o", str(out), cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    err = r.stderr.strip()
+    assert "\n" not in err and "Traceback" not in err, err
+    assert re.search(r"7 chains: the projection for TOPP-RA needs .* floats, more than", err), err
+    assert not out.exists()
+
+
+def test_a_one_row_csv_is_refused_naming_the_file_and_the_cause(tmp_path):
+    csv_path = tmp_path / "onerow.csv"
+    csv_path.write_text(",".join(CSV_COLUMNS) + "\n" + ",".join(["0"] * len(CSV_COLUMNS)) + "\n")
+    out = tmp_path / "out.csv"
+    r = run_cli("retime", "-t", str(csv_path), "-o", str(out), cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"{csv_path}: one row only" in r.stderr and "\n" not in r.stderr.strip(), r.stderr
     assert not out.exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from rrr_drake.commands import _common
 from rrr_drake.io import atomic_write_text
@@ -12,6 +13,10 @@ HELP = (
     "time-optimal path parameterisation (TOPP-RA, certified by a convex programme) under the "
     "torque, motor and speed limits, with the preload held if asked"
 )
+
+
+#: The library's parameter names and the options that set them (for the error lines).
+OPTION_OF_PARAMETER = {"preload_min": "--preload-min", "tau_min": "--tau-min", "margin": "--margin"}
 
 
 def _margin(text: str) -> float:
@@ -103,10 +108,15 @@ def _mm(v: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from rrr_drake.description.trajectory import trajectory_to_csv
+    from rrr_drake.errors import InfeasibleRetimeError, TrajectoryError
     from rrr_drake.retime.solve import AGREE_REL, RetimeSettings, active_runs, certify, retime
 
     mech = _common.mechanism(args)
     traj = _common.trajectory(args)
+    if traj.n_samples < 2:
+        raise TrajectoryError(
+            f"{args.trajectory}: one row only; a path to retime needs at least two poses"
+        )
     settings = RetimeSettings(
         allocation=args.allocation,
         preload_min=args.preload_min,
@@ -117,13 +127,19 @@ def run(args: argparse.Namespace) -> int:
         shape=args.shape,
     )
     limits = settings.limits(mech.n)
-    result = retime(mech, traj, settings)
+    try:
+        result = retime(mech, traj, settings)
+    except InfeasibleRetimeError as exc:  # an infeasible result, not bad input
+        print(f"rrr-drake retime: {exc}", file=sys.stderr)
+        return 1
     T_cvx, gap = certify(result)
     out = result.trajectory if result.shaped is None else result.shaped.trajectory
     what = "any torques in the limits"
     if settings.hold_pattern:
         signs = "".join("+" if v > 0 else "-" for v in result.pattern)
         what = f"held sign pattern {signs}, |tau_i| >= {limits.tau_min:g} N m"
+        if limits.preload_min:
+            what += f", preload mu >= {limits.preload_min:g} N m"
     elif limits.preload_min:
         what = f"preload mu >= {limits.preload_min:g} N m"
     print(
@@ -147,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"    ... {len(runs) - len(shown)} more runs")
     ok = gap <= AGREE_REL
     if result.shaped is not None:
-        ok = _print_shaped(result, settings.margin) and ok
+        held = settings.limits(mech.n, result.pattern)
+        ok = _print_shaped(mech, result, held, settings.margin) and ok
     if not ok:
         print("  nothing written")
         return 1
@@ -156,8 +173,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_shaped(result, margin: float) -> bool:
+def _print_shaped(mech, result, limits, margin: float) -> bool:
     """The shaped motion's lines; whether it keeps inside the limits."""
+    from rrr_drake.retime.shaping import shaped_excess
+
     sh = result.shaped
     modes = ", ".join(f"{m.frequency_hz:.1f}" for m in sh.shaper.modes)
     extra = sh.time / result.time - 1.0
@@ -167,7 +186,11 @@ def _print_shaped(result, margin: float) -> bool:
         f"time {sh.time:.6g} s (+{100 * extra:.3g} %)"
     )
     if sh.margin_kept < 0:
-        print("  the shaped motion EXCEEDS the limits (a larger --margin leaves it room)")
+        where = shaped_excess(mech, result.path, sh.profile, limits)
+        print(
+            f"  the shaped motion EXCEEDS the limits, most the {where} (a larger --margin "
+            "leaves it room)"
+        )
         return False
     print(
         f"  the shaped motion keeps {100 * sh.margin_kept:.3g} % of every limit free "
