@@ -276,3 +276,36 @@ def test_any_n_allocates_and_agrees(n, tmp_path):
     assert r.n_infeasible == 0 and r.mu.shape == (traj.n_samples, n - 3)
     assert r.certificate.agrees, r.certificate.as_dict(3)
     assert (r.mu >= 0.2 - MP_FEAS * np.abs(r.tau).max()).all()
+
+
+#: N m: a torque that touches zero lands on its zero bound to rounding (the closed form; the
+#: MathematicalProgram stops ~1e-10 of the torque scale inside it), far below any torque the
+#: paths load a motor with (>= 1e-2 N m here).
+ZERO_TORQUE_TOL = 1.0e-8
+
+
+def test_a_held_pattern_that_touches_zero_torque_says_so(tmp_path):
+    """A zero torque holds no sign for the backlash: allocate says which motor touches zero
+    and at how many samples (counted here from the CSV it writes), and no bound reads "-0";
+    with a dead band --tau-min > 0 the note goes."""
+    out = tmp_path / "a.csv"
+    args = ["allocate", "-m", str(MECHS[6]), "-t", "preload", "--method", "power",
+            "--preload-min", "0.2", "--hold-pattern"]  # fmt: skip
+    p = run_cli(*args, "-o", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    notes = [line.strip() for line in p.stdout.splitlines() if "touches zero" in line]
+    expected = []
+    for i in range(1, 7):
+        k = sum(abs(float(r[f"tau_{i}"])) <= ZERO_TORQUE_TOL for r in rows)
+        if k:
+            expected.append(
+                f"note: motor {i} touches zero torque at {k} samples: give --tau-min > 0 to keep "
+                "it off the gear's dead band"
+            )
+    assert expected and notes == expected
+    assert "-0 " not in p.stdout and "-0;" not in p.stdout
+    q = run_cli(*args, "--tau-min", "0.01", cwd=tmp_path)
+    assert q.returncode == 0, q.stderr
+    assert "touches zero" not in q.stdout

@@ -24,7 +24,8 @@ def labels(problem: AllocationProblem) -> np.ndarray:
         for br, (mlo, mhi) in enumerate(problem.branches):
             for i in range(n):
                 lo, hi = problem.tau_min[i], problem.tau_max[i]
-                L[p, br, i] = f"tau_{i + 1}>={lo:g}" if s[i] > 0 else f"tau_{i + 1}<={-lo:g}"
+                # + 0.0: a zero bound reads "0", not "-0", on a negative sign
+                L[p, br, i] = f"tau_{i + 1}>={lo:g}" if s[i] > 0 else f"tau_{i + 1}<={-lo + 0.0:g}"
                 L[p, br, n + i] = f"tau_{i + 1}<={hi:g}" if s[i] > 0 else f"tau_{i + 1}>={-hi:g}"
             for j in range(m):
                 name = "mu" if m == 1 else f"mu_{j + 1}"

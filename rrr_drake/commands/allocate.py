@@ -12,6 +12,7 @@ import numpy as np
 
 from rrr_drake import allocation
 from rrr_drake.allocation.motor import apply_motor_torque_limits, motor_torques_of
+from rrr_drake.allocation.problem import ACTIVE_TOL
 from rrr_drake.commands import _common
 from rrr_drake.dynamics.drives import has_drives
 from rrr_drake.dynamics.kinematics import check_conditioning
@@ -117,6 +118,27 @@ def print_summary(result: allocation.AllocationResult, s: dict) -> None:
         vals, counts = np.unique(binds, return_counts=True)
         top = ", ".join(f"{v} x{c}" for v, c in sorted(zip(vals, counts), key=lambda x: -x[1])[:4])
         print(f"  binding constraints: {top}")
+    if result.hold_pattern:
+        for line in zero_torque_notes(result):
+            print(f"  note: {line}")
+
+
+def zero_torque_notes(result: allocation.AllocationResult) -> list[str]:
+    """One line per motor whose held torque touches zero: a zero torque holds no sign for the
+    gear's backlash, whatever the sign pattern says (only a dead band tau_min > 0 keeps it off).
+
+    A torque touches zero when |tau_i| <= ACTIVE_TOL, the tolerance that names a bound active.
+    """
+    tau = np.asarray(result.tau)[result.ok]
+    lines = []
+    for i in range(result.n):
+        k = int(np.count_nonzero(np.abs(tau[:, i]) <= ACTIVE_TOL))
+        if k:
+            lines.append(
+                f"motor {i + 1} touches zero torque at {counted(k, 'sample')}: give --tau-min > 0 "
+                "to keep it off the gear's dead band"
+            )
+    return lines
 
 
 def print_certificate(cert: allocation.Certificate, solver: str, max_listed: int = 10) -> None:
