@@ -189,6 +189,49 @@ def test_no_numpy_reprs_or_float_noise_in_the_text(report):
     assert not re.findall(r"\de-1\d", "\n".join(tables))  # e.g. 1.531e-17 for a zero coordinate
 
 
+def _md_tables(md: str) -> list[list[list[str]]]:
+    """The Markdown tables of ``md``: each a list of rows (header first) of cells."""
+    tables, cur = [], []
+    for line in md.splitlines() + [""]:
+        if line.startswith("|"):
+            if not set(line) <= set("|-"):
+                cur.append([c.strip() for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]])
+        elif cur:
+            tables.append(cur)
+            cur = []
+    return tables
+
+
+def test_every_table_row_has_a_heading_for_each_cell(report):
+    out, *_ = report
+    for table in _md_tables((out / "report.md").read_text()):
+        header, *rows = table
+        for row in rows:
+            assert len(row) == len(header), (header, row)
+
+
+def test_retime_prose_says_what_the_drake_runs_did(report):
+    """The prose on the geared Drake runs agrees with the table of the same runs, and names
+    no run that was not made (--quick simulates no --shape zvd)."""
+    out, *_ = report
+    md = (out / "report.md").read_text()
+    sec = md.split("## How fast")[1].split("\n## ")[0]
+    drake = next(t for t in _md_tables(sec) if t[0][0] == "retimed motion")
+    header, *rows = drake
+    col = {h: k for k, h in enumerate(header)}
+    prose = next(p for p in sec.split("\n\n") if p.startswith("Drake (computed torque"))
+    geared = [r for r in rows if r[col["backlash crossings"]] != "-"]
+    assert geared
+    for r in geared:
+        said = prose.split(f"{r[0]} (h = ")[1].split(". ")[0]
+        crossings = int(r[col["backlash crossings"]])
+        assert ("crosses no backlash" in said) == (crossings == 0), (said, r)
+        closed = float(r[col["most time one mesh is in the gap (ms)"]]) == 0
+        assert ("keeps every mesh closed" in said) == closed, (said, r)
+    if not any("zvd" in r[0] for r in rows):
+        assert "zvd" not in prose.split("Dead band")[1]
+
+
 def test_failing_check_is_red_at_the_top():
     bad = CheckResult("x", "b", 1.0, 1.0, 1e-12, False, "made to fail")
     good = CheckResult("x", "J", 0.0, 0.0, 1e-12, True)

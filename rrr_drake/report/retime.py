@@ -183,7 +183,7 @@ def _drake(quick: bool):
         zvd = retime(geared, preset("paper"), dataclasses.replace(held, shape="zvd")).shaped
         cases.append(("4rrr-geared, held, --shape zvd", geared, zvd.trajectory, zvd.time,
                       held_alloc, 1.0, True))  # fmt: skip
-    rows, failed = [], []
+    rows, failed, geared_runs = [], [], []
     for label, mech, traj, T, alloc, factor, gear in cases:
         h, res = _drake_run(mech, traj, alloc, factor=factor)
         lim = mech.torque_limits
@@ -194,6 +194,11 @@ def _drake(quick: bool):
         bl = res.summary.backlash
         cross = bl.total_crossings if gear else None
         gap = f"{1e3 * max(bl.time_in_gap):.3g}" if gear else "-"
+        if gear:
+            open_s = np.asarray(bl.time_in_gap)
+            geared_runs.append(
+                GearedRun(label, h, cross, int(np.count_nonzero(open_s > 0)), float(open_s.max()))
+            )
         rows.append([
             label, f"{1e3 * T:.2f}", f"{h:.4g}", f"{err_mm:.3g}", f"{100 * use:.1f} %",
             f"{over} of {len(tau)}", "-" if cross is None else str(cross), gap,
@@ -203,7 +208,36 @@ def _drake(quick: bool):
             failed.append(f"retime/Drake {label} at h = {h:.3g} s")
     if not math.isfinite(r.shaped.margin_kept) or r.shaped.margin_kept < 0:
         failed.append("retime/--shape: the shaped motion exceeds the limits")
-    return rows, failed, r
+    return rows, failed, r, geared_runs
+
+
+@dataclasses.dataclass(frozen=True)
+class GearedRun:
+    """What one geared Drake run did to the meshes."""
+
+    label: str
+    h: float  # s
+    crossings: int  # flank changes over all meshes
+    meshes_opened: int  # meshes that spent some time in the gap
+    longest_gap: float  # s, the most time one mesh spent in the gap
+
+
+def geared_prose(runs: list[GearedRun]) -> str:
+    """One sentence per geared run on what its meshes did, read from the runs themselves."""
+    out = []
+    for g in runs:
+        crosses = (
+            "crosses no backlash" if g.crossings == 0 else f"crosses backlash {g.crossings} times"
+        )
+        if g.meshes_opened == 0:
+            opened = "keeps every mesh closed"
+        else:
+            opened = (
+                f"{g.meshes_opened} mesh{'es' if g.meshes_opened > 1 else ''} "
+                f"open{'' if g.meshes_opened > 1 else 's'} for up to {1e3 * g.longest_gap:.3g} ms"
+            )
+        out.append(f"In Drake, {g.label} (h = {g.h:.4g} s) {crosses}; {opened}.")
+    return " ".join(out)
 
 
 def section_retime(*, quick: bool = False) -> tuple[Section, list[str]]:
@@ -214,7 +248,7 @@ def section_retime(*, quick: bool = False) -> tuple[Section, list[str]]:
     """
     results, rows, failed, grid = _times(quick)
     figures = _figures(results, quick)
-    drake_rows, drake_failed, shaped = _drake(quick)
+    drake_rows, drake_failed, shaped, geared_runs = _drake(quick)
     failed += drake_failed
     t = {k: v.time for k, v in results.items()}
     faster = {p: 1 - t[("4rrr", p, "free")] / t[("3rrr", p, "free")] for p in ("paper", "circle")}
@@ -251,15 +285,14 @@ def section_retime(*, quick: bool = False) -> tuple[Section, list[str]]:
                 Para(
                     "Drake (computed torque, margin 0.05). The time-optimal torques jump at the "
                     "switching point, and on compliant gears that step rings the mesh modes: the "
-                    "held-pattern optimum crosses the backlash although no planned torque does. "
+                    "held-pattern optimum can cross the backlash although no planned torque does. "
                     f"`--shape zv` convolves the optimum with one zero-vibration shaper per mesh "
                     f"mode of the drives' linearisation (here {modes} Hz, "
                     f"+{1e3 * sh.shaper.duration:.1f} ms), so the steps leave the meshes at "
                     f"rest; the shaped motion keeps {100 * sh.margin_kept:.2f} % of every limit "
-                    "free. It crosses no backlash, but one mesh still opens briefly (the "
-                    "residual of the allocation's own changes within the transition); `--shape "
-                    "zvd` (each shaper twice, robust to the modes' spread) keeps every mesh "
-                    f"closed at twice the delay. Dead band |tau_i| >= {HELD_TAU_MIN:g} N m."
+                    "free (`--shape zvd`, each shaper twice, is robust to the modes' spread at "
+                    f"twice the delay). Dead band |tau_i| >= {HELD_TAU_MIN:g} N m. "
+                    + geared_prose(geared_runs)
                 ),
                 Table(
                     header=[
@@ -270,6 +303,7 @@ def section_retime(*, quick: bool = False) -> tuple[Section, list[str]]:
                         "largest |tau| / limit",
                         "steps above a limit",
                         "backlash crossings",
+                        "most time one mesh is in the gap (ms)",
                     ],
                     rows=drake_rows,
                     caption="The retimed motions in Drake (steps above a limit: steps where some "
