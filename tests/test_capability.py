@@ -342,6 +342,10 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     assert main(["workspace", "--out", str(bad), "--lp-directions", "100"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--lp-directions" in err and not bad.exists()
+    assert main(["workspace", "--out", str(bad), "--lp-directions", "1000000"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--lp-directions 1000000: at most" in err
+    assert not bad.exists()
 
 
 def test_workspace_command_uses_the_motor_limits(tmp_path, capsys):

@@ -27,6 +27,10 @@ HELP = (
 #: Fewest radial-LP directions: the certificate's upper side allows r (1 + c / K^2), c ~ 4.93,
 #: so 360 directions resolve the radius to 4e-5.
 MIN_DIRECTIONS = 360
+#: Most radial-LP directions: one pose's LP takes about 13 kB and 0.4 ms per direction (measured
+#: on 4rrr: 0.35 GB and 7 s a pose at 20,000), and past ~2,200 directions the bound c / K^2
+#: is already below the LP's own accuracy LP_RTOL, so more buy nothing but memory and time.
+MAX_DIRECTIONS = 20_000
 
 CSV_HEADER = ("x", "y", "cond", "sigma_min_jx", "accel_capability", "accel_capability_preload")
 
@@ -57,7 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--lp-directions", type=int, default=DIRECTIONS, metavar="D",
-        help=f"directions of each point's radial LP, at least {MIN_DIRECTIONS} "
+        help=f"directions of each point's radial LP, {MIN_DIRECTIONS} to {MAX_DIRECTIONS} "
         f"(default {DIRECTIONS})",
     )  # fmt: skip
     p.add_argument(
@@ -93,6 +97,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--lp-check {args.lp_check}: must be >= 0")
     if args.lp_directions < MIN_DIRECTIONS:
         raise InputError(f"--lp-directions {args.lp_directions}: must be >= {MIN_DIRECTIONS}")
+    if args.lp_directions > MAX_DIRECTIONS:
+        raise InputError(
+            f"--lp-directions {args.lp_directions}: at most {MAX_DIRECTIONS} (one pose's LP "
+            f"takes about 13 kB per direction; past ~2,200 the bound is below the LP's accuracy)"
+        )
     if not args.cond_limit > 1:
         raise InputError(f"--cond-limit {args.cond_limit:g}: must exceed 1")
     mechs = [load_mechanism(args.mechanism)]
