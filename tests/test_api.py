@@ -70,3 +70,26 @@ def test_both_formulations_give_the_output_side_b_of_a_geared_mechanism():
     assert (
         np.abs(screw.theta_ddot - drake.theta_ddot).max() <= B_RTOL * np.abs(drake.theta_ddot).max()
     )
+
+
+#: cond(J) by the library's closed form against numpy's SVD, at cond ~ 20: rounding.
+COND_RTOL = 1e-10
+
+
+def test_one_pose_through_the_documented_calls():
+    """The api.md rows on one pose x (3,): screw_jacobian gives a ScrewJacobian with J
+    (1, n, 3); condition_number takes it as it is, and min_norm_torques takes J (1, n, 3)
+    with b (3,); each against numpy (SVD condition number, pseudo-inverse)."""
+    mech = rd.load_mechanism("4rrr")
+    x = np.array([0.01, -0.02, 0.1])
+    sj = rd.screw_jacobian(mech, x)
+    J = sj.J
+    assert J.shape == (1, 4, 3)
+    cond = rd.condition_number(sj)
+    assert cond.shape == (1,)
+    assert abs(cond[0] - np.linalg.cond(J[0])) <= COND_RTOL * cond[0]
+    b = np.array([3.0, -2.0, 0.5])
+    tau = rd.min_norm_torques(J, b)
+    expected = np.linalg.pinv(J[0].T) @ b
+    assert tau.shape == (1, 4)
+    assert np.abs(tau[0] - expected).max() <= TAU_RTOL * np.abs(expected).max()

@@ -479,12 +479,17 @@ def _cond_svd_fix(J: np.ndarray, cond: np.ndarray) -> np.ndarray:
     return cond
 
 
-def condition_number(J: np.ndarray) -> np.ndarray:
+def condition_number(J: np.ndarray | ScrewJacobian) -> np.ndarray:
     """cond(J) = sigma_max / sigma_min per sample (inf where J loses rank), (N,).
 
     For 3 columns, sigma^2 are the eigenvalues of J^T J, found in closed form (batched, several
     times faster than an SVD per sample); samples with cond > 1e3 fall back to the SVD.
+
+    Args:
+        J: (N, n, 3), or a :class:`ScrewJacobian` (its ``J``).
     """
+    if isinstance(J, ScrewJacobian):
+        J = J.J
     J = np.asarray(J, dtype=float)
     if J.ndim != 3 or J.shape[2] != 3:
         return svd_condition_number(J)

@@ -409,9 +409,11 @@ def min_norm_torques(J: np.ndarray, b: np.ndarray, weights: np.ndarray | None = 
 
     Args:
         J: (N, n, 3), or (n, 3) for one sample; b: (N, 3), or (3,); weights: (n,) positive.
+            A one-sample batch J (1, n, 3), as ``screw_jacobian`` gives for one pose, takes
+            b (3,) too.
 
     Returns:
-        tau (N, n), or (n,) for one sample.
+        tau (N, n), or (n,) for one sample (J (n, 3)); (1, n) for J (1, n, 3).
 
     Raises:
         SingularityError: J^T W1^-1 J (or J for n = 3) is singular at some sample.
@@ -421,10 +423,13 @@ def min_norm_torques(J: np.ndarray, b: np.ndarray, weights: np.ndarray | None = 
     b = np.asarray(b, dtype=float)
     if J.ndim == 2 and b.ndim == 1:  # one sample
         return min_norm_torques(J[None], b[None], weights)[0]
+    if J.ndim == 3 and J.shape[0] == 1 and b.shape == (3,):  # one pose's batch, one b
+        b = b[None]
     if J.ndim != 3 or J.shape[2] != 3 or b.shape != (J.shape[0], 3) or J.shape[1] < 3:
         raise InputError(
             f"min_norm_torques: J of shape {J.shape} and b of shape {b.shape}; expected J "
-            "(N, n, 3) with b (N, 3) for N samples, or J (n, 3) with b (3,) for one (n >= 3)"
+            "(N, n, 3) with b (N, 3) for N samples, or J (n, 3) or (1, n, 3) with b (3,) for one "
+            "(n >= 3)"
         )
     n = J.shape[1]
     # Chain-major columns (n, N) of J (free when J comes from inverse_dynamics) and rows of b.
