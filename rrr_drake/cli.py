@@ -157,9 +157,11 @@ def _aliases(p: argparse.ArgumentParser, option_of: dict[str, str]) -> dict[str,
 def _message(exc: RRRError, args: argparse.Namespace, argv: list[str]) -> str:
     """The error's line, naming the option as the user typed it (and its value) where the
     library named the parameter it sets."""
-    spellings = getattr(args, "_options_of", {}).get(exc.param)
+    options_of = getattr(args, "_options_of", {})
+    mentioned = {name: max(spell, key=len) for name, spell in options_of.items()}  # --long
+    spellings = options_of.get(exc.param)
     if spellings is None:
-        return str(exc)
+        return exc.with_options(str(exc), mentioned)
     option, typed = spellings[0], None
     for k, a in enumerate(argv):
         for o in spellings:
@@ -167,7 +169,7 @@ def _message(exc: RRRError, args: argparse.Namespace, argv: list[str]) -> str:
                 option, typed = o, argv[k + 1]
             elif a.startswith(o + "=") and o.startswith("--"):
                 option, typed = o, a.split("=", 1)[1]
-    return exc.for_option(option, typed)
+    return exc.with_options(exc.for_option(option, typed), mentioned)
 
 
 def main(argv: list[str] | None = None) -> int:

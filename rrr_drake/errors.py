@@ -11,12 +11,23 @@ class RRRError(Exception):
 
     ``param``: the message begins with this parameter's name (``time_step -1: ...``); the
     command line writes the option that sets it instead (``--time-step -1: ...``), so each
-    error names what its caller typed.
+    error names what its caller typed. ``mentions``: other parameters the message names as
+    words (a remedy: ``raise it with max_steps``); the command line writes their options too.
     """
 
-    def __init__(self, *args, param: str | None = None) -> None:
+    def __init__(self, *args, param: str | None = None, mentions: tuple[str, ...] = ()) -> None:
         super().__init__(*args)
         self.param = param
+        self.mentions = tuple(mentions)
+
+    def with_options(self, text: str, option_of: dict[str, str]) -> str:
+        """``text`` with each of ``mentions`` that ``option_of`` maps written as its option."""
+        import re
+
+        for name in self.mentions:
+            if name in option_of:
+                text = re.sub(rf"(?<![\w-]){re.escape(name)}(?![\w-])", option_of[name], text)
+        return text
 
     def for_option(self, option: str, typed: str | None = None) -> str:
         """The message with ``option`` (and the value as ``typed``) in place of the

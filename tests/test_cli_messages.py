@@ -63,6 +63,23 @@ def test_cli_errors_name_the_option_and_value_as_typed(tmp_path, argv, needle):
     assert not (tmp_path / "s.csv").exists()
 
 
+@pytest.mark.parametrize(
+    "argv,needle,internal",
+    [
+        (["simulate", "-t", "paper", "-H", "1e-9", "-o", "s.csv"],
+         "exceed the limit of 2000000 steps (raise it with --max-steps)", "max_steps"),
+        (["allocate", "-m", "3rrr", "--method", "power", "-o", "s.csv"],
+         "no actuation redundancy); set --preload-min to 0", "preload_min"),
+    ],
+)  # fmt: skip
+def test_a_remedy_names_the_option_not_the_parameter(tmp_path, argv, needle, internal):
+    r = run_cli(*argv, cwd=tmp_path)
+    assert r.returncode == 2
+    line = _one_line(r)
+    assert needle in line and internal not in line
+    assert not (tmp_path / "s.csv").exists()
+
+
 def test_api_errors_name_the_parameter(tmp_path):
     import rrr_drake as rd
     from rrr_drake.description.trajectory import preset
@@ -71,6 +88,8 @@ def test_api_errors_name_the_parameter(tmp_path):
         rd.simulate(rd.load_mechanism("4rrr"), preset("paper"), time_step=-1)
     with pytest.raises(rd.RRRError, match=r"^bandwidth_hz 0: "):
         rd.Gains(bandwidth_hz=0.0)
+    with pytest.raises(rd.RRRError, match=r"\(raise it with max_steps\)$"):
+        rd.simulate(rd.load_mechanism("4rrr"), preset("paper"), time_step=1e-9)
     f = tmp_path / "file"
     f.write_text("x")
     with pytest.raises(rd.RRRError, match=r"^out_dir .*: exists and is not a directory"):

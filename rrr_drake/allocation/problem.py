@@ -369,7 +369,8 @@ def _preload(mech: Mechanism, method: str, preload_min, preload_sign: str):
     if mu_min > 0 and mech.n == 3:
         raise AllocationError(
             f"{mech.name}: a {mech.n}-chain mechanism has no internal force to preload (no "
-            "actuation redundancy); use preload_min = 0 (--preload-min 0)"
+            "actuation redundancy); set preload_min to 0",
+            mentions=("preload_min",),
         )
     if mu_min == 0:
         return None, ((-np.inf, np.inf),)

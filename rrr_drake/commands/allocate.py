@@ -20,6 +20,9 @@ from rrr_drake.io import atomic_write_text, csv_header, csv_rows, numbered, stre
 from rrr_drake.progress import Progress
 from rrr_drake.text import counted
 
+#: The library's parameters that options of this command set: its errors name the option.
+OPTION_OF_PARAMETER = {"preload_min": "--preload-min"}
+
 HELP = (
     "torque allocation: min-norm (Eq. 19), weighted, min-max, power-optimal with preload over "
     "all sign patterns (Eq. 21-33)"

@@ -70,6 +70,8 @@ OPTION_OF_PARAMETER = {
     "damping_ratio": "--damping",
     "t_end": "--until",
     "disturbance": "--pulse",
+    "max_steps": "--max-steps",
+    "preload_min": "--preload-min",
 }
 
 

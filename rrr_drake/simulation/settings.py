@@ -59,8 +59,9 @@ def step_count(duration: float, h: float, *, max_steps: int = DEFAULT_MAX_STEPS)
     if ratio > max_steps * (1.0 + STEP_DIVIDE_RTOL):
         raise SimulationError(
             f"time_step {h:g} s: {ratio:.4g} steps for {D:.6g} s exceed the limit of "
-            f"{max_steps} steps (raise the limit, max_steps / --max-steps)",
+            f"{max_steps} steps (raise it with max_steps)",
             param="time_step",
+            mentions=("max_steps",),
         )
     K = int(round(ratio))
     if abs(ratio - K) > STEP_DIVIDE_RTOL * ratio:
