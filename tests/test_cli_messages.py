@@ -80,6 +80,15 @@ def test_a_remedy_names_the_option_not_the_parameter(tmp_path, argv, needle, int
     assert not (tmp_path / "s.csv").exists()
 
 
+def test_a_step_that_does_not_divide_the_run_is_one_line_without_the_accuracy_warning(tmp_path):
+    """3.3e-4 s is stable on 4rrr-geared but above its mesh's accuracy step and does not
+    divide the 0.04 s move: the refusal is the only line."""
+    r = run_cli("simulate", "-m", "4rrr-geared", "-H", "3.3e-4", "-o", "s.csv", cwd=tmp_path)
+    assert r.returncode == 2
+    assert "-H 3.3e-4 s does not divide" in _one_line(r)
+    assert not (tmp_path / "s.csv").exists()
+
+
 def test_api_errors_name_the_parameter(tmp_path):
     import rrr_drake as rd
     from rrr_drake.description.trajectory import preset

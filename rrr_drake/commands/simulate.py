@@ -314,6 +314,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from rrr_drake.simulation import run as run_simulation
     from rrr_drake.simulation.drives import drive_step_warning
+    from rrr_drake.simulation.plan import planned_steps
     from rrr_drake.simulation.stability import gains_for, validated_gains
 
     mech = _common.mechanism(args)
@@ -332,6 +333,8 @@ def run(args: argparse.Namespace) -> int:
     )
     check_drive_step(mech, args.time_step)
     hold_steps(args.control_period, args.time_step)
+    # a step that does not divide the run is refused before the accuracy warning: one line
+    planned_steps(traj, args.time_step, t_end=args.until, max_steps=args.max_steps)
     warning = drive_step_warning(mech, args.time_step)
     if warning:
         print(f"rrr-drake simulate: {warning}", file=sys.stderr)

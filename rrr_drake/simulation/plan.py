@@ -273,6 +273,27 @@ def step_mean_twist(x: np.ndarray, xi0: np.ndarray, h: float) -> np.ndarray:
     return np.vstack((np.asarray(xi0, dtype=float).reshape(1, 3), d / h))
 
 
+def planned_steps(
+    traj: Trajectory, time_step: float, *, t_end=None, max_steps: int = DEFAULT_MAX_STEPS
+) -> int:
+    """The steps of h = ``time_step`` from the trajectory's start to ``t_end`` (its end when
+    None): :func:`step_count`, after checking that ``t_end`` is within the trajectory.
+
+    Raises:
+        SimulationError: ``t_end`` after the trajectory's end, or a bad time step.
+    """
+    t0, t1 = float(traj.t[0]), float(traj.t[-1])
+    if t_end is not None:
+        if float(t_end) > t1:  # simulating on would need a motion the trajectory does not give
+            raise SimulationError(
+                f"t_end {float(t_end):g}: after the end of the trajectory (t = {t1:.6g} s); "
+                "the run cannot go on past it",
+                param="t_end",
+            )
+        t1 = float(t_end)
+    return step_count(t1 - t0, float(time_step), max_steps=max_steps)
+
+
 def make_plan(
     mech: Mechanism,
     traj: Trajectory,
@@ -301,17 +322,9 @@ def make_plan(
             drives) its motor torques exceed a ``motor_torque_limit``.
     """
     allocation = allocation or AllocationSettings()
-    t0, t1 = float(traj.t[0]), float(traj.t[-1])
-    if t_end is not None:
-        if float(t_end) > t1:  # simulating on would need a motion the trajectory does not give
-            raise SimulationError(
-                f"t_end {float(t_end):g}: after the end of the trajectory (t = {t1:.6g} s); "
-                "the run cannot go on past it",
-                param="t_end",
-            )
-        t1 = float(t_end)
+    t0 = float(traj.t[0])
     h = float(time_step)
-    K = step_count(t1 - t0, h, max_steps=max_steps)
+    K = planned_steps(traj, h, t_end=t_end, max_steps=max_steps)
     t = t0 + h * np.arange(K + 1)
     x, xi, xi_dot, wrench = sample_trajectory(traj, t)
     N, n = K + 1, mech.n
