@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -333,6 +334,7 @@ def test_workspace_command_writes_maps_on_one_scale(tmp_path, capsys):
     assert doc["4rrr"]["binds_centre"] == "output" and not doc["4rrr"]["motor_limited"]
     (line3,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("3rrr: reachable")]
     assert "nan" not in line3 and "with preload n/a: 3 chains" in line3
+    assert re.search(r"min sigma_min\(J_x\) [0-9.e-]+ \(1, unit wrench rows\)", line3)
     # bad input: one line, exit 2, nothing written
     bad = tmp_path / "bad"
     capsys.readouterr()

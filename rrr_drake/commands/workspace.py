@@ -148,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
         limits = "output and motor torque limits" if s["motor_limited"] else "output torque limits"
         print(
             f"{name}: reachable {s['reachable_fraction']:.3f} of the grid, "
-            f"min sigma_min(J_x) {s['min_sigma_min_jx']:.4g}, capability ({limits}) at the "
+            f"min sigma_min(J_x) {s['min_sigma_min_jx']:.4g} (1, unit wrench rows), capability "
+            f"({limits}) at the "
             f"centre {s['capability_centre']:.4g} m/s^2{_binds_text(s['binds_centre'])} "
             f"({preload})"
         )
