@@ -8,6 +8,7 @@ flank. Run: python examples/allocation_comparison.py
 import numpy as np
 
 import rrr_drake as rd
+from rrr_drake.text import listed
 
 
 def main() -> None:
@@ -34,9 +35,9 @@ def main() -> None:
         residual = np.abs(np.einsum("kij,ki->kj", prof.J, res.tau) - prof.b).max()
         print(
             f"{label}: peak |tau| {max(summary['peak_abs_tau']):.4g} N m, "
-            f"sign changes per motor {summary['sign_changes']}, "
+            f"sign changes per motor ({listed(summary['sign_changes'])}), "
             f"energy {summary['energy_J']:.4g} J, {summary['n_infeasible']} infeasible samples, "
-            f"|J^T tau - b| <= {residual:.1e} N"
+            f"|J^T tau - b| <= {residual:.1e} N, N m"
         )
 
 
