@@ -18,3 +18,12 @@ def format_pose(x) -> str:
     """A pose or any short vector as people write it: ``(0.5, 0, -0.1)`` (6 significant
     digits, no numpy type names)."""
     return "(" + ", ".join(f"{float(v):.6g}" for v in x) + ")"
+
+
+def listed(values, *, fmt: str = "{:g}", last: str = ", ") -> str:
+    """Numbers as people list them, no brackets: ``0, 0, 0, 0``; with ``last=" and "``,
+    ``1.5 and 4.5`` or ``1, 2 and 3``; ``none`` for no values."""
+    words = [fmt.format(float(v)) for v in values]
+    if not words:
+        return "none"
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + last + words[-1]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from rrr_drake.allocation import AllocationResult, sign_changes
-from rrr_drake.text import counted
+from rrr_drake.text import counted, listed
 
 #: A local extremum of mu counts as a peak or trough when its prominence exceeds this fraction
 #: of the range of mu (so that rounding wiggles on a flat curve are not counted).
@@ -111,7 +111,7 @@ def _motor_signs(res: AllocationResult) -> dict:
         rep, why = "no", "our chain placement and numbering differ from the paper's (not given)"
     return {
         "id": "motor_signs",
-        "ours": desc + f"; sign changes per motor {sign_changes(tau).tolist()}",
+        "ours": desc + f"; sign changes per motor {listed(sign_changes(tau))}",
         "reproduced": rep,
         "why": why,
         "value": classes,
@@ -131,8 +131,8 @@ def _swing(res: AllocationResult) -> dict:
         why = ""
     elif np.all(sw_int > sw_load):
         why = (
-            f"the internal-force part mu B swings more ({np.round(sw_int, 3).tolist()} N m) "
-            f"than the load part tau0 ({np.round(sw_load, 4).tolist()} N m): with mu on its "
+            f"the internal-force part mu B swings more ({listed(np.round(sw_int, 3))} N m) "
+            f"than the load part tau0 ({listed(np.round(sw_load, 4))} N m): with mu on its "
             "floor the swing is set by how B turns along this move"
         )
     else:
@@ -185,7 +185,8 @@ def _mu_shape(res: AllocationResult, unbounded: AllocationResult | None) -> dict
         )
         ours = (
             f"{name} in [{np.nanmin(mu):.4g}, {np.nanmax(mu):.4g}] N m, peaks at t = "
-            f"{np.round(pk, 3).tolist()} s, troughs at t = {np.round(tr, 3).tolist()} s"
+            f"{listed(np.round(pk, 3), last=' and ')} s, troughs at t = "
+            f"{listed(np.round(tr, 3), last=' and ')} s"
         )
         rep, why = ("yes" if two else "no"), ("" if two else "a different load history")
         if two and res.tau.shape[1] == 4:
@@ -216,8 +217,8 @@ def _mu_shape(res: AllocationResult, unbounded: AllocationResult | None) -> dict
         upk, utr = extrema(unbounded.t, u)
         ours += (
             f"; the unconstrained optimum {name}* spans [{np.nanmin(u):.3g}, {np.nanmax(u):.3g}] "
-            f"N m with peaks at t = {np.round(upk, 2).tolist()} s and troughs at t = "
-            f"{np.round(utr, 2).tolist()} s"
+            f"N m with peaks at t = {listed(np.round(upk, 2), last=' and ')} s and troughs at "
+            f"t = {listed(np.round(utr, 2), last=' and ')} s"
         )
     return {"id": "mu_shape", "ours": ours, "reproduced": rep, "why": why, "value": value}
 
